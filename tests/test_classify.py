@@ -1,0 +1,289 @@
+"""Classification in score space: k-means taxonomy and the thesis's recognition protocols.
+
+Synthetic Gaussian blobs stand in for fPC scores (the protocols are generic over the features), so the
+expected accuracies are known: separated classes are recognised perfectly, overlapping ones less so,
+and shuffled labels at chance.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+
+import numpy as np
+import pytest
+
+from fpca.classify import (
+    NearestClassCentroid,
+    class_centroids,
+    cluster_scores,
+    confusion_text,
+    evaluate_recognition,
+    final_pose_features,
+    kfold_recognition,
+    precomputed_featurizer,
+    recognition_table,
+    seen_class_recognition,
+    unseen_class_recognition,
+)
+from fpca.errors import InputError
+
+
+def blobs(
+    n_classes: int = 6, per_class: int = 5, n_features: int = 6, spread: float = 10.0, seed: int = 1
+) -> tuple[np.ndarray, list[str]]:
+    """Unit-variance Gaussian blobs around centres drawn with standard deviation `spread`."""
+    rng = np.random.default_rng(seed)
+    centres = rng.normal(0.0, spread, (n_classes, n_features))
+    X = np.vstack([c + rng.normal(0.0, 1.0, (per_class, n_features)) for c in centres])
+    return X, [f"class {c}" for c in range(n_classes) for _ in range(per_class)]
+
+
+class RecordingFeaturizer:
+    """Precomputed features that remember every (train, test) request and which rows were fitted on."""
+
+    def __init__(self, X: np.ndarray) -> None:
+        self.X = X
+        self.calls: list[tuple[list[int], list[int]]] = []
+
+    def __call__(self, train: Sequence[int], test: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        self.calls.append((list(train), list(test)))
+        # "fitting" = centring on the training mean: it may only look at the training rows
+        mean = self.X[list(train)].mean(axis=0)
+        return self.X[list(train)] - mean, self.X[list(test)] - mean
+
+
+# ------------------------------------------------------------------------------------------------
+# recognition
+
+
+def test_separated_classes_are_recognised_perfectly_in_every_protocol() -> None:
+    X, y = blobs(spread=10.0)
+    seen, unseen, kfold = evaluate_recognition(X, y, seed=0)
+    assert seen.accuracy_mean == 1.0 and seen.accuracy_std == 0.0
+    assert unseen.accuracy_mean == 1.0
+    assert kfold.accuracy_mean == 1.0
+    assert all(a == 1.0 for a in seen.per_class_accuracy.values())
+
+
+def test_overlapping_classes_are_recognised_less_well() -> None:
+    X, y = blobs(spread=0.5)
+    seen, _, kfold = evaluate_recognition(X, y, seed=0)
+    # centres 0.5 sd apart in 6-D: clearly above chance (1/6) yet far from perfect
+    assert 0.25 < seen.accuracy_mean < 0.8
+    assert 0.2 < kfold.accuracy_mean < 0.8
+    assert seen.accuracy_std > 0.0
+
+
+def test_shuffled_labels_give_chance_level() -> None:
+    # 40 trials per class so each shuffled class draws from every blob (few trials per class bias
+    # held-out recognition below chance: the test trial is missing from its own class centroid)
+    X, _ = blobs(n_classes=4, per_class=40, n_features=4)
+    y = list(np.random.default_rng(7).permutation(np.repeat(np.arange(4), 40)))
+    seen = seen_class_recognition(X, y, seed=0)
+    kfold = kfold_recognition(X, y, seed=0)
+    assert seen.accuracy_mean == pytest.approx(0.25, abs=0.08)
+    assert kfold.accuracy_mean == pytest.approx(0.25, abs=0.1)
+
+
+def test_protocols_are_deterministic_with_the_seed() -> None:
+    X, y = blobs(spread=1.0)
+    a = evaluate_recognition(X, y, seed=3)
+    b = evaluate_recognition(X, y, seed=3)
+    c = seen_class_recognition(X, y, seed=4)
+    for ra, rb in zip(a, b, strict=True):
+        assert ra.accuracies == rb.accuracies
+        np.testing.assert_array_equal(ra.confusion, rb.confusion)
+    assert c.accuracies != a[0].accuracies
+
+
+def test_featurizer_fits_on_train_trials_only_and_never_sees_test_trials() -> None:
+    X, y = blobs(n_classes=4, per_class=6)
+    for protocol in (seen_class_recognition, kfold_recognition, unseen_class_recognition):
+        rec = RecordingFeaturizer(X)
+        result = protocol(rec, y, seed=0)
+        assert result.accuracy_mean == 1.0
+        tested: list[int] = []
+        for train, test in rec.calls:
+            assert not set(train) & set(test)
+            assert len(set(train)) == len(train)
+            tested += test
+        if protocol is kfold_recognition:
+            assert sorted(tested) == list(range(len(y)))  # every trial tested exactly once
+        if protocol is unseen_class_recognition:
+            held_out = [test for _, test in rec.calls if test]
+            assert all(len({y[i] for i in test}) == 1 for test in held_out)
+            assert sorted(tested) == list(range(len(y)))
+
+
+def test_seen_class_split_keeps_3_of_5_trials_per_class_for_training() -> None:
+    X, y = blobs(n_classes=5, per_class=5)
+    rec = RecordingFeaturizer(X)
+    seen_class_recognition(rec, y, repetitions=4, seed=0)
+    assert len(rec.calls) == 4
+    for train, test in rec.calls:
+        assert [sum(y[i] == c for i in train) for c in dict.fromkeys(y)] == [3] * 5
+        assert len(test) == 10
+
+
+def test_confusion_matrix_counts_every_test_prediction() -> None:
+    X, y = blobs(spread=1.0)
+    seen, unseen, kfold = evaluate_recognition(X, y, seed=0, repetitions=7)
+    assert seen.confusion.shape == (6, 6)
+    assert seen.confusion.sum() == 7 * 6 * 2  # 7 repetitions x 6 classes x 2 test trials
+    assert kfold.confusion.sum() == len(y)
+    assert unseen.confusion.sum() == len(y)
+    assert np.trace(unseen.confusion) == 0  # a held-out class is never among the training classes
+    # accuracies are consistent with the confusion matrices
+    assert np.trace(kfold.confusion) / len(y) == pytest.approx(
+        np.average(kfold.accuracies, weights=[6] * 5), abs=1e-12
+    )
+    for i, c in enumerate(seen.classes):
+        assert seen.per_class_accuracy[c] == seen.confusion[i, i] / seen.confusion[i].sum()
+
+
+def test_kfold_uses_fewer_folds_when_a_class_is_small_and_says_so() -> None:
+    X, y = blobs(n_classes=3, per_class=5)
+    result = kfold_recognition(X, y)
+    assert result.n_splits == 5 and len(result.accuracies) == 5
+    assert "5 folds instead of 10" in result.note
+    X, y = blobs(n_classes=3, per_class=12)
+    result = kfold_recognition(X, y)
+    assert result.n_splits == 10 and result.note == ""
+
+
+def test_unseen_class_joins_the_group_of_its_neighbour_class() -> None:
+    rng = np.random.default_rng(2)
+    centres = {"A": (0, 0), "B": (30, 0), "C": (0, 30), "D": (30, 30), "E": (4, 0)}  # E sits next to A
+    X = np.vstack([np.asarray(c, float) + rng.normal(0, 0.5, (6, 2)) for c in centres.values()])
+    y = [name for name in centres for _ in range(6)]
+    result = unseen_class_recognition(X, y, seed=0)
+    assert result.per_class_accuracy["E"] == 1.0
+    assert result.confusion[result.classes.index("E")].tolist() == [6, 0, 0, 0, 0]  # taken for A
+    assert result.accuracy_mean == 1.0
+
+    # if the held-out E trials were pushed next to B, they would join the wrong group: the score drops
+    def misleading(train: Sequence[int], test: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        X_test = X[list(test)]
+        if test and y[test[0]] == "E":
+            X_test = X_test + np.array([26.0, 0.0])
+        return X[list(train)], X_test
+
+    wrong = unseen_class_recognition(misleading, y, seed=0)
+    assert wrong.per_class_accuracy["E"] == 0.0
+    assert wrong.confusion[wrong.classes.index("E"), wrong.classes.index("B")] == 6
+    assert wrong.per_class_accuracy["A"] == 1.0
+
+
+def test_standardized_recognition_ignores_feature_scale() -> None:
+    X, y = blobs(spread=2.0)
+    scaled = X * np.array([1.0, 1e4, 1e-3, 1.0, 50.0, 1.0])
+    a = seen_class_recognition(X, y, standardize=True)
+    b = seen_class_recognition(scaled, y, standardize=True)
+    assert a.accuracies == pytest.approx(b.accuracies, abs=1e-12)
+
+
+def test_nearest_class_centroid_predicts_the_nearest_mean() -> None:
+    X = np.array([[0.0, 0.0], [0.0, 2.0], [10.0, 0.0], [10.0, 2.0]])
+    model = NearestClassCentroid().fit(X, ["left", "left", "right", "right"])
+    np.testing.assert_allclose(model.centroids_, [[0.0, 1.0], [10.0, 1.0]])
+    assert model.predict([[4.9, 100.0], [5.1, -100.0]]) == ["left", "right"]
+
+
+def test_final_pose_baseline_fits_pca_on_train_trials_only() -> None:
+    rng = np.random.default_rng(0)
+    trials = [rng.normal(size=(int(rng.integers(10, 20)), 5)) for _ in range(12)]
+    featurize = final_pose_features(trials, n_components=2)
+    train, test = list(range(8)), [8, 9, 10, 11]
+    X_train, X_test = featurize(train, test)
+    poses = np.stack([t[-1] for t in trials])
+    mean = poses[train].mean(axis=0)
+    _, _, vt = np.linalg.svd(poses[train] - mean)
+    np.testing.assert_allclose(np.abs(X_test), np.abs((poses[test] - mean) @ vt[:2].T), atol=1e-12)
+    assert X_train.shape == (8, 2) and X_test.shape == (4, 2)
+    # the test poses do not influence the fit: changing them leaves the train features alone
+    trials[9] = trials[9] + 100.0
+    np.testing.assert_allclose(final_pose_features(trials, 2)(train, test)[0], X_train, atol=1e-12)
+
+
+def test_tables_and_json_render_every_protocol() -> None:
+    X, y = blobs(spread=2.0)
+    results = evaluate_recognition(X, y, seed=0)
+    table = recognition_table({"fPC scores": results, "final pose PCA": results[0]})
+    lines = table.splitlines()
+    assert "seen class" in lines[0] and "unseen class" in lines[0] and "10-fold CV" in lines[0]
+    assert lines[2].startswith("fPC scores") and "(5-fold)" in lines[2]
+    assert f"{100 * results[0].accuracy_mean:.2f} ± {100 * results[0].accuracy_std:.2f} %" in lines[3]
+    assert lines[3].rstrip().endswith("-")
+    text = confusion_text(results[2])
+    assert str(int(results[2].confusion.sum())) in text and "class 5" in text
+    payload = json.loads(json.dumps([r.to_dict() for r in results]))
+    assert payload[0]["protocol"] == "seen_class"
+    assert np.array(payload[2]["confusion"]).sum() == len(y)
+
+
+def test_bad_inputs_raise_input_errors_naming_the_field() -> None:
+    X, y = blobs()
+    with pytest.raises(InputError, match="feature rows") as err:
+        seen_class_recognition(X[:-1], y)
+    assert err.value.field == "features"
+    with pytest.raises(InputError, match="at least 2 trials per class"):
+        seen_class_recognition(X[:6], y[:6])  # "class 1" has one trial
+    with pytest.raises(InputError, match="train rows"):
+        kfold_recognition(lambda tr, te: (X[:1], X[list(te)]), y)
+    with pytest.raises(InputError, match="non-finite"):
+        cluster_scores(np.where(np.eye(30, 6) > 0, np.nan, X))
+
+
+# ------------------------------------------------------------------------------------------------
+# k-means taxonomy
+
+
+def test_hierarchy_links_every_group_to_one_parent_and_sizes_add_up() -> None:
+    X, y = blobs(n_classes=7, per_class=5, spread=3.0)
+    h = cluster_scores(X, class_labels=y)
+    assert h.ks == tuple(range(2, 9))
+    for k in h.ks:
+        assert h.labels[k].shape == (35,) and set(h.labels[k].tolist()) == set(range(k))
+        assert h.centroids[k].shape == (k, 6)
+        assert sum(len(g) for g in h.groups(k)) == 35
+        np.testing.assert_allclose(h.centroids[k], [X[g].mean(axis=0) for g in h.groups(k)])
+    for prev, k in zip(h.ks, h.ks[1:], strict=False):
+        table = h.contingency[k]
+        assert table.shape == (prev, k) and table.sum() == 35
+        np.testing.assert_array_equal(table.sum(axis=1), [len(g) for g in h.groups(prev)])
+        np.testing.assert_array_equal(table.sum(axis=0), [len(g) for g in h.groups(k)])
+        assert h.parents[k].shape == (k,)
+        for child in range(k):
+            parent = h.parents[k][child]
+            assert table[parent, child] == table[:, child].max()
+        # canonical numbering: children listed in parent order
+        assert list(h.parents[k]) == sorted(h.parents[k])
+    assert np.all(np.diff([h.inertia[k] for k in h.ks]) < 0)
+    text = h.taxonomy_text()
+    assert text.count("k = ") >= len(h.ks) and "class 0 x5" in text
+
+
+def test_kmeans_recovers_separated_classes_and_is_deterministic() -> None:
+    X, y = blobs(n_classes=5, per_class=6, spread=10.0)
+    h = cluster_scores(X, ks=[5], class_labels=y, seed=0)
+    assert all(len(counts) == 1 and max(counts.values()) == 6 for counts in h.class_counts(5))
+    again = cluster_scores(X, ks=[5], class_labels=y, seed=0)
+    np.testing.assert_array_equal(h.labels[5], again.labels[5])
+    np.testing.assert_array_equal(h.assign(5, X), h.labels[5])
+    shuffled = cluster_scores(X, ks=[5], seed=11)  # canonical numbering: independent of k-means' own
+    np.testing.assert_array_equal(h.labels[5], shuffled.labels[5])
+
+
+def test_class_centroids_are_class_means() -> None:
+    X, y = blobs(n_classes=3, per_class=4)
+    cents = class_centroids(X, y)
+    assert list(cents) == ["class 0", "class 1", "class 2"]
+    np.testing.assert_allclose(cents["class 1"], X[4:8].mean(axis=0))
+
+
+def test_precomputed_featurizer_selects_rows() -> None:
+    X, _ = blobs(n_classes=2, per_class=3)
+    X_train, X_test = precomputed_featurizer(X)([0, 2], [5])
+    np.testing.assert_array_equal(X_train, X[[0, 2]])
+    np.testing.assert_array_equal(X_test, X[[5]])
