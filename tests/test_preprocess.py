@@ -6,12 +6,12 @@ that the steps behave on real motion capture.
 
 from __future__ import annotations
 
-import gzip
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from fpca.datasets.bandai import load_bandai
 from fpca.errors import InputError
 from fpca.motion import MotionSet, Trial
 from fpca.preprocess import (
@@ -304,33 +304,10 @@ def test_remove_drops_only_the_flagged_trials() -> None:
 
 # --- real data: Bandai Namco raises -------------------------------------------------------------------
 
-ARM_JOINTS = ("UpperArm_R", "LowerArm_R")
-
-
-def _read_raise(path: Path) -> Trial:
-    """Stopgap reader (until fpca.io.bvh is in): right-arm rotation channels of one BVH file, deg."""
-    with gzip.open(path, "rt") as stream:
-        lines = stream.read().splitlines()
-    motion = lines.index("MOTION")
-    joints = [ln.split()[1] for ln in lines[:motion] if ln.split()[:1] in (["ROOT"], ["JOINT"])]
-    # Every joint has 6 channels (3 positions, then Z X Y rotations), in order of appearance.
-    assert joints[11:13] == list(ARM_JOINTS)  # the 12th and 13th joints, ROOT counted
-    frame_time = float(lines[motion + 2].split(":")[1])
-    frames = np.array([ln.split() for ln in lines[motion + 3:] if ln.strip()], dtype=float)
-    columns = [6 * joints.index(j) + c for j in ARM_JOINTS for c in (3, 4, 5)]
-    names = tuple(f"{j}_{axis}rot" for j in ARM_JOINTS for axis in "ZXY")
-    style = path.name.split("_")[-2]
-    return Trial(frames[:, columns], names, ("deg",) * 6, 1.0 / frame_time, label=style, source=str(path))
-
-
 @pytest.fixture(scope="module")
-def raises(bandai_dir: Path) -> MotionSet:
-    folder = bandai_dir / "raise-up-right-hand"
-    files = [f for style in ("normal", "elderly", "active")
-             for f in sorted(folder.glob(f"dataset-2_raise-up-right-hand_{style}_*.bvh.gz"))]
-    if not files:
-        pytest.skip(f"no Bandai raise trials in {folder}")
-    return MotionSet(_read_raise(f) for f in files)
+def raises(data_root: Path) -> MotionSet:
+    """The arm's 4 DOF (rad) of three styles of real raises, read by our BVH reader."""
+    return load_bandai(data_root, "raise-up-right-hand", styles=("normal", "elderly", "active"))
 
 
 def test_segmentation_of_real_raises_contains_the_peak_and_fits_in_the_trial(raises: MotionSet) -> None:
@@ -349,13 +326,14 @@ def test_segmentation_of_real_raises_cuts_added_rest_back_off(raises: MotionSet)
     rng = np.random.default_rng(0)
     for trial in raises.trials[::4]:
         held = np.vstack([np.repeat(trial.data[:1], rest, 0), trial.data, np.repeat(trial.data[-1:], rest, 0)])
-        held += rng.normal(scale=0.05, size=held.shape)  # 0.05 deg of sensor noise
+        held += rng.normal(scale=np.radians(0.05), size=held.shape)  # 0.05 deg of sensor noise
         padded = trial.with_data(held)
         found = detect_movement(padded)
         top = rest + int(np.argmax(np.linalg.norm(trial.data - trial.data[0], axis=1)))
         assert found.n_frames < padded.n_frames
-        # Both ends within 3 frames (half the smoothing window) of the recording's; measured -2..+1.
-        assert abs(found.start - rest) <= 3 and abs(found.stop - (rest + trial.n_frames)) <= 3, trial.name
+        # The added rest is cut off to within 3 frames (half the smoothing window); the recording's own
+        # first/last frames may be slower than the threshold too, so the phase may start later / end earlier.
+        assert found.start >= rest - 3 and found.stop <= rest + trial.n_frames + 3, trial.name
         assert found.start <= top < found.stop, trial.name
 
 
