@@ -1,0 +1,303 @@
+"""Penalised least-squares smoothing of sampled curves onto a B-spline basis, with GCV for lambda.
+
+For curves ``Y`` sampled at times ``t`` and the design matrix ``B = basis.design(t)`` the coefficients
+minimise ``||Y - B C'||^2 + lam * trace(C R C')`` with ``R`` the exact Gram matrix of second
+derivatives (Ramsay & Silverman 2005, eq. 5.8): ``C' = (B'B + lam R)^-1 B'Y``. The smoothing
+parameter is given or chosen by generalised cross-validation as in R's ``fda::smooth.basis``:
+``GCV(lam) = n * SSE / (n - df)^2`` with ``df`` the trace of the hat matrix ``B (B'B + lam R)^-1 B'``.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import scipy.linalg
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import minimize_scalar
+
+from fpca.errors import InputError
+from fpca.functional.bspline import BSplineBasis
+
+FloatArray = NDArray[np.float64]
+
+# GCV grid, in decades relative to trace(B'B) / trace(R) (which makes the grid independent of the
+# time scale and the number of samples): from almost interpolation to almost a straight line.
+GCV_DECADES = (-12.0, 6.0)
+GCV_GRID_POINTS = 55
+_MAX_CACHED_LAMBDAS = 16
+
+
+@dataclass(frozen=True, eq=False)
+class FunctionalData:
+    """Curves represented in a B-spline basis.
+
+    Attributes
+    ----------
+    basis : BSplineBasis
+    coefs : array, shape (n_curves, n_basis)
+        Basis coefficients, one row per curve, in the curves' units. Read-only.
+    lam : float or None
+        Smoothing parameter used (None when the curves did not come from smoothing).
+    df : float or None
+        Equivalent degrees of freedom of the smoother (trace of the hat matrix).
+    gcv : array, shape (n_curves,), or None
+        Generalised cross-validation criterion of each curve, ``n * SSE_i / (n - df)^2``.
+    """
+
+    basis: BSplineBasis
+    coefs: FloatArray
+    lam: float | None = None
+    df: float | None = None
+    gcv: FloatArray | None = None
+
+    def __post_init__(self) -> None:
+        coefs = np.array(self.coefs, dtype=np.float64)
+        if coefs.ndim == 1:
+            coefs = coefs[None, :]
+        if coefs.ndim != 2 or coefs.shape[1] != self.basis.n_basis:
+            raise InputError(
+                f"coefs must have shape (n_curves, {self.basis.n_basis}), got {np.shape(self.coefs)}",
+                field="coefs",
+            )
+        coefs.setflags(write=False)
+        object.__setattr__(self, "coefs", coefs)
+        if self.gcv is not None:
+            gcv = np.array(self.gcv, dtype=np.float64)
+            gcv.setflags(write=False)
+            object.__setattr__(self, "gcv", gcv)
+
+    @property
+    def n_curves(self) -> int:
+        """Number of curves."""
+        return int(self.coefs.shape[0])
+
+    def __len__(self) -> int:
+        return self.n_curves
+
+    def evaluate(self, t: ArrayLike, deriv: int = 0) -> FloatArray:
+        """Curve values (or ``deriv``-th derivatives) at ``t``.
+
+        Parameters
+        ----------
+        t : array, shape (n_points,)
+            Points in the basis domain.
+        deriv : int
+            Derivative order.
+
+        Returns
+        -------
+        array, shape (n_points, n_curves)
+        """
+        return self.basis.design(t, deriv) @ self.coefs.T
+
+    def mean(self) -> FunctionalData:
+        """The pointwise mean curve, as a one-curve ``FunctionalData``."""
+        return FunctionalData(self.basis, self.coefs.mean(axis=0, keepdims=True))
+
+    def inner_products(self, other: FunctionalData) -> FloatArray:
+        """Exact L2 inner products ``<x_i, y_j>``, shape (n_curves, other.n_curves)."""
+        if other.basis != self.basis:
+            raise InputError(f"inner products need the same basis, got {self.basis} and {other.basis}")
+        return self.coefs @ self.basis.gram @ other.coefs.T
+
+
+class Smoother:
+    """Penalised least-squares smoother for curves sampled at fixed times, onto one basis.
+
+    The design matrix, ``B'B`` and the penalty are computed once; the coefficient map
+    ``(B'B + lam R)^-1 B'`` is computed once per lambda and kept for the last few lambdas, so
+    smoothing new curves at the same times costs one matrix product.
+
+    Parameters
+    ----------
+    basis : BSplineBasis
+    t : array, shape (n_samples,)
+        Sample times inside ``basis.domain``.
+    penalty_deriv : int
+        Derivative whose squared L2 norm is penalised (2: curvature).
+    """
+
+    def __init__(self, basis: BSplineBasis, t: ArrayLike, penalty_deriv: int = 2) -> None:
+        times = np.array(t, dtype=np.float64)
+        if times.ndim != 1 or times.size < 2:
+            raise InputError(f"sample times must be a 1-D array of at least 2 points, got shape {times.shape}")
+        self.basis = basis
+        self.t = times
+        self.t.setflags(write=False)
+        self.penalty_deriv = penalty_deriv
+        self.design = basis.design(times)
+        self._btb = self.design.T @ self.design
+        self._penalty = basis.penalty_matrix(penalty_deriv)
+        self._maps: OrderedDict[float, tuple[FloatArray, float]] = OrderedDict()
+
+    @property
+    def n_samples(self) -> int:
+        """Number of sample times."""
+        return int(self.t.size)
+
+    @property
+    def lambda_scale(self) -> float:
+        """``trace(B'B) / trace(R)``: the lambda at which data fit and roughness weigh about equally."""
+        return float(np.trace(self._btb) / np.trace(self._penalty))
+
+    def _factor(self, lam: float) -> tuple[FloatArray, bool]:
+        try:
+            return scipy.linalg.cho_factor(self._btb + lam * self._penalty, lower=True, check_finite=False)
+        except np.linalg.LinAlgError as exc:
+            raise InputError(
+                f"the smoothing system is singular at lambda={lam:g} ({self.n_samples} samples for "
+                f"{self.basis.n_basis} basis functions): use more samples, fewer basis functions or lambda > 0"
+            ) from exc
+
+    def coef_map(self, lam: float) -> tuple[FloatArray, float]:
+        """The map from samples to coefficients at ``lam`` and its degrees of freedom.
+
+        Returns
+        -------
+        S : array, shape (n_basis, n_samples)
+            ``(B'B + lam R)^-1 B'``: coefficients of curves ``Y`` are ``(S @ Y).T``. Read-only.
+        df : float
+            ``trace(B S)``, the equivalent degrees of freedom.
+        """
+        lam = _check_lambda(lam)
+        hit = self._maps.get(lam)
+        if hit is not None:
+            self._maps.move_to_end(lam)
+            return hit
+        factor = self._factor(lam)
+        s_map = scipy.linalg.cho_solve(factor, self.design.T, check_finite=False)
+        s_map.setflags(write=False)
+        df = float(np.einsum("ij,ji->", self.design, s_map))
+        self._maps[lam] = (s_map, df)
+        if len(self._maps) > _MAX_CACHED_LAMBDAS:
+            self._maps.popitem(last=False)
+        return s_map, df
+
+    def smooth(self, Y: ArrayLike, lam: float | None = None) -> FunctionalData:
+        """Smooth curves sampled at this smoother's times.
+
+        Parameters
+        ----------
+        Y : array, shape (n_samples, n_curves) or (n_samples,)
+            Curve values at ``t``, in the curves' units.
+        lam : float >= 0 or None
+            Smoothing parameter; None chooses it by GCV (``choose_lambda``).
+
+        Returns
+        -------
+        FunctionalData with ``n_curves`` curves.
+        """
+        values = self._check_values(Y)
+        if lam is None:
+            lam = self.choose_lambda(values)
+        s_map, df = self.coef_map(lam)
+        coefs = s_map @ values
+        residual = values - self.design @ coefs
+        gcv = self._gcv(np.einsum("ij,ij->j", residual, residual), df)
+        return FunctionalData(self.basis, coefs.T, lam=float(lam), df=df, gcv=gcv)
+
+    def gcv(self, Y: ArrayLike, lam: float) -> FloatArray:
+        """GCV criterion of each curve at ``lam``, shape (n_curves,)."""
+        return self.smooth(Y, lam).gcv  # type: ignore[return-value]
+
+    def choose_lambda(self, Y: ArrayLike) -> float:
+        """Lambda minimising the curves' summed GCV: a log grid, then a bounded refinement in log10.
+
+        Returns the grid's end value when the minimum lies at an end of ``GCV_DECADES``.
+        """
+        values = self._check_values(Y)
+        rhs = self.design.T @ values
+        total_ss = float(np.sum(values * values))
+        scale = self.lambda_scale
+
+        def criterion(decade: float) -> float:
+            return self._summed_gcv(scale * 10.0**decade, rhs, total_ss)
+
+        grid = np.linspace(*GCV_DECADES, GCV_GRID_POINTS)
+        scores = np.array([criterion(d) for d in grid])
+        best = int(np.argmin(scores))
+        if best in (0, grid.size - 1):
+            return float(scale * 10.0 ** grid[best])
+        result = minimize_scalar(
+            criterion, bounds=(grid[best - 1], grid[best + 1]), method="bounded", options={"xatol": 1e-4}
+        )
+        decade = float(result.x) if result.fun <= scores[best] else float(grid[best])
+        return float(scale * 10.0**decade)
+
+    def _summed_gcv(self, lam: float, rhs: FloatArray, total_ss: float) -> float:
+        try:
+            factor = self._factor(lam)
+        except InputError:
+            return float("inf")
+        coefs = scipy.linalg.cho_solve(factor, rhs, check_finite=False)
+        df = float(np.trace(scipy.linalg.cho_solve(factor, self._btb, check_finite=False)))
+        # SSE = y'y - 2 c'B'y + c'B'Bc, summed over curves, without forming the fitted values.
+        sse = total_ss - 2.0 * float(np.sum(coefs * rhs)) + float(np.sum(coefs * (self._btb @ coefs)))
+        return float(self._gcv(np.array([max(sse, 0.0)]), df)[0])
+
+    def _gcv(self, sse: FloatArray, df: float) -> FloatArray:
+        n = self.n_samples
+        dof_left = n - df
+        if dof_left <= 1e-8 * n:
+            return np.full(sse.shape, np.inf)
+        return n * sse / dof_left**2
+
+    def _check_values(self, Y: ArrayLike) -> FloatArray:
+        try:
+            values = np.asarray(Y, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise InputError("curve values must be numbers", field="Y") from exc
+        if values.ndim == 1:
+            values = values[:, None]
+        if values.ndim != 2 or values.shape[0] != self.n_samples:
+            raise InputError(
+                f"curve values must have shape (n_samples={self.n_samples}, n_curves), got {np.shape(Y)}",
+                field="Y",
+            )
+        if not np.all(np.isfinite(values)):
+            raise InputError("curve values must be finite (no NaN or inf)", field="Y")
+        return values
+
+
+def smoother_for(basis: BSplineBasis, t: ArrayLike) -> Smoother:
+    """A ``Smoother`` for ``basis`` and times ``t``, shared across calls with equal arguments."""
+    times = np.ascontiguousarray(t, dtype=np.float64)
+    return _cached_smoother(basis, times.tobytes(), times.shape)
+
+
+@lru_cache(maxsize=64)
+def _cached_smoother(basis: BSplineBasis, t_bytes: bytes, shape: tuple[int, ...]) -> Smoother:
+    return Smoother(basis, np.frombuffer(t_bytes, dtype=np.float64).reshape(shape))
+
+
+def smooth_curves(t: ArrayLike, Y: ArrayLike, basis: BSplineBasis, lam: float | None = None) -> FunctionalData:
+    """Smooth curves ``Y`` sampled at ``t`` onto ``basis`` (penalty on the 2nd derivative).
+
+    Parameters
+    ----------
+    t : array, shape (n_samples,)
+        Sample times inside ``basis.domain``.
+    Y : array, shape (n_samples, n_curves) or (n_samples,)
+    basis : BSplineBasis
+    lam : float >= 0 or None
+        Smoothing parameter; None chooses it by GCV.
+
+    Returns
+    -------
+    FunctionalData
+        The smoothing factorisations are cached per (basis, t), so repeated calls are cheap.
+    """
+    return smoother_for(basis, t).smooth(Y, lam)
+
+
+def _check_lambda(lam: float) -> float:
+    try:
+        value = float(lam)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"lambda must be a number, got {lam!r}", field="lam") from exc
+    if not np.isfinite(value) or value < 0:
+        raise InputError(f"lambda must be finite and >= 0, got {lam!r}", field="lam")
+    return value
