@@ -1,0 +1,117 @@
+"""Motion kernels on the real Bandai raises: recovery, scores, score regions, storage."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fpca.datasets.bandai import BANDAI_STYLES, load_bandai
+from fpca.errors import InputError
+from fpca.kernel_set import KernelSet
+from fpca.kernels import MotionKernels
+from fpca.motion import MotionSet
+from fpca.preprocess import length_normalise
+
+
+@pytest.fixture(scope="module")
+def raises(data_root: Path) -> MotionSet:
+    return length_normalise(load_bandai(data_root, "raise-up-right-hand"), 75)
+
+
+@pytest.fixture(scope="module")
+def kernels(raises: MotionSet) -> MotionKernels:
+    return MotionKernels(n_harmonics=10, n_basis=30).fit(raises)
+
+
+def test_kernels_cover_all_seven_styles_and_span_joint_space(kernels: MotionKernels) -> None:
+    assert set(kernels.classes_) == set(BANDAI_STYLES)
+    assert kernels.pooled_.n_postures == 4
+    post = kernels.pooled_.postures
+    np.testing.assert_allclose(post @ post.T, np.eye(4), atol=1e-12)
+
+
+@pytest.mark.parametrize("style", BANDAI_STYLES)
+def test_recovered_trial_error_falls_with_more_harmonics(raises: MotionSet, kernels: MotionKernels,
+                                                         style: str) -> None:
+    """Thesis fig. 5.1: more kernels, smaller error, for every style's own kernels."""
+    trials = raises.of_class(style)
+    err = kernels.recovery_error(trials, range(0, 11), label=style)  # (11, n_trials), rad
+    mean = err.mean(axis=1)
+    assert np.all(np.diff(mean) < 0), np.degrees(mean)
+    # Per trial: the L2 residual of a projection cannot grow; on the sampled grid it may wiggle by
+    # quadrature error only (measured <= 3e-6 relative).
+    assert np.all(np.diff(err, axis=0) <= 1e-5 * err[:-1])
+    assert mean[-1] < 0.35 * mean[0]
+
+
+def test_pooled_recovery_reaches_a_degree(raises: MotionSet, kernels: MotionKernels) -> None:
+    err = np.degrees(kernels.recovery_error(raises, [0, 3, 10]).mean(axis=1))
+    assert err[0] > 15 and err[1] < 6 and err[2] < 1.0  # measured 22.1, 4.2, 0.78 deg
+
+
+def test_transform_of_training_trials_gives_their_scores(raises: MotionSet, kernels: MotionKernels) -> None:
+    np.testing.assert_allclose(kernels.transform(raises), kernels.scores_, atol=1e-9)
+    cls = kernels.classes_["elderly"]
+    np.testing.assert_allclose(kernels.transform(raises.of_class("elderly"), "elderly"), cls.scores, atol=1e-9)
+
+
+def test_harmonics_are_orthonormal_and_scores_centred(kernels: MotionKernels) -> None:
+    gram = kernels.basis_.gram
+    for ck in (kernels.pooled_, kernels.classes_["active"]):
+        for pk in ck.kernels:
+            np.testing.assert_allclose(pk.harmonics @ gram @ pk.harmonics.T, np.eye(pk.n_harmonics), atol=1e-10)
+        np.testing.assert_allclose(ck.centroid, 0.0, atol=1e-9)
+
+
+def test_score_region_and_sampling_stay_inside_it(kernels: MotionKernels) -> None:
+    ck = kernels.classes_["normal"]
+    assert np.all(ck.score_min <= ck.scores) and np.all(ck.scores <= ck.score_max)
+    for method in ("uniform", "gaussian"):
+        s = kernels.sample_scores("normal", 200, rng=1, method=method)
+        assert s.shape == (200, ck.n_postures, ck.n_harmonics)
+        assert np.all(s >= ck.score_min) and np.all(s <= ck.score_max)
+    motions = kernels.sample("normal", 5, rng=1)
+    assert motions.shape == (5, kernels.n_frames_, 4) and np.all(np.isfinite(motions))
+    np.testing.assert_array_equal(motions, kernels.sample("normal", 5, rng=1))
+    with pytest.raises(InputError, match="unknown motion class"):
+        kernels.sample("clumsy", 1)
+
+
+def test_class_mean_trajectory_is_the_mean_of_its_recovered_trials(kernels: MotionKernels) -> None:
+    ck = kernels.classes_["feminine"]
+    recovered = ck.trajectories(ck.scores, kernels.grid_)
+    np.testing.assert_allclose(recovered.mean(axis=0), ck.mean_trajectory(kernels.grid_), atol=1e-10)
+
+
+def test_kernel_set_round_trips_with_a_stable_digest(raises: MotionSet, kernels: MotionKernels,
+                                                     tmp_path: Path) -> None:
+    ks = KernelSet.from_estimator(kernels, info={"motion": "raise-up-right-hand"})
+    ks.save(tmp_path)
+    back = KernelSet.load(tmp_path)
+    assert back.digest == ks.digest == KernelSet.from_estimator(kernels, info={"motion": "raise-up-right-hand"}).digest
+    assert back.labels == ks.labels
+    a, b = ks["youthful"], back["youthful"]
+    np.testing.assert_array_equal(a.scores, b.scores)
+    t = np.linspace(0, 1, 50)
+    np.testing.assert_array_equal(a.trajectories(a.scores[:3], t), b.trajectories(b.scores[:3], t))
+    other = KernelSet.from_estimator(MotionKernels(n_harmonics=10).fit(raises.subset(range(0, len(raises), 2))))
+    assert other.digest != ks.digest
+
+
+def test_broken_kernel_files_give_our_error(tmp_path: Path) -> None:
+    bad = tmp_path / "kernel_set.npz"
+    bad.write_bytes(b"not a zip")
+    with pytest.raises(InputError, match="not a kernel set file"):
+        KernelSet.load(tmp_path)
+    with pytest.raises(InputError, match="no kernel set here"):
+        KernelSet.load(tmp_path / "missing")
+
+
+def test_fit_rejects_mixed_layouts_and_tiny_sets(raises: MotionSet, kernels: MotionKernels) -> None:
+    with pytest.raises(InputError, match="at least 3 trials"):
+        MotionKernels().fit(raises.subset([0, 1]))
+    renamed = MotionSet(t.__class__(t.data, ("a", "b", "c", "d"), t.units, t.frame_rate) for t in raises.trials[:3])
+    with pytest.raises(InputError, match="kernels were learned on"):
+        kernels.transform(renamed)
