@@ -22,11 +22,11 @@ DEMO_OUT = Path("out") / "demo"
 
 
 def _limit_blas_threads() -> None:
-    """One BLAS thread: the matrices here are small, and threaded OpenBLAS makes each call ~8 ms slower."""
+    """One BLAS/OpenMP thread: the matrices here are small, and threaded OpenBLAS makes each call ~8 ms slower."""
     try:
         from threadpoolctl import threadpool_limits
 
-        threadpool_limits(1, user_api="blas")
+        threadpool_limits(1)
     except ImportError:  # pragma: no cover - threadpoolctl comes with scikit-learn
         pass
 
@@ -217,7 +217,8 @@ def cmd_demo(args: argparse.Namespace) -> int:
     ns = argparse.Namespace(source="bandai", motion="raise-up-right-hand", styles=None, data=str(root),
                             n_harmonics=10, n_basis=30, lam=None, n_frames=None, no_segment=False, dtw=False,
                             remove_outliers=False, no_recognition=False, repetitions=20, seed=0,
-                            out=args.out, json=False, progress=True, rerun=args.rerun)
+                            out=args.out, json=False, progress=True,
+                            rerun=args.rerun or str(Path(args.out) / "analysis.rrd"))
     return cmd_analyze(ns)
 
 
@@ -286,7 +287,8 @@ def build_parser() -> argparse.ArgumentParser:
     d = sub.add_parser("demo", help="the main job on the embedded defaults (real Bandai data)")
     d.add_argument("--data", help="data root")
     d.add_argument("--out", default=str(DEMO_OUT), help=f"output folder (default {DEMO_OUT})")
-    d.add_argument("--rerun", metavar="FILE.rrd", default=None, help="also write a Rerun recording")
+    d.add_argument("--rerun", metavar="FILE.rrd", default=None,
+                   help="where to write the Rerun recording (default OUT/analysis.rrd)")
     d.set_defaults(func=cmd_demo)
 
     g = sub.add_parser("data", help="locate, verify or fetch the public datasets")

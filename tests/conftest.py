@@ -6,6 +6,11 @@ import os
 from pathlib import Path
 
 import pytest
+from threadpoolctl import threadpool_limits
+
+# One BLAS/OpenMP thread, as the CLI and service run: the matrices are small, and threads oversubscribe
+# the 2 shared cores (measured: a recognition step 0.26 s alone, 18 s with threads under load).
+_THREAD_LIMIT = threadpool_limits(1)
 
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
