@@ -206,13 +206,16 @@ def cmd_fda(args: argparse.Namespace) -> int:
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """The main job on the embedded defaults: analysis of the Bandai raise-up-right-hand set."""
-    from fpca.datasets.location import data_root
+    from fpca.datasets.location import data_root, fetch
 
     try:
         root = data_root(args.data, dataset="bandai-namco-2")
-    except FpcaError as exc:
-        raise InputError(f"{exc}\nThe demo needs the Bandai data: set FPCA_DATA, or run "
-                         "`fpca data fetch bandai-namco-2` to download it (checksummed) into the cache.") from None
+    except FpcaError:
+        if args.data:
+            raise
+        print("The Bandai data is not here: downloading it from its public source into the cache "
+              "(every file checked against its SHA-256) ...", file=sys.stderr, flush=True)
+        root = fetch("bandai-namco-2", progress=True, log=lambda m: print(m, file=sys.stderr))
     print(f"Demo: motion kernels of the Bandai raise-up-right-hand set, all 7 styles (data: {root})", flush=True)
     ns = argparse.Namespace(source="bandai", motion="raise-up-right-hand", styles=None, data=str(root),
                             n_harmonics=10, n_basis=30, lam=None, n_frames=None, no_segment=False, dtw=False,

@@ -88,6 +88,7 @@ def data_root(path: str | Path | None = None, *, dataset: str | None = None) -> 
             project_root().parent / "shared" / "data",
             cache_dir(),
         ]
+        candidates = list(dict.fromkeys(c.resolve() for c in candidates))
     for candidate in candidates:
         if any((candidate / name).is_dir() for name in wanted):
             return candidate
