@@ -15,31 +15,19 @@ One BLAS thread throughout (the CLI and service set the same).
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 from threadpoolctl import threadpool_limits
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_fpca import compare_fpca  # noqa: E402
+from timing import median_seconds  # noqa: E402
 
 from fpca.datasets.bandai import load_bandai  # noqa: E402
 from fpca.kernels import MotionKernels  # noqa: E402
 from fpca.motion import MotionSet  # noqa: E402
 from fpca.preprocess import align_by_class, length_normalise  # noqa: E402
-
-
-def _median_s(call: Callable[[], object], repeats: int) -> float:
-    call()
-    runs = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        call()
-        runs.append(time.perf_counter() - start)
-    return statistics.median(runs)
 
 
 def _build(ms: MotionSet, dtw: bool) -> MotionKernels:
@@ -55,10 +43,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data", default=None)
     args = p.parse_args(argv)
     with threadpool_limits(1, user_api="blas"):
-        read_s = _median_s(lambda: load_bandai(args.data, "raise-up-right-hand"), max(1, args.repeats // 2))
+        read_s = median_seconds(lambda: load_bandai(args.data, "raise-up-right-hand"), max(1, args.repeats // 2))
         ms = load_bandai(args.data, "raise-up-right-hand")
-        plain_s = _median_s(lambda: _build(ms, dtw=False), args.repeats)
-        dtw_s = _median_s(lambda: _build(ms, dtw=True), max(1, args.repeats // 2))
+        plain_s = median_seconds(lambda: _build(ms, dtw=False), args.repeats)
+        dtw_s = median_seconds(lambda: _build(ms, dtw=True), max(1, args.repeats // 2))
         kernels = _build(ms, dtw=False)
         data = length_normalise(ms, kernels.n_frames_).as_array()
         projected = (data - kernels.postures_.mean_posture_) @ kernels.postures_.postures_.T  # (n, T, K)

@@ -7,28 +7,19 @@ with ``rec.log(..., rr.Scalars(...))``. Prints medians and the ratio.
 
 from __future__ import annotations
 
-import statistics
 import sys
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import rerun as rr
 from threadpoolctl import threadpool_limits
 
-from fpca.analysis import AnalysisConfig, analyze, preprocess
-from fpca.datasets.bandai import load_bandai
-from service.recording import make_recording, record_analysis
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from timing import median_seconds  # noqa: E402
 
-
-def _median_s(call: Callable[[], object], repeats: int) -> float:
-    runs = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        call()
-        runs.append(time.perf_counter() - start)
-    return statistics.median(runs)
+from fpca.analysis import AnalysisConfig, analyze, preprocess  # noqa: E402
+from fpca.datasets.bandai import load_bandai  # noqa: E402
+from service.recording import make_recording, record_analysis  # noqa: E402
 
 
 def main() -> int:
@@ -53,8 +44,8 @@ def main() -> int:
             rec.flush()
             rec.disconnect()
 
-        t_ours = _median_s(ours, 5)
-        t_naive = _median_s(per_frame, 3)
+        t_ours = median_seconds(ours, 5, warmup=False)
+        t_naive = median_seconds(per_frame, 3, warmup=False)
     print(f"{len(prepared)} trials x {data.shape[1]} frames x {data.shape[2]} DOF")
     print(f"record_analysis (whole analysis, send_columns): {t_ours * 1e3:8.1f} ms")
     print(f"per-frame rec.log of the trials only (peer):    {t_naive * 1e3:8.1f} ms")
