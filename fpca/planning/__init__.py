@@ -1,0 +1,1 @@
+"""Trajectory generation: planner, baselines, metrics."""

@@ -1,0 +1,215 @@
+"""What a plan request asks for: equality constraints, limits, objective; and what a plan reports back."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fpca.errors import InputError
+
+FloatArray = NDArray[np.float64]
+KINDS = ("position", "velocity", "acceleration")
+OBJECTIVES = ("velocity", "map", "mix")
+
+
+class PlanError(InputError):
+    """A request the kernels cannot meet; ``constraint`` names the offending constraint or limit."""
+
+    def __init__(self, message: str, *, constraint: str | None = None, field: str | None = None) -> None:
+        self.constraint = constraint
+        super().__init__(message, field=field)
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """An equality constraint in joint space at one instant.
+
+    Attributes
+    ----------
+    kind : "position" (rad), "velocity" (rad/s) or "acceleration" (rad/s^2)
+    values : array, shape (n_dof,); NaN leaves that joint free
+    frame : output frame index, or
+    time : normalised time in [0, 1] (exactly one of ``frame`` / ``time``)
+    name : how errors and residuals refer to it (default "<kind>@<frame or time>")
+    """
+
+    kind: str
+    values: FloatArray
+    frame: int | None = None
+    time: float | None = None
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        values = np.array(self.values, dtype=np.float64).reshape(-1)
+        object.__setattr__(self, "values", values)
+        where = self.label
+        if self.kind not in KINDS:
+            raise InputError(f"constraint {where}: kind must be one of {KINDS}, got {self.kind!r}", field="kind")
+        if (self.frame is None) == (self.time is None):
+            raise InputError(f"constraint {where}: give exactly one of frame or time", field="frame")
+        if self.time is not None and not 0.0 <= float(self.time) <= 1.0:
+            raise InputError(f"constraint {where}: normalised time {self.time} is outside [0, 1]", field="time")
+        if np.isinf(values).any():
+            raise InputError(f"constraint {where}: values must be finite (NaN leaves a joint free)", field="values")
+
+    @property
+    def label(self) -> str:
+        if self.name:
+            return repr(self.name)
+        at = f"frame {self.frame}" if self.frame is not None else f"t={self.time}"
+        return f"'{self.kind} at {at}'"
+
+    @property
+    def deriv(self) -> int:
+        return KINDS.index(self.kind)
+
+    def tau(self, n_frames: int) -> float:
+        """Normalised time of the constraint on an output of ``n_frames`` frames."""
+        if self.frame is not None:
+            if not 0 <= self.frame < n_frames:
+                raise InputError(f"constraint {self.label}: frame {self.frame} is outside 0..{n_frames - 1}",
+                                 field="frame")
+            return self.frame / (n_frames - 1)
+        assert self.time is not None
+        return float(self.time)
+
+
+def position(values: Sequence[float] | FloatArray, frame: int, name: str = "") -> Constraint:
+    return Constraint("position", np.asarray(values, dtype=np.float64), frame=frame, name=name)
+
+
+def velocity(values: Sequence[float] | FloatArray, frame: int, name: str = "") -> Constraint:
+    return Constraint("velocity", np.asarray(values, dtype=np.float64), frame=frame, name=name)
+
+
+def acceleration(values: Sequence[float] | FloatArray, frame: int, name: str = "") -> Constraint:
+    return Constraint("acceleration", np.asarray(values, dtype=np.float64), frame=frame, name=name)
+
+
+@dataclass(frozen=True)
+class PlanRequest:
+    """One planning problem for a class's kernels.
+
+    Attributes
+    ----------
+    n_frames : output frames
+    frame_rate : Hz; None takes ``(n_frames - 1) / duration``, and without a duration the class's median
+        duration
+    duration : seconds from first to last frame (alternative to ``frame_rate``)
+    constraints : equality constraints
+    joint_limits : array (n_dof, 2) rad, or None; met on every output frame
+    velocity_limits : array (n_dof,) rad/s, or None; |velocity| bound on every output frame
+    score_bounds : keep the weights inside the class's score region (min/max of its trials)
+    objective : "velocity" (match the centroid's velocity shape), "map" (most likely scores under the
+        class's Gaussian score prior) or "mix" (``weights`` = (velocity weight, prior weight))
+    limit_stride : joint limits are first imposed on every ``limit_stride``-th frame, then on the frames
+        found violated, until every frame is met
+    """
+
+    n_frames: int
+    constraints: tuple[Constraint, ...] = ()
+    frame_rate: float | None = None
+    duration: float | None = None
+    joint_limits: FloatArray | None = None
+    velocity_limits: FloatArray | None = None
+    score_bounds: bool = True
+    objective: str = "velocity"
+    weights: tuple[float, float] = (1.0, 1.0)
+    limit_stride: int = 5
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "constraints", tuple(self.constraints))
+        if isinstance(self.n_frames, bool) or not isinstance(self.n_frames, int | np.integer) or self.n_frames < 2:
+            raise InputError(f"n_frames must be an integer >= 2, got {self.n_frames!r}", field="n_frames")
+        if self.objective not in OBJECTIVES:
+            raise InputError(f"objective must be one of {OBJECTIVES}, got {self.objective!r}", field="objective")
+        if self.frame_rate is not None and self.duration is not None:
+            raise InputError("give frame_rate or duration, not both", field="frame_rate")
+        for name in ("frame_rate", "duration"):
+            v = getattr(self, name)
+            if v is not None and not (np.isfinite(v) and v > 0):
+                raise InputError(f"{name} must be positive, got {v}", field=name)
+        if min(self.weights) < 0 or sum(self.weights) <= 0:
+            raise InputError(f"weights must be non-negative and not both zero, got {self.weights}", field="weights")
+        if self.limit_stride < 1:
+            raise InputError("limit_stride must be >= 1", field="limit_stride")
+
+    def duration_s(self, class_duration: float) -> float:
+        if self.duration is not None:
+            return float(self.duration)
+        if self.frame_rate is not None:
+            return (self.n_frames - 1) / float(self.frame_rate)
+        return float(class_duration)
+
+
+@dataclass(frozen=True)
+class ConstraintResidual:
+    """How well one constrained joint value was met."""
+
+    constraint: str
+    kind: str
+    frame: float  # fractional when the constraint was given in normalised time
+    joint: str
+    target: float
+    achieved: float
+
+    @property
+    def residual(self) -> float:
+        return abs(self.achieved - self.target)
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """A planned trajectory and how it was found.
+
+    Attributes
+    ----------
+    trajectory : array (n_frames, n_dof), rad
+    velocities, accelerations : arrays (n_frames, n_dof), rad/s and rad/s^2 (analytic spline derivatives)
+    weights : array (n_postures, n_harmonics), the harmonic scores w
+    objective : value of the objective at the solution
+    method : "closed-form" (equality-only fast path) or "piqp"
+    status : "solved" or PIQP's status name
+    iterations : PIQP iterations summed over limit rounds (0 for the closed form)
+    solve_time_s : wall time of ``plan``
+    residuals : one per constrained joint value
+    limit_frames : frames on which joint-limit rows were imposed
+    frame_rate : Hz
+    """
+
+    trajectory: FloatArray
+    velocities: FloatArray
+    accelerations: FloatArray
+    weights: FloatArray
+    objective: float
+    method: str
+    status: str
+    iterations: int
+    solve_time_s: float
+    residuals: tuple[ConstraintResidual, ...]
+    limit_frames: tuple[int, ...]
+    frame_rate: float
+    dof_names: tuple[str, ...] = field(default=())
+
+    @property
+    def max_residual(self) -> float:
+        return max((r.residual for r in self.residuals), default=0.0)
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.trajectory.shape[0])
+
+    def to_dict(self) -> dict[str, object]:
+        return {
+            "n_frames": self.n_frames, "frame_rate": self.frame_rate, "dof_names": list(self.dof_names),
+            "trajectory": self.trajectory.tolist(), "velocities": self.velocities.tolist(),
+            "weights": self.weights.tolist(), "objective": self.objective, "method": self.method,
+            "status": self.status, "iterations": self.iterations, "solve_time_s": self.solve_time_s,
+            "max_residual": self.max_residual,
+            "residuals": [{"constraint": r.constraint, "kind": r.kind, "frame": r.frame, "joint": r.joint,
+                           "target": r.target, "achieved": r.achieved, "residual": r.residual}
+                          for r in self.residuals],
+        }
