@@ -1,0 +1,283 @@
+"""Held-out evaluation of the planner against baselines and the ProMP peer (thesis ch. 5 protocol).
+
+For each test trial of a class: kernels learned on that class's training trials; constraints = its start
+pose, its pose at the frame of maximal hand height (via point) and its end pose, zero velocity at all three,
+on the trial's own number of frames and frame rate. Every method plans from those constraints alone; each
+plan is compared with the real trial: SSE of the joint angles, hand-position RMS error through forward
+kinematics of the trial's own skeleton, the largest residual of the task's constraints, the hand's
+velocity-peak timing and path straightness.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from fpca.errors import InputError
+from fpca.io.arm import ArmJoints, vertical_axis
+from fpca.io.arm_export import motion_with_arm_dof
+from fpca.io.bvh import BvhMotion, forward_kinematics
+from fpca.kernels import MotionKernels
+from fpca.motion import MotionSet, Trial
+from fpca.planning.baselines import baseline
+from fpca.planning.constraints import Constraint, PlanRequest, position, velocity
+from fpca.planning.metrics import finite_velocity, hand_rmse, path_straightness, sse, velocity_profile
+from fpca.planning.planner import Planner
+from fpca.planning.promp_peer import ProMPPeer, promp_available
+from fpca.preprocess.normalise import length_normalise
+
+FloatArray = NDArray[np.float64]
+PLANNER_METHODS = {"optimal": "velocity", "map": "map"}
+BASELINE_METHODS = ("quintic", "cubic", "linear")
+METHODS = ("optimal", "map", "quintic", "cubic", "linear", "mean", "promp")
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    """How kernels, planner and peer are set up for the evaluation.
+
+    ``n_harmonics`` is high because meeting start/via/end constraints needs local freedom (the thesis:
+    10-14 may be needed to generate); it is capped by each class's training trial count. The score region
+    is off by default: the box of a few dozen training trials' scores rarely contains what a held-out
+    trial's constraints need (``score_bounds=True`` turns it on; infeasible plans are then reported).
+    """
+
+    n_harmonics: int = 29
+    n_basis: int = 30
+    n_frames: int | None = None
+    score_bounds: bool = False
+    shrinkage: float = 0.1
+    local_variance: float = 0.1
+    promp_weights: int = 12
+    peers: bool = True
+
+
+@dataclass(frozen=True)
+class ReachTask:
+    """The thesis task of a trial: positions at start / via / end frames, zero velocity at all three."""
+
+    frames: tuple[int, int, int]
+    poses: FloatArray  # (3, n_dof)
+    constraints: tuple[Constraint, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class TrialEvaluation:
+    name: str
+    label: str
+    n_frames: int
+    via_frame: int
+    sse: dict[str, float]
+    hand_rmse_cm: dict[str, float]
+    max_residual: dict[str, float]
+    peak_time: dict[str, float]  # hand-speed peak as a fraction of the movement ("real" included)
+    straightness: dict[str, float]  # first-PC variance share of the hand path ("real" included)
+    failures: dict[str, str] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, object]:
+        return {"name": self.name, "class": self.label, "n_frames": self.n_frames, "via_frame": self.via_frame,
+                "sse": self.sse, "hand_rmse_cm": self.hand_rmse_cm, "max_residual": self.max_residual,
+                "peak_time_fraction": self.peak_time, "straightness": self.straightness, "failures": self.failures}
+
+
+@dataclass(frozen=True, eq=False)
+class EvaluationReport:
+    trials: tuple[TrialEvaluation, ...]
+    methods: tuple[str, ...]
+    config: EvaluationConfig
+
+    def summary(self, label: str | None = None) -> dict[str, dict[str, float]]:
+        """Per method: median/mean SSE, median hand error, median SSE relative to quintic, and more."""
+        trials = [t for t in self.trials if label is None or t.label == label]
+        q_median = _median([t.sse.get("quintic", np.nan) for t in trials])
+        out: dict[str, dict[str, float]] = {}
+        for m in (*self.methods, "real"):
+            if m == "real":
+                out[m] = {"median_peak_time": _median([t.peak_time.get(m, np.nan) for t in trials]),
+                          "median_straightness": _median([t.straightness.get(m, np.nan) for t in trials])}
+                continue
+            s = [t.sse[m] for t in trials if m in t.sse]
+            out[m] = {"median_sse": _median(s), "mean_sse": float(np.mean(s)) if s else float("nan"),
+                      "median_hand_rmse_cm": _median([t.hand_rmse_cm.get(m, np.nan) for t in trials]),
+                      "sse_vs_quintic": _median(s) / q_median if q_median else float("nan"),
+                      "max_residual": max((t.max_residual[m] for t in trials if m in t.max_residual), default=np.nan),
+                      "median_peak_time": _median([t.peak_time.get(m, np.nan) for t in trials]),
+                      "median_straightness": _median([t.straightness.get(m, np.nan) for t in trials]),
+                      "failed": float(sum(m in t.failures for t in trials))}
+        return out
+
+    def to_dict(self) -> dict[str, object]:
+        labels = sorted({t.label for t in self.trials})
+        return {"trials": [t.to_dict() for t in self.trials], "summary": self.summary(),
+                "by_class": {c: self.summary(c) for c in labels}, "methods": list(self.methods)}
+
+    def table(self, label: str | None = None) -> str:
+        """Plain-text table of the summary."""
+        s = self.summary(label)
+        head = (f"{'method':9s} {'median SSE':>11s} {'vs quintic':>10s} {'mean SSE':>9s} {'hand RMSE':>10s} "
+                f"{'max resid':>10s} {'peak t':>7s} {'straight':>8s}")
+        lines = [head, "-" * len(head)]
+        for m in self.methods:
+            r = s[m]
+            lines.append(f"{m:9s} {r['median_sse']:11.4f} {r['sse_vs_quintic']:10.3f} {r['mean_sse']:9.4f} "
+                         f"{r['median_hand_rmse_cm']:8.2f}cm {r['max_residual']:10.2e} "
+                         f"{r['median_peak_time']:7.2f} {r['median_straightness']:8.3f}")
+        real = s["real"]
+        lines.append(f"{'real':9s} {'':11s} {'':10s} {'':9s} {'':10s} {'':10s} {real['median_peak_time']:7.2f} "
+                     f"{real['median_straightness']:8.3f}")
+        return "\n".join(lines)
+
+
+def _median(values: Sequence[float]) -> float:
+    v = np.asarray([x for x in values if np.isfinite(x)], dtype=np.float64)
+    return float(np.median(v)) if v.size else float("nan")
+
+
+# ----------------------------------------------------------------------------------------------- task
+
+
+def hand_positions(trial: Trial, dof: FloatArray | None = None) -> FloatArray | None:
+    """Hand (wrist joint) positions (n, 3) in the recording's length unit: of the recording itself, or of
+    arm DOF ``dof`` written into the trial's own skeleton. None for trials without a skeleton."""
+    motion, arm = trial.meta.get("bvh"), trial.meta.get("arm")
+    if not isinstance(motion, BvhMotion) or not isinstance(arm, ArmJoints):
+        return None
+    if dof is not None:
+        motion = motion_with_arm_dof(motion, dof, arm)
+    return forward_kinematics(motion, [arm.hand])[arm.hand]
+
+
+def reach_task(trial: Trial) -> ReachTask:
+    """Start, via (frame of maximal hand height; without a skeleton, the pose farthest from the start) and
+    end poses of a trial, with zero velocity at all three."""
+    x, n = trial.data, trial.n_frames
+    hand = hand_positions(trial)
+    if hand is not None:
+        motion = trial.meta["bvh"]
+        assert isinstance(motion, BvhMotion)
+        via = int(np.argmax(hand[:, vertical_axis(motion)]))
+    else:
+        via = int(np.argmax(np.linalg.norm(x - x[0], axis=1)))
+    via = min(max(via, 1), n - 2)
+    frames = (0, via, n - 1)
+    zero = np.zeros(trial.n_dof)
+    cons = (position(x[0], 0, "start"), position(x[via], via, "via"), position(x[-1], n - 1, "end"),
+            velocity(zero, 0, "start velocity"), velocity(zero, via, "via velocity"),
+            velocity(zero, n - 1, "end velocity"))
+    return ReachTask(frames, x[list(frames)], cons)
+
+
+# ----------------------------------------------------------------------------------------------- methods
+
+
+@dataclass
+class _ClassModels:
+    planner: Planner
+    promp: ProMPPeer | None
+
+
+def _class_models(train: MotionSet, label: str, config: EvaluationConfig) -> _ClassModels:
+    trials = train.of_class(label)
+    if len(trials) < 3:
+        raise InputError(f"class {label!r} has {len(trials)} training trial(s); need at least 3", field="train")
+    n_frames = config.n_frames or int(np.median([t.n_frames for t in trials]))
+    kernels = MotionKernels(n_harmonics=config.n_harmonics, n_basis=config.n_basis, n_frames=n_frames).fit(
+        length_normalise(trials, n_frames))
+    planner = Planner(kernels.classes_[label], shrinkage=config.shrinkage, local_variance=config.local_variance)
+    promp = ProMPPeer([t.data for t in trials], config.promp_weights, n_frames) \
+        if config.peers and promp_available() else None
+    return _ClassModels(planner, promp)
+
+
+def _task_residual(traj: FloatArray, vel: FloatArray, task: ReachTask) -> float:
+    frames = list(task.frames)
+    return float(max(np.max(np.abs(traj[frames] - task.poses)), np.max(np.abs(vel[frames]))))
+
+
+def _plans(trial: Trial, task: ReachTask, models: _ClassModels, config: EvaluationConfig
+           ) -> tuple[dict[str, tuple[FloatArray, float]], dict[str, str]]:
+    """Trajectory and max task residual per method (failures by message)."""
+    n, rate = trial.n_frames, trial.frame_rate
+    out: dict[str, tuple[FloatArray, float]] = {}
+    failures: dict[str, str] = {}
+    for key, objective in PLANNER_METHODS.items():
+        request = PlanRequest(n, task.constraints, frame_rate=rate, objective=objective,
+                              score_bounds=config.score_bounds)
+        try:
+            result = models.planner.plan(request)
+        except InputError as exc:
+            failures[key] = str(exc)
+            continue
+        out[key] = (result.trajectory, result.max_residual)
+    for name in BASELINE_METHODS:
+        traj = baseline(name, list(task.frames), task.poses, n)
+        vel = baseline(name, list(task.frames), task.poses, n, derivative=1, frame_rate=rate)
+        out[name] = (traj, _task_residual(traj, vel, task))
+    mean = models.planner.mean_trajectory(n)
+    out["mean"] = (mean, _task_residual(mean, finite_velocity(mean, rate), task))
+    if models.promp is not None:
+        traj = models.promp.plan([f / (n - 1) for f in task.frames], task.poses, n)
+        out["promp"] = (traj, _task_residual(traj, finite_velocity(traj, rate), task))
+    return out, failures
+
+
+def evaluate_trial(trial: Trial, models: _ClassModels, config: EvaluationConfig) -> TrialEvaluation:
+    task = reach_task(trial)
+    plans, failures = _plans(trial, task, models, config)
+    real_hand = hand_positions(trial)
+    sse_d, hand_d, res_d, peak_d, straight_d = {}, {}, {}, {}, {}
+    if real_hand is not None:
+        peak_d["real"] = velocity_profile(real_hand, trial.frame_rate).peak_time_fraction
+        straight_d["real"] = path_straightness(real_hand)
+    for method, (traj, residual) in plans.items():
+        sse_d[method] = sse(traj, trial.data).total
+        res_d[method] = residual
+        hand = hand_positions(trial, traj) if real_hand is not None else None
+        if hand is not None and real_hand is not None:
+            hand_d[method] = hand_rmse(hand, real_hand)
+            peak_d[method] = velocity_profile(hand, trial.frame_rate).peak_time_fraction
+            straight_d[method] = path_straightness(hand)
+        else:
+            peak_d[method] = velocity_profile(traj, trial.frame_rate).peak_time_fraction
+    return TrialEvaluation(trial.name, trial.label, trial.n_frames, task.frames[1], sse_d, hand_d, res_d, peak_d,
+                           straight_d, failures)
+
+
+def evaluate(train: MotionSet, test: MotionSet, config: EvaluationConfig | None = None,
+             progress: Callable[[int, int], None] | None = None) -> EvaluationReport:
+    """Evaluate every test trial (its class must be in ``train``); ``progress(done, total)`` per trial."""
+    config = config or EvaluationConfig()
+    if train.dof_names != test.dof_names:
+        raise InputError(f"train DOF {train.dof_names} differ from test DOF {test.dof_names}", field="test")
+    missing = sorted(set(test.classes) - set(train.classes))
+    if missing:
+        raise InputError(f"test classes {missing} have no training trials", field="test")
+    models = {label: _class_models(train, label, config) for label in test.classes}
+    results = []
+    for i, trial in enumerate(test):
+        results.append(evaluate_trial(trial, models[trial.label], config))
+        if progress is not None:
+            progress(i + 1, len(test))
+    methods = tuple(m for m in METHODS if any(m in r.sse for r in results))
+    return EvaluationReport(tuple(results), methods, config)
+
+
+def holdout_split(motion_set: MotionSet, test_fraction: float = 0.3, seed: int = 0) -> tuple[MotionSet, MotionSet]:
+    """Per class, a random ``test_fraction`` of the trials held out (at least one, and 3 kept to train)."""
+    if not 0.0 < test_fraction < 1.0:
+        raise InputError(f"test fraction must be in (0, 1), got {test_fraction}", field="holdout")
+    rng = np.random.default_rng(seed)
+    labels = np.asarray(motion_set.labels)
+    test_idx: list[int] = []
+    for c in motion_set.classes:
+        idx = np.flatnonzero(labels == c)
+        k = min(max(1, int(round(test_fraction * idx.size))), idx.size - 3)
+        if k < 1:
+            raise InputError(f"class {c!r} has {idx.size} trials; need at least 4 to hold some out", field="holdout")
+        test_idx += rng.choice(idx, size=k, replace=False).tolist()
+    test_set = sorted(test_idx)
+    train_set = sorted(set(range(len(motion_set))) - set(test_set))
+    return motion_set.subset(train_set), motion_set.subset(test_set)

@@ -1,0 +1,219 @@
+"""The planner on kernels learned from real raises: constraints met exactly, limits on every frame, the
+ProMP equivalence of the Gaussian-prior objective, and a specific error for every kind of bad request."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fpca.datasets.bandai import load_bandai
+from fpca.errors import InputError
+from fpca.kernels import ClassKernels, MotionKernels
+from fpca.planning.constraints import Constraint, PlanError, PlanRequest, acceleration, position, velocity
+from fpca.planning.planner import Planner, score_prior
+from fpca.preprocess import length_normalise
+
+EQ_TOL = 1e-8  # every equality constraint, in rad, rad/s, rad/s^2
+LIMIT_TOL = 1e-9  # joint limits on every frame, rad
+
+
+@pytest.fixture(scope="module")
+def kernels(data_root: Path) -> ClassKernels:
+    ms = load_bandai(data_root, "raise-up-right-hand", styles=("normal",))
+    return MotionKernels(n_harmonics=20, n_basis=30, n_frames=75).fit(length_normalise(ms, 75)).classes_["normal"]
+
+
+@pytest.fixture(scope="module")
+def planner(kernels: ClassKernels) -> Planner:
+    return Planner(kernels)
+
+
+def _sampled(kernels: ClassKernels, n_frames: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A motion whose scores lie inside the class's score region: (scores, positions, velocities per tau)."""
+    rng = np.random.default_rng(seed)
+    s = rng.uniform(kernels.score_min, kernels.score_max)
+    t = np.linspace(0, 1, n_frames)
+    return s, kernels.trajectories(s, t), kernels.trajectories(s, t, deriv=1)
+
+
+def _assert_constraints_met(result, request: PlanRequest) -> None:  # type: ignore[no-untyped-def]
+    assert result.max_residual <= EQ_TOL
+    for con in request.constraints:
+        if con.frame is None:
+            continue
+        series = {"position": result.trajectory, "velocity": result.velocities,
+                  "acceleration": result.accelerations}[con.kind]
+        free = np.isnan(con.values)
+        np.testing.assert_allclose(series[con.frame][~free], con.values[~free], atol=EQ_TOL, rtol=0)
+
+
+def test_plan_meets_start_via_end_position_velocity_and_acceleration(planner: Planner, kernels: ClassKernels) -> None:
+    _, x, _ = _sampled(kernels, 90, seed=0)
+    zero = np.zeros(4)
+    request = PlanRequest(90, (position(x[0], 0, "start"), position(x[40], 40, "via"), position(x[-1], 89, "end"),
+                               velocity(zero, 0), velocity(zero, 40), velocity(zero, 89),
+                               acceleration(zero, 0), acceleration(zero, 89)), frame_rate=30.0, score_bounds=False)
+    for objective in ("velocity", "map", "mix"):
+        result = planner.plan(PlanRequest(**{**request.__dict__, "objective": objective}))
+        assert result.method == "closed-form" and result.status == "solved"
+        _assert_constraints_met(result, request)
+        assert len(result.residuals) == 8 * 4
+
+
+def test_constraint_between_frames_and_partial_joints(planner: Planner, kernels: ClassKernels) -> None:
+    _, x, _ = _sampled(kernels, 60, seed=1)
+    target = np.array([x[30, 0], np.nan, np.nan, x[30, 3]])
+    request = PlanRequest(60, (position(x[0], 0), Constraint("position", target, time=0.377, name="mid"),
+                               position(x[-1], 59)), frame_rate=30.0, score_bounds=False)
+    result = planner.plan(request)
+    mid = [r for r in result.residuals if r.constraint == "'mid'"]
+    assert [r.joint for r in mid] == [kernels.dof_names[0], kernels.dof_names[3]]
+    assert max(r.residual for r in mid) <= EQ_TOL
+    assert mid[0].frame == pytest.approx(0.377 * 59)
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_randomized_constraints_inside_the_score_region_are_met_within_limits(planner: Planner,
+                                                                              kernels: ClassKernels, seed: int) -> None:
+    rng = np.random.default_rng(100 + seed)
+    n = int(rng.integers(40, 160))
+    _, x, v_tau = _sampled(kernels, n, seed)
+    rate = float(rng.uniform(20, 60))
+    v = v_tau / ((n - 1) / rate)
+    frames = sorted({0, n - 1, *rng.integers(1, n - 1, size=2).tolist()})
+    cons = [position(x[f], f, f"p{f}") for f in frames] + [velocity(v[f], f, f"v{f}") for f in frames[:2]]
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    margin = 0.02 * (hi - lo)
+    limits = np.column_stack([lo - margin, hi + margin])
+    request = PlanRequest(n, tuple(cons), frame_rate=rate, joint_limits=limits, score_bounds=True,
+                          objective=("velocity", "map")[seed % 2])
+    result = planner.plan(request)
+    _assert_constraints_met(result, request)
+    _assert_within(result.trajectory, limits)
+    assert np.all(result.weights >= kernels.score_min - 1e-7) and np.all(result.weights <= kernels.score_max + 1e-7)
+
+
+def test_active_joint_limits_are_met_on_every_frame(planner: Planner, kernels: ClassKernels) -> None:
+    _, x, _ = _sampled(kernels, 120, seed=3)
+    zero = np.zeros(4)
+    free = planner.plan(PlanRequest(120, (position(x[0], 0), position(x[60], 60), position(x[-1], 119),
+                                          velocity(zero, 0), velocity(zero, 119)), frame_rate=30.0,
+                                    score_bounds=False))
+    # Limits that cut into the unconstrained plan but leave the constrained poses inside.
+    lo = np.minimum(free.trajectory.min(axis=0) + 0.3 * np.ptp(free.trajectory, axis=0), x[[0, 60, -1]].min(axis=0))
+    hi = np.maximum(free.trajectory.max(axis=0) - 0.1 * np.ptp(free.trajectory, axis=0), x[[0, 60, -1]].max(axis=0))
+    limits = np.column_stack([lo - 1e-3, hi + 1e-3])
+    request = PlanRequest(120, free_request_constraints(x, zero), frame_rate=30.0, joint_limits=limits,
+                          score_bounds=False, limit_stride=10)
+    result = planner.plan(request)
+    assert result.method == "piqp" and result.limit_frames
+    _assert_constraints_met(result, request)
+    _assert_within(result.trajectory, limits)
+    assert np.any(np.isclose(result.trajectory, limits[:, 0], atol=1e-6) | np.isclose(result.trajectory, limits[:, 1],
+                                                                                      atol=1e-6))  # active
+
+
+def _assert_within(trajectory: np.ndarray, limits: np.ndarray) -> None:
+    assert np.all(trajectory >= limits[:, 0] - LIMIT_TOL) and np.all(trajectory <= limits[:, 1] + LIMIT_TOL)
+
+
+def free_request_constraints(x: np.ndarray, zero: np.ndarray) -> tuple[Constraint, ...]:
+    return (position(x[0], 0), position(x[60], 60), position(x[-1], 119), velocity(zero, 0), velocity(zero, 119))
+
+
+def test_velocity_limits_are_met_on_every_frame(planner: Planner, kernels: ClassKernels) -> None:
+    _, x, _ = _sampled(kernels, 80, seed=5)
+    base = PlanRequest(80, (position(x[0], 0), position(x[-1], 79)), frame_rate=30.0, score_bounds=False)
+    free = planner.plan(base)
+    vmax = 0.8 * np.abs(free.velocities).max(axis=0)
+    result = planner.plan(PlanRequest(**{**base.__dict__, "velocity_limits": vmax}))
+    assert result.method == "piqp"
+    assert np.all(np.abs(result.velocities) <= vmax + 1e-7)
+    _assert_constraints_met(result, base)
+
+
+def test_gaussian_prior_plan_equals_closed_form_gaussian_conditioning(planner: Planner, kernels: ClassKernels) -> None:
+    """With position constraints only, the most likely scores under N(c, Sigma) that meet them are the
+    Gaussian conditioning of the scores (the ProMP equivalence), computed here without the planner."""
+    n = 75
+    t = np.linspace(0, 1, n)
+    c = kernels.centroid.reshape(-1)
+    sigma = score_prior(kernels)
+    base = kernels.trajectories(c.reshape(kernels.centroid.shape), t)
+    # Columns of the linear map scores -> trajectory, by evaluating unit changes of each score.
+    basis = np.stack([kernels.trajectories((c + e).reshape(kernels.centroid.shape), t) - base
+                      for e in np.eye(c.size)], axis=-1)  # (n, n_dof, n_var)
+    _, x, _ = _sampled(kernels, n, seed=7)
+    frames = [0, 20, 41, 74]
+    A = basis[frames].reshape(-1, c.size)
+    b = x[frames].reshape(-1) - base[frames].reshape(-1)
+    w_conditioned = c + sigma @ A.T @ np.linalg.solve(A @ sigma @ A.T, b)
+    result = planner.plan(PlanRequest(n, tuple(position(x[f], f) for f in frames), frame_rate=30.0, objective="map",
+                                      score_bounds=False))
+    np.testing.assert_allclose(result.weights.reshape(-1), w_conditioned, atol=1e-8 * np.abs(w_conditioned).max())
+    np.testing.assert_allclose(result.trajectory, base + basis @ (w_conditioned - c), atol=1e-8)
+
+
+def test_mean_trajectory_is_the_unconstrained_plan(planner: Planner) -> None:
+    result = planner.plan(PlanRequest(50, (), frame_rate=30.0, score_bounds=False, objective="map"))
+    np.testing.assert_allclose(result.trajectory, planner.mean_trajectory(50), atol=1e-12)
+
+
+# ------------------------------------------------------------------------------------------- errors
+
+
+def test_position_outside_joint_limits_names_the_constraint(planner: Planner, kernels: ClassKernels) -> None:
+    _, x, _ = _sampled(kernels, 50, seed=2)
+    limits = np.column_stack([x.min(axis=0), x.max(axis=0)])
+    bad = x[25].copy()
+    bad[2] = limits[2, 1] + 0.5
+    with pytest.raises(PlanError, match=r"'via'.*shoulder_z_right = .* outside its joint limits") as info:
+        planner.plan(PlanRequest(50, (position(x[0], 0), position(bad, 25, "via")), frame_rate=30.0,
+                                 joint_limits=limits))
+    assert info.value.constraint == "'via'"
+
+
+def test_contradictory_constraints_name_both(planner: Planner, kernels: ClassKernels) -> None:
+    _, x, _ = _sampled(kernels, 50, seed=2)
+    other = x[10] + 0.1
+    with pytest.raises(PlanError, match=r"constraints 'a' and 'b' contradict each other: position of "):
+        planner.plan(PlanRequest(50, (position(x[10], 10, "a"), position(other, 10, "b")), frame_rate=30.0))
+
+
+def test_more_constraints_than_the_kernels_can_meet(data_root: Path) -> None:
+    ms = load_bandai(data_root, "raise-up-right-hand", styles=("elderly",))
+    small = MotionKernels(n_harmonics=2, n_basis=12, n_frames=60).fit(length_normalise(ms, 60)).classes_["elderly"]
+    x = length_normalise(ms, 60)[0].data
+    cons = tuple(position(x[f], f, f"p{f}") for f in range(0, 60, 6))
+    with pytest.raises(PlanError, match=r"the kernels cannot meet constraint 'p\d+'.*only 8 independent.*"
+                                        r"2 harmonics"):
+        Planner(small).plan(PlanRequest(60, cons, frame_rate=30.0, score_bounds=False))
+
+
+def test_constraints_outside_the_score_region_name_the_bound(planner: Planner, kernels: ClassKernels) -> None:
+    _, x, _ = _sampled(kernels, 60, seed=4)
+    far = x[30] + np.array([0.0, 0.0, 0.0, 1.2])  # an elbow the class never reaches at mid-motion
+    with pytest.raises(PlanError, match=r"cannot be met within the score bound of posture \d harmonic \d+"):
+        planner.plan(PlanRequest(60, (position(x[0], 0), position(far, 30), position(x[-1], 59)), frame_rate=30.0,
+                                 score_bounds=True))
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda x: PlanRequest(50, (position(x[0][:3], 0),)), r"3 values for 4 joints"),
+    (lambda x: PlanRequest(50, (position(x[0], 50),)), r"frame 50 is outside 0..49"),
+    (lambda x: PlanRequest(50, (Constraint("jerk", x[0], frame=0),)), r"kind must be one of"),
+    (lambda x: PlanRequest(50, (Constraint("position", x[0], time=1.5),)), r"outside \[0, 1\]"),
+    (lambda x: PlanRequest(50, (Constraint("position", x[0], frame=0, time=0.0),)), r"exactly one of frame or time"),
+    (lambda x: PlanRequest(50, (Constraint("position", np.full(4, np.inf), frame=0),)), r"must be finite"),
+    (lambda x: PlanRequest(1), r"n_frames must be an integer >= 2"),
+    (lambda x: PlanRequest(50, objective="fastest"), r"objective must be one of"),
+    (lambda x: PlanRequest(50, frame_rate=-3.0), r"frame_rate must be positive"),
+    (lambda x: PlanRequest(50, joint_limits=np.zeros((3, 2))), r"joint_limits must be \(4, 2\)"),
+    (lambda x: PlanRequest(50, velocity_limits=np.zeros(4)), r"velocity_limits must be 4 positive"),
+])
+def test_malformed_requests_get_a_specific_error(planner: Planner, kernels: ClassKernels, make, message) -> None:  # type: ignore[no-untyped-def]
+    _, x, _ = _sampled(kernels, 50, seed=0)
+    with pytest.raises(InputError, match=message):
+        planner.plan(make(x))
