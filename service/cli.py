@@ -225,6 +225,177 @@ def cmd_demo(args: argparse.Namespace) -> int:
     return cmd_analyze(ns)
 
 
+# ------------------------------------------------------------------------------------------ evaluate
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from fpca.planning.evaluation import EvaluationConfig, evaluate, holdout_split
+
+    progress = not args.json and sys.stderr.isatty() or args.progress
+    train, _ = load_motion_set(args.train, motion=args.motion, styles=args.styles, data=args.data, progress=progress)
+    if args.test:
+        test, _ = load_motion_set(args.test, motion=args.motion, styles=args.styles, data=args.data,
+                                  progress=progress)
+        if args.holdout is not None:
+            raise InputError("give --test or --holdout, not both", field="holdout")
+    else:
+        train, test = holdout_split(train, args.holdout if args.holdout is not None else 0.3, args.seed)
+    config = EvaluationConfig(n_harmonics=args.n_harmonics, score_bounds=args.score_bounds,
+                              local_variance=args.local_variance)
+    report = evaluate(train, test, config, progress=_trial_bar(len(test), progress))
+    out = Path(args.out) if args.out else None
+    if out is not None:
+        _write_evaluation(report, test, out)
+    if args.json:
+        print(json.dumps(report.to_dict()))
+        return 0
+    print(render_evaluation(report, train, test, out))
+    return 0
+
+
+def _trial_bar(total: int, enabled: bool) -> Callable[[int, int], None] | None:
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, desc="evaluating", unit="trial", leave=False)
+
+    def tick(done: int, _total: int) -> None:
+        bar.update(done - bar.n)
+        if done == _total:
+            bar.close()
+
+    return tick
+
+
+def render_evaluation(report: Any, train: Any, test: Any, out: Path | None) -> str:
+    lines = [f"Held-out evaluation: {len(train)} training and {len(test)} test trials, "
+             f"{len(test.classes)} classes; constraints = start, via (max hand height) and end poses, zero velocity "
+             "at all three; each test trial's own length and frame rate.",
+             "SSE: joint angles (rad^2); hand RMSE through FK of the trial's own skeleton; max resid: largest miss "
+             "of the six constraints (rad or rad/s); peak t: hand-speed peak as a fraction of the movement; "
+             "straight: first-PC share of the hand path.", "", "All classes:", report.table(), ""]
+    lines.append("Per class: median SSE relative to quintic's / median hand RMSE (cm):")
+    lines.append(f"  {'class':10s} " + " ".join(f"{m:>13s}" for m in report.methods))
+    for label in sorted(set(test.labels)):
+        s = report.summary(label)
+        cells = " ".join(f"{s[m]['sse_vs_quintic']:6.3f}/{s[m]['median_hand_rmse_cm']:5.1f}" for m in report.methods)
+        lines.append(f"  {label:10s} {cells}")
+    failed = sum(len(t.failures) for t in report.trials)
+    if failed:
+        first = next(iter(t.failures.values()) for t in report.trials if t.failures)
+        lines.append(f"\n{failed} plan(s) failed; first: {first}")
+    if out is not None:
+        lines.append(f"\nWritten to {out}/: evaluation.json, side-by-side BVH (real/optimal/mean/cubic/linear) "
+                     "of one test trial per class")
+    return "\n".join(lines)
+
+
+def _write_evaluation(report: Any, test: Any, out: Path) -> None:
+    from fpca.io.arm_export import motion_with_arm_dof, side_by_side
+    from fpca.io.atomic import atomic_write_text
+    from fpca.io.bvh import BvhMotion, write_bvh
+
+    atomic_write_text(out / "evaluation.json", json.dumps(report.to_dict()))
+    done: set[str] = set()
+    for trial, result in zip(test, report.trials, strict=True):
+        motion = trial.meta.get("bvh")
+        if trial.label in done or not isinstance(motion, BvhMotion):
+            continue
+        shown = {"real": motion} | {m: motion_with_arm_dof(motion, result.trajectories[m], trial.meta.get("arm"))
+                                    for m in ("optimal", "mean", "cubic", "linear") if m in result.trajectories}
+        write_bvh(side_by_side(shown), out / f"{trial.name}_side_by_side.bvh")
+        done.add(trial.label)
+
+
+# ------------------------------------------------------------------------------------------ plan
+
+
+def cmd_plan(args: argparse.Namespace) -> int:
+    from fpca.kernel_set import KernelSet
+    from fpca.planning.planner import Planner
+    from service.plan_io import read_request, request_from_dict, write_result
+
+    ks = KernelSet.load(args.kernels)
+    any_class = ks[ks.labels[0]] if ks.labels else ks["*"]
+    n_dof = len(any_class.dof_names)
+    nao = _nao_limits(any_class.dof_names)
+    if args.request:
+        label, request = read_request(args.request, n_dof, nao)
+    else:
+        label, request = request_from_dict(_request_from_flags(args, n_dof), n_dof, source="command line",
+                                           nao_limits=nao)
+    label = args.label or label
+    if label is None:
+        raise InputError(f"name the motion class (--class); known: {', '.join(ks.labels)}", field="class")
+    result = Planner(ks[label]).plan(request)
+    if args.out:
+        out = Path(args.out)
+        if out.suffix == ".bvh" or out.name.endswith(".bvh.gz"):
+            _write_plan_bvh(result, out, args.reference)
+        else:
+            write_result(result, out)
+    if args.json or not args.out:
+        print(json.dumps(result.to_dict()))
+    else:
+        print(f"planned {result.n_frames} frames for {label!r} ({result.method}, {result.solve_time_s * 1e3:.2f} ms, "
+              f"max residual {result.max_residual:.2e}) -> {args.out}")
+    return 0
+
+
+def _nao_limits(dof_names: Sequence[str]) -> Any:
+    from fpca.robot.nao import NAO_RIGHT
+
+    return NAO_RIGHT.limits if tuple(dof_names) == tuple(NAO_RIGHT.joint_names) else None
+
+
+def _pose(text: str, n_dof: int, what: str) -> list[float | None]:
+    parts = text.split(",")
+    if len(parts) != n_dof:
+        raise InputError(f"{what}: {len(parts)} values for {n_dof} joints (comma-separated, 'nan' = free)",
+                         field=what)
+    try:
+        return [None if p.strip().lower() in {"nan", ""} else float(p) for p in parts]
+    except ValueError:
+        raise InputError(f"{what}: not a number in {text!r}", field=what) from None
+
+
+def _request_from_flags(args: argparse.Namespace, n_dof: int) -> dict[str, Any]:
+    if args.n_frames is None or args.start is None or args.end is None:
+        raise InputError("give --request FILE.json, or --n-frames, --start and --end (and optional --via)",
+                         field="request")
+    cons: list[dict[str, Any]] = [{"kind": "position", "frame": 0, "values": _pose(args.start, n_dof, "--start"),
+                                   "name": "start"},
+                                  {"kind": "position", "frame": args.n_frames - 1, "name": "end",
+                                   "values": _pose(args.end, n_dof, "--end")}]
+    for i, via in enumerate(args.via or []):
+        frame, _, values = via.partition(":")
+        if not frame.strip().isdigit():
+            raise InputError(f"--via {via!r}: expected FRAME:v1,v2,...", field="--via")
+        cons.append({"kind": "position", "frame": int(frame), "values": _pose(values, n_dof, "--via"),
+                     "name": f"via {i + 1}"})
+    if args.zero_velocity:
+        cons += [{"kind": "velocity", "frame": c["frame"], "values": [0.0] * n_dof, "name": f"{c['name']} velocity"}
+                 for c in list(cons)]
+    doc: dict[str, Any] = {"n_frames": args.n_frames, "constraints": cons, "objective": args.objective,
+                           "score_bounds": not args.no_score_bounds, "units": "deg" if args.degrees else "rad"}
+    if args.frame_rate:
+        doc["frame_rate"] = args.frame_rate
+    if args.joint_limits:
+        doc["joint_limits"] = "nao" if args.joint_limits == "nao" else json.loads(Path(args.joint_limits).read_text())
+    return doc
+
+
+def _write_plan_bvh(result: Any, out: Path, reference: str | None) -> None:
+    from fpca.io.arm_export import write_arm_bvh
+    from fpca.io.bvh import read_bvh
+
+    if not reference:
+        raise InputError("a .bvh output needs --reference BVH (the skeleton to write the arm motion into)",
+                         field="reference")
+    write_arm_bvh(out, read_bvh(reference), result.trajectory, frame_time=1.0 / result.frame_rate)
+
+
 # ------------------------------------------------------------------------------------------ data
 
 
@@ -293,6 +464,41 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--rerun", metavar="FILE.rrd", default=None,
                    help="where to write the Rerun recording (default OUT/analysis.rrd)")
     d.set_defaults(func=cmd_demo)
+
+    e = sub.add_parser("evaluate", help="held-out comparison of the planner with baselines and ProMP")
+    e.add_argument("--train", required=True, help="dataset name (bandai, west) or folder of recordings")
+    e.add_argument("--test", help="test recordings (default: hold out --holdout of --train per class)")
+    e.add_argument("--holdout", type=float, help="fraction of each class held out when --test is not given (0.3)")
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--motion", default="raise-up-right-hand")
+    e.add_argument("--styles", nargs="+")
+    e.add_argument("--data", help="data root")
+    e.add_argument("--n-harmonics", type=int, default=29)
+    e.add_argument("--local-variance", type=float, default=0.1, help="local share of the score prior")
+    e.add_argument("--score-bounds", action="store_true", help="keep plans inside the class's score region")
+    e.add_argument("--out", help="write evaluation.json and side-by-side BVH files here")
+    e.add_argument("--json", action="store_true")
+    e.add_argument("--progress", action="store_true")
+    e.set_defaults(func=cmd_evaluate)
+
+    pl = sub.add_parser("plan", help="plan a humanlike trajectory from a kernel set")
+    pl.add_argument("kernels", help="kernel set folder (from fpca analyze --out) or kernel_set.npz")
+    pl.add_argument("--class", dest="label", help="motion class")
+    pl.add_argument("--request", help="plan request JSON (see service/plan_io.py)")
+    pl.add_argument("--n-frames", type=int)
+    pl.add_argument("--frame-rate", type=float)
+    pl.add_argument("--start", help="start pose v1,v2,... (rad; 'nan' leaves a joint free)")
+    pl.add_argument("--via", action="append", help="FRAME:v1,v2,... (repeatable)")
+    pl.add_argument("--end", help="end pose")
+    pl.add_argument("--zero-velocity", action="store_true", help="zero velocity at every constrained frame")
+    pl.add_argument("--degrees", action="store_true", help="poses and limits in degrees")
+    pl.add_argument("--objective", default="velocity", choices=["velocity", "map", "mix"])
+    pl.add_argument("--no-score-bounds", action="store_true")
+    pl.add_argument("--joint-limits", help="JSON file of [lower, upper] pairs, or 'nao'")
+    pl.add_argument("--out", help="output .json, .csv or .bvh (with --reference)")
+    pl.add_argument("--reference", help="BVH whose skeleton a .bvh output uses")
+    pl.add_argument("--json", action="store_true")
+    pl.set_defaults(func=cmd_plan)
 
     g = sub.add_parser("data", help="locate, verify or fetch the public datasets")
     g.add_argument("action", choices=["where", "verify", "fetch"])

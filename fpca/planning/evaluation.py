@@ -30,9 +30,9 @@ from fpca.planning.promp_peer import ProMPPeer, promp_available
 from fpca.preprocess.normalise import length_normalise
 
 FloatArray = NDArray[np.float64]
-PLANNER_METHODS = {"optimal": "velocity", "map": "map"}
+PLANNER_METHODS = {"optimal": "velocity", "map": "map", "mix": "mix"}  # mix: velocity shape + prior, 1:1
 BASELINE_METHODS = ("quintic", "cubic", "linear")
-METHODS = ("optimal", "map", "quintic", "cubic", "linear", "mean", "promp")
+METHODS = ("optimal", "map", "mix", "quintic", "cubic", "linear", "mean", "promp")
 
 
 @dataclass(frozen=True)
@@ -76,6 +76,7 @@ class TrialEvaluation:
     peak_time: dict[str, float]  # hand-speed peak as a fraction of the movement ("real" included)
     straightness: dict[str, float]  # first-PC variance share of the hand path ("real" included)
     failures: dict[str, str] = field(default_factory=dict)
+    trajectories: dict[str, FloatArray] = field(default_factory=dict, repr=False)  # per method (n_frames, n_dof)
 
     def to_dict(self) -> dict[str, object]:
         return {"name": self.name, "class": self.label, "n_frames": self.n_frames, "via_frame": self.via_frame,
@@ -243,7 +244,7 @@ def evaluate_trial(trial: Trial, models: _ClassModels, config: EvaluationConfig)
         else:
             peak_d[method] = velocity_profile(traj, trial.frame_rate).peak_time_fraction
     return TrialEvaluation(trial.name, trial.label, trial.n_frames, task.frames[1], sse_d, hand_d, res_d, peak_d,
-                           straight_d, failures)
+                           straight_d, failures, {m: traj for m, (traj, _) in plans.items()})
 
 
 def evaluate(train: MotionSet, test: MotionSet, config: EvaluationConfig | None = None,
