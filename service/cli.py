@@ -87,11 +87,15 @@ def _progress(items: Sequence[Any], desc: str, enabled: bool) -> Any:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from fpca.analysis import AnalysisConfig, analyze
-
     show_progress = not args.json and sys.stderr.isatty() or args.progress
     ms, info = load_motion_set(args.source, motion=args.motion, styles=args.styles, data=args.data,
                                progress=show_progress)
+    return _analyze(ms, info, args, show_progress)
+
+
+def _analyze(ms: Any, info: dict[str, object], args: argparse.Namespace, show_progress: bool) -> int:
+    from fpca.analysis import AnalysisConfig, analyze
+
     config = AnalysisConfig(n_harmonics=args.n_harmonics, n_basis=args.n_basis, lam=args.lam,
                             n_frames=args.n_frames, segment=not args.no_segment, dtw=args.dtw,
                             remove_outliers=args.remove_outliers, recognition=not args.no_recognition,
@@ -205,7 +209,8 @@ def cmd_fda(args: argparse.Namespace) -> int:
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """The main job on the embedded defaults: analysis of the Bandai raise-up-right-hand set."""
+    """The main job on the embedded defaults: analysis of the Bandai raise-up-right-hand set, a held-out
+    evaluation of the planner, a novel motion exported as BVH, and the thesis's NAO task."""
     from fpca.datasets.location import data_root, fetch
 
     try:
@@ -216,13 +221,32 @@ def cmd_demo(args: argparse.Namespace) -> int:
         print("The Bandai data is not here: downloading it from its public source into the cache "
               "(every file checked against its SHA-256) ...", file=sys.stderr, flush=True)
         root = fetch("bandai-namco-2", progress=True, log=lambda m: print(m, file=sys.stderr))
+    from fpca.datasets.bandai import load_bandai
+    from service.demo import demo_evaluation, novel_motion, render_novel
+
     print(f"Demo: motion kernels of the Bandai raise-up-right-hand set, all 7 styles (data: {root})", flush=True)
-    ns = argparse.Namespace(source="bandai", motion="raise-up-right-hand", styles=None, data=str(root),
-                            n_harmonics=10, n_basis=30, lam=None, n_frames=None, no_segment=False, dtw=False,
-                            remove_outliers=False, no_recognition=False, repetitions=20, seed=0,
-                            out=args.out, json=False, progress=True,
-                            rerun=args.rerun or str(Path(args.out) / "analysis.rrd"))
-    return cmd_analyze(ns)
+    out = Path(args.out)
+    ms = load_bandai(root, "raise-up-right-hand", progress=True)
+    ns = argparse.Namespace(n_harmonics=20, n_basis=30, lam=None, n_frames=None, no_segment=False, dtw=False,
+                            remove_outliers=False, no_recognition=False, repetitions=20, seed=0, out=str(out),
+                            json=False, rerun=args.rerun or str(out / "analysis.rrd"))
+    _analyze(ms, {"source": "bandai-namco-2", "motion": "raise-up-right-hand"}, ns, True)
+    print("\n" + "=" * 100 + "\nPlanning: held-out evaluation (30% of each style held out, seed 0)", flush=True)
+    report, train, test = demo_evaluation(ms, out)
+    print(render_evaluation(report, train, test, None))
+    print()
+    print(render_novel(novel_motion(ms, out)))
+    _demo_nao(ms, out)
+    return 0
+
+
+def _demo_nao(ms: Any, out: Path) -> None:
+    try:
+        from fpca.robot.nao_task import demo_nao_task
+    except ImportError:  # the NAO task module is optional in this build
+        return
+    print()
+    print(demo_nao_task(ms, out))
 
 
 # ------------------------------------------------------------------------------------------ evaluate
@@ -431,7 +455,7 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--styles", nargs="+", help="only these Bandai styles")
     a.add_argument("--data", help="data root (default: $FPCA_DATA, ../shared/data, the cache)")
     a.add_argument("--out", help="write the kernel set and analysis.json to this folder")
-    a.add_argument("--n-harmonics", type=int, default=10)
+    a.add_argument("--n-harmonics", type=int, default=20, help="harmonics per posture (planning needs many)")
     a.add_argument("--n-basis", type=int, default=30)
     a.add_argument("--lam", type=float, help="roughness penalty (default: GCV per posture)")
     a.add_argument("--n-frames", type=int, help="common length (default: median trial length)")
