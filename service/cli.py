@@ -222,7 +222,7 @@ def cmd_demo(args: argparse.Namespace) -> int:
               "(every file checked against its SHA-256) ...", file=sys.stderr, flush=True)
         root = fetch("bandai-namco-2", progress=True, log=lambda m: print(m, file=sys.stderr))
     from fpca.datasets.bandai import load_bandai
-    from service.demo import demo_evaluation, novel_motion, render_novel
+    from service.demo import demo_evaluation, demo_nao_task, novel_motion, render_novel
 
     print(f"Demo: motion kernels of the Bandai raise-up-right-hand set, all 7 styles (data: {root})", flush=True)
     out = Path(args.out)
@@ -236,17 +236,10 @@ def cmd_demo(args: argparse.Namespace) -> int:
     print(render_evaluation(report, train, test, None))
     print()
     print(render_novel(novel_motion(ms, out)))
-    _demo_nao(ms, out)
-    return 0
-
-
-def _demo_nao(ms: Any, out: Path) -> None:
-    try:
-        from fpca.robot.nao_task import demo_nao_task
-    except ImportError:  # the NAO task module is optional in this build
-        return
     print()
     print(demo_nao_task(ms, out))
+    print(f"\nEverything is in {out}/ (kernels, analysis.rrd, evaluation.json, BVH, NAO trajectories)")
+    return 0
 
 
 # ------------------------------------------------------------------------------------------ evaluate

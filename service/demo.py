@@ -68,3 +68,27 @@ def render_novel(info: dict[str, Any]) -> str:
             f"every frame.\n  {r.method} in {r.solve_time_s * 1e3:.2f} ms, max constraint residual "
             f"{r.max_residual:.1e}; hand path straightness {100 * info['straightness']:.1f}%, hand-speed peak at "
             f"{info['peak_time']:.2f} of the movement\n  BVH: {info['bvh']}")
+
+
+def demo_nao_task(ms: MotionSet, out: Path, n_harmonics: int = 12) -> str:
+    """Thesis table 6.1 on the NAO: kernels learned from the raises retargeted to NAO joints (pooled over
+    styles), 409 frames, start/target/end at 0/200/408 with zero velocity, NAO limits on every frame;
+    exported as timestamped joint angles (JSON and CSV)."""
+    from fpca.robot.nao_task import export_nao_plan, nao_motion_set, plan_thesis_task
+
+    nao_set, selection = nao_motion_set(ms)
+    n = int(np.median([t.n_frames for t in nao_set]))
+    kernels = MotionKernels(n_harmonics=n_harmonics, n_basis=30, n_frames=n).fit(length_normalise(nao_set, n))
+    lines = [f"NAO right arm, thesis table 6.1: kernels from {selection.n_kept} of {len(ms)} raises retargeted to "
+             f"NAO joints (the rest jump > 30 deg between frames near NAO's shoulder-roll limit)"]
+    for objective in ("velocity", "map"):
+        task = plan_thesis_task(kernels.pooled_, objective=objective)
+        heights = task.hand[list(task.frames), 2]
+        lines.append(f"  {objective:8s}: {task.plan.method}, max residual {task.max_residual:.1e}, "
+                     f"{len(task.limit_violations)} limit violations, hand path straightness "
+                     f"{100 * task.straightness:.1f}% (NAO FK), {task.duration_s:.2f} s at {task.frame_rate:.1f} Hz, "
+                     f"hand height start/target/end {', '.join(f'{h:.0f}' for h in heights)} mm")
+        if objective == "velocity":
+            json_path, csv_path = export_nao_plan(task, out)
+            lines.append(f"  exported {json_path} and {csv_path}")
+    return "\n".join(lines)

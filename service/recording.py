@@ -17,10 +17,20 @@ Entity tree (timeline ``frame`` is the index on the common, length-normalised fr
 Postures and harmonics are numbered from 0 everywhere here (the thesis's tables count from 1).
 Curves go out with ``send_columns`` as wide entities (names logged once as static ``SeriesLines``):
 per-frame ``log`` calls are three orders of magnitude slower. Everything else is static.
+
+Plans (:func:`record_plans`; timelines ``frame`` and ``t``, seconds from the first frame)::
+
+    /plan/{id}/{method}                         one wide time series per method: its joint trajectory, rad
+    /plan/{id}/real                             the recorded trajectory the plans are compared with
+    /plan/{id}/constraints                      TextDocument, target vs achieved per constrained joint value
+    /plan/{id}/hand                             ViewCoordinates (Bandai is Y-up)
+    /plan/{id}/hand/{method}                    LineStrips3D, the hand path of the method, cm
+    /plan/{id}/hand/{method}/constrained        Points3D, the hand at the position-constrained frames
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -30,13 +40,25 @@ import rerun.blueprint as rrb
 from fpca.analysis import AnalysisReport
 from fpca.errors import InputError
 from fpca.kernels import ClassKernels
-from fpca.motion import FloatArray, MotionSet
+from fpca.motion import FloatArray, MotionSet, Trial
+from fpca.planning.constraints import ConstraintResidual, PlanResult
+from fpca.planning.evaluation import TrialEvaluation, hand_positions, reach_task
 from fpca.preprocess import length_normalise
 
 APPLICATION_ID = "fpca-analysis"
 ROOT = "/analysis"
 HARMONICS_SHOWN = 5
 FRAME = "frame"
+TIME = "t"
+PLAN_APPLICATION_ID = "fpca-plan"
+PLAN_ROOT = "/plan"
+REAL = "real"
+RESERVED_PLAN_PARTS = (REAL, "constraints", "hand")
+# Tableau-like, distinct on the viewer's dark background; the recording itself is grey.
+METHOD_COLOURS = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+                  (140, 86, 75), (227, 119, 194), (188, 189, 34), (23, 190, 207))
+REAL_COLOUR = (200, 200, 200)
+HAND_RADIUS_CM = 0.4
 
 
 def make_recording(application_id: str = APPLICATION_ID, recording_id: str | None = None) -> rr.RecordingStream:
@@ -63,15 +85,8 @@ def record_analysis(report: AnalysisReport, motion_set_after_preprocess: MotionS
     -------
     The ``.rrd`` path when ``path`` was given, else None.
     """
-    if path is None and rec is None:
-        raise InputError("record_analysis needs a file path or a recording stream to log into", field="path")
-    stream = rec if rec is not None else make_recording(recording_id=recording_id)
-    blueprint = analysis_blueprint(report.kernels.pooled_.n_postures)
-    target = Path(path) if path is not None else None
-    if target is not None:
-        stream.save(target, default_blueprint=blueprint)
-    else:
-        stream.send_blueprint(blueprint, make_active=False, make_default=True)
+    stream, target = _open(analysis_blueprint(report.kernels.pooled_.n_postures), "record_analysis", path, rec,
+                           APPLICATION_ID, recording_id)
     log_principal_postures(stream, report)
     if motion_set_after_preprocess is not None:
         log_trials(stream, motion_set_after_preprocess, report.kernels.n_frames_)
@@ -81,6 +96,25 @@ def record_analysis(report: AnalysisReport, motion_set_after_preprocess: MotionS
     log_outliers(stream, report)
     stream.log(f"{ROOT}/recognition", rr.TextDocument(_monospace(report.recognition_text()),
                                                       media_type=rr.MediaType.MARKDOWN), static=True)
+    return _close(stream, target)
+
+
+def _open(blueprint: rrb.Blueprint, caller: str, path: str | Path | None, rec: rr.RecordingStream | None,
+          application_id: str, recording_id: str | None = None) -> tuple[rr.RecordingStream, Path | None]:
+    """The stream to log into, writing to ``path`` if given, with ``blueprint`` as its default layout."""
+    if path is None and rec is None:
+        raise InputError(f"{caller} needs a file path or a recording stream to log into", field="path")
+    stream = rec if rec is not None else make_recording(application_id, recording_id)
+    target = Path(path) if path is not None else None
+    if target is not None:
+        stream.save(target, default_blueprint=blueprint)
+    else:
+        stream.send_blueprint(blueprint, make_active=False, make_default=True)
+    return stream, target
+
+
+def _close(stream: rr.RecordingStream, target: Path | None) -> Path | None:
+    """Finish the file, if there is one; a caller's own stream without a file is left open."""
     if target is None:
         return None
     stream.flush()
@@ -180,11 +214,196 @@ def log_outliers(rec: rr.RecordingStream, report: AnalysisReport) -> None:
                      columns=rr.TextLog.columns(text=text, level=[rr.TextLogLevel.WARN] * len(flagged)))
 
 
-def _send_curves(rec: rr.RecordingStream, entity: str, values: FloatArray, names: list[str]) -> None:
-    """Curves ``values`` (n_frames, n_series) as one wide entity on the ``frame`` timeline."""
+# ----------------------------------------------------------------------------------------------- plans
+
+
+def record_plans(plans: Mapping[str, PlanResult | FloatArray], *, plan_id: str, reference: FloatArray | None = None,
+                 hand_paths: Mapping[str, FloatArray] | None = None, path: str | Path | None = None,
+                 rec: rr.RecordingStream | None = None, frame_rate: float | None = None,
+                 dof_names: Sequence[str] | None = None,
+                 residuals: Sequence[ConstraintResidual] | None = None) -> Path | None:
+    """Log the plans of one task, by method, under ``/plan/{plan_id}/`` with a layout that compares them.
+
+    Parameters
+    ----------
+    plans : method name -> a :class:`PlanResult` or a trajectory array (n_frames, n_dof), rad (a baseline)
+    plan_id : names the task in the entity tree
+    reference : the recorded trajectory (n_frames, n_dof), rad, logged as ``real``
+    hand_paths : method name (``real`` for the recording) -> hand positions (n_frames, 3), cm, Y up
+    path, rec : as in :func:`record_analysis`
+    frame_rate : Hz, for the ``t`` timeline; default the first PlanResult's (none: ``frame`` only)
+    dof_names : series names; default the first PlanResult's, else ``dof_0``, ``dof_1``, ...
+    residuals : the constraint table; default the first PlanResult's residuals
+
+    Returns
+    -------
+    The ``.rrd`` path when ``path`` was given, else None.
+    """
+    trajectories = _plan_trajectories(plans, reference)
+    results = [p for p in plans.values() if isinstance(p, PlanResult)]
+    n_dof = next(iter(trajectories.values())).shape[1]
+    names = _plan_dof_names(dof_names, results, n_dof)
+    if frame_rate is None and results:
+        frame_rate = results[0].frame_rate
+    if residuals is None and results:
+        residuals = results[0].residuals
+    achieved_by = next((m for m, p in plans.items() if isinstance(p, PlanResult)), next(iter(plans)))
+    hands = _checked_hand_paths(hand_paths or {})
+    base = f"{PLAN_ROOT}/{rr.escape_entity_path_part(plan_id)}"
+    stream, target = _open(plan_blueprint(base, list(trajectories), names, bool(hands)), "record_plans", path, rec,
+                           PLAN_APPLICATION_ID)
+    for i, (method, trajectory) in enumerate(trajectories.items()):
+        _send_curves(stream, f"{base}/{rr.escape_entity_path_part(method)}", trajectory,
+                     [f"{method}/{d}" for d in names], frame_rate, _method_colour(method, i))
+    if residuals:
+        stream.log(f"{base}/constraints", rr.TextDocument(_residual_table(residuals, achieved_by),
+                                                          media_type=rr.MediaType.MARKDOWN), static=True)
+    if hands:
+        log_hand_paths(stream, f"{base}/hand", hands, list(trajectories), residuals or ())
+    return _close(stream, target)
+
+
+def record_evaluation_trial(trial_evaluation: TrialEvaluation, trial: Trial, path: str | Path | None = None, *,
+                            rec: rr.RecordingStream | None = None) -> Path | None:
+    """Record every method's plan for one held-out trial next to the trial itself (``/plan/{trial name}``).
+
+    The constraint table is the trial's reach task (start, via, end poses) as met by the first method, and the
+    hand paths go through the trial's own skeleton (none for trials without one).
+    """
+    if trial.name != trial_evaluation.name or trial.n_frames != trial_evaluation.n_frames:
+        raise InputError(f"trial {trial.name!r} ({trial.n_frames} frames) is not the evaluated trial "
+                         f"{trial_evaluation.name!r} ({trial_evaluation.n_frames} frames)", field="trial")
+    if not trial_evaluation.trajectories:
+        raise InputError(f"the evaluation of {trial.name!r} kept no trajectories", field="trajectories")
+    first = next(iter(trial_evaluation.trajectories.values()))
+    hands = {REAL: hand_positions(trial)} | {m: hand_positions(trial, traj)
+                                             for m, traj in trial_evaluation.trajectories.items()}
+    return record_plans(trial_evaluation.trajectories, plan_id=trial.name, reference=trial.data,
+                        hand_paths={m: h for m, h in hands.items() if h is not None}, path=path, rec=rec,
+                        frame_rate=trial.frame_rate, dof_names=trial.dof_names,
+                        residuals=_position_residuals(trial, first))
+
+
+def plan_blueprint(base: str, methods: list[str], dof_names: Sequence[str], hand: bool) -> rrb.Blueprint:
+    """One time-series view per DOF with every method overlaid (each method's other DOF hidden), the hand
+    paths in 3D and the constraint table."""
+    curves = [f"{base}/{rr.escape_entity_path_part(m)}" for m in methods]
+    only = np.eye(len(dof_names), dtype=bool)
+    per_dof = [rrb.TimeSeriesView(origin=base, contents=curves, name=d,
+                                  overrides={e: rr.SeriesLines.from_fields(visible_series=only[j]) for e in curves})
+               for j, d in enumerate(dof_names)]
+    side: list[rrb.View] = [rrb.TextDocumentView(origin=f"{base}/constraints", name="constraints")]
+    if hand:
+        side.insert(0, rrb.Spatial3DView(origin=f"{base}/hand", name="hand paths"))
+    return rrb.Blueprint(rrb.Horizontal(rrb.Grid(*per_dof), rrb.Vertical(*side), column_shares=[3, 2]),
+                         collapse_panels=False)
+
+
+def log_hand_paths(rec: rr.RecordingStream, base: str, hands: Mapping[str, FloatArray], methods: list[str],
+                   residuals: Sequence[ConstraintResidual]) -> None:
+    """Each hand path (n_frames, 3), cm, as a line strip, with points where positions were constrained."""
+    rec.log(base, rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
+    constrained = _constrained_frames(residuals)
+    for method, hand in hands.items():
+        entity = f"{base}/{rr.escape_entity_path_part(method)}"
+        colour = _method_colour(method, methods.index(method) if method in methods else len(methods))
+        rec.log(entity, rr.LineStrips3D([hand], colors=[colour], radii=HAND_RADIUS_CM, labels=[method]), static=True)
+        at = [(f, name) for f, name in constrained if f < len(hand)]
+        if at:
+            rec.log(f"{entity}/constrained", rr.Points3D(hand[[f for f, _ in at]], colors=[colour],
+                                                         radii=2.5 * HAND_RADIUS_CM, labels=[n for _, n in at],
+                                                         show_labels=False), static=True)
+
+
+def _plan_trajectories(plans: Mapping[str, PlanResult | FloatArray], reference: FloatArray | None
+                       ) -> dict[str, FloatArray]:
+    """Method -> trajectory (n_frames, n_dof), the reference last as ``real``; one DOF count for all."""
+    if not plans:
+        raise InputError("record_plans needs at least one plan", field="plans")
+    out: dict[str, FloatArray] = {}
+    for method, plan in plans.items():
+        if method in RESERVED_PLAN_PARTS:
+            raise InputError(f"method name {method!r} is reserved in the plan tree {RESERVED_PLAN_PARTS}",
+                             field="plans")
+        out[method] = _checked_curves(plan.trajectory if isinstance(plan, PlanResult) else plan, method)
+    if reference is not None:
+        out[REAL] = _checked_curves(reference, "reference")
+    n_dof = {t.shape[1] for t in out.values()}
+    if len(n_dof) > 1:
+        raise InputError(f"plans differ in their DOF count: {sorted(n_dof)}", field="plans")
+    return out
+
+
+def _checked_curves(values: object, what: str, n_columns: int | None = None) -> FloatArray:
+    array = np.asarray(values, dtype=np.float64)
+    if array.ndim != 2 or array.shape[0] < 1 or (n_columns is not None and array.shape[1] != n_columns):
+        shape = f"(n_frames, {n_columns})" if n_columns is not None else "(n_frames, n_dof)"
+        raise InputError(f"{what}: expected an array {shape}, got shape {array.shape}", field=what)
+    if not np.isfinite(array).all():
+        raise InputError(f"{what}: values must be finite", field=what)
+    return array
+
+
+def _checked_hand_paths(hand_paths: Mapping[str, FloatArray]) -> dict[str, FloatArray]:
+    return {method: _checked_curves(hand, f"hand path {method!r}", 3) for method, hand in hand_paths.items()}
+
+
+def _plan_dof_names(dof_names: Sequence[str] | None, results: list[PlanResult], n_dof: int) -> list[str]:
+    names = list(dof_names) if dof_names is not None else list(results[0].dof_names) if results else []
+    if not names:
+        return [f"dof_{j}" for j in range(n_dof)]
+    if len(names) != n_dof:
+        raise InputError(f"{len(names)} DOF names for {n_dof} trajectory columns", field="dof_names")
+    return names
+
+
+def _method_colour(method: str, index: int) -> tuple[int, int, int]:
+    return REAL_COLOUR if method == REAL else METHOD_COLOURS[index % len(METHOD_COLOURS)]
+
+
+def _position_residuals(trial: Trial, trajectory: FloatArray) -> tuple[ConstraintResidual, ...]:
+    """How ``trajectory`` (n_frames, n_dof), rad, meets the position constraints of the trial's reach task."""
+    out = []
+    for c in reach_task(trial).constraints:
+        if c.kind != "position" or c.frame is None:
+            continue
+        out += [ConstraintResidual(c.name, c.kind, float(c.frame), joint, float(target), float(trajectory[c.frame, j]))
+                for j, (joint, target) in enumerate(zip(trial.dof_names, c.values, strict=True))
+                if np.isfinite(target)]
+    return tuple(out)
+
+
+def _constrained_frames(residuals: Sequence[ConstraintResidual]) -> list[tuple[int, str]]:
+    """(frame, constraint name) of each position constraint, in order, fractional frames rounded."""
+    seen: dict[int, str] = {}
+    for r in residuals:
+        if r.kind == "position":
+            seen.setdefault(int(round(r.frame)), r.constraint)
+    return list(seen.items())
+
+
+def _residual_table(residuals: Sequence[ConstraintResidual], method: str) -> str:
+    """Markdown table: one row per constrained joint value, target against what ``method`` achieved."""
+    head = ["constraint", "kind", "frame", "joint", "target", "achieved", "residual"]
+    rows = [[r.constraint, r.kind, f"{r.frame:g}", r.joint, f"{r.target:+.6f}", f"{r.achieved:+.6f}",
+             f"{r.residual:.2e}"] for r in residuals]
+    lines = ["| " + " | ".join(r) + " |" for r in [head, ["---"] * len(head), *rows]]
+    return (f"Constraints met by **{method}** (rad, rad/s, rad/s^2 by kind; max residual "
+            f"{max(r.residual for r in residuals):.2e})\n\n" + "\n".join(lines))
+
+
+def _send_curves(rec: rr.RecordingStream, entity: str, values: FloatArray, names: list[str],
+                 frame_rate: float | None = None, colour: tuple[int, int, int] | None = None) -> None:
+    """Curves ``values`` (n_frames, n_series) as one wide entity on the ``frame`` timeline, and on ``t``
+    (seconds) when ``frame_rate`` (Hz) is given; ``colour`` (RGB) for every series, else the viewer's."""
     n_frames, n_series = values.shape
-    rec.log(entity, rr.SeriesLines(names=names), static=True)
-    rec.send_columns(entity, indexes=[rr.TimeColumn(FRAME, sequence=np.arange(n_frames))],
+    colours = [colour] * n_series if colour is not None else None
+    rec.log(entity, rr.SeriesLines(names=names, colors=colours), static=True)
+    frames = np.arange(n_frames)
+    indexes = [rr.TimeColumn(FRAME, sequence=frames)]
+    if frame_rate is not None:
+        indexes.append(rr.TimeColumn(TIME, duration=frames / frame_rate))
+    rec.send_columns(entity, indexes=indexes,
                      columns=rr.Scalars.columns(scalars=np.ascontiguousarray(values).reshape(-1))
                      .partition([n_series] * n_frames))
 

@@ -272,5 +272,5 @@ THESIS_TABLE_6_1: dict[str, Any] = {
     "velocity": 0.0,
 }
 """The thesis's robot task: joint poses (rad, in ``NAO_JOINT_NAMES`` order) the trajectory must pass at frames
-0 / 200 / 408 of 409, with zero angular velocity (rad/frame) at all three. ``poses_deg`` keeps the printed
+0 / 200 / 408 of 409, with zero angular velocity (rad/s) at all three. ``poses_deg`` keeps the printed
 degrees."""
