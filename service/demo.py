@@ -18,6 +18,7 @@ from fpca.planning.evaluation import EvaluationReport, evaluate, hand_positions,
 from fpca.planning.metrics import path_straightness, velocity_profile
 from fpca.planning.planner import Planner
 from fpca.preprocess import length_normalise
+from service.recording import record_evaluation_trial, record_plans
 
 DEMO_STYLE = "normal"
 
@@ -26,6 +27,7 @@ def demo_evaluation(ms: MotionSet, out: Path, seed: int = 0) -> tuple[Evaluation
     train, test = holdout_split(ms, 0.3, seed)
     report = evaluate(train, test)
     atomic_write_text(out / "evaluation.json", json.dumps(report.to_dict()))
+    record_evaluation_trial(report.trials[0], test[0], out / f"evaluation_{test[0].name}.rrd")
     return report, train, test
 
 
@@ -55,6 +57,8 @@ def novel_motion(ms: MotionSet, out: Path, style: str = DEMO_STYLE, seed: int = 
                         frame_time=1.0 / result.frame_rate)
     atomic_write_text(out / f"novel_{style}.json", json.dumps(result.to_dict()))
     hand = hand_positions(reference, result.trajectory)
+    record_plans({"optimal": result}, plan_id=f"novel_{style}", hand_paths={"optimal": hand} if hand is not None
+                 else None, path=out / f"novel_{style}.rrd")
     return {"style": style, "n_frames": n, "result": result, "bvh": bvh,
             "straightness": path_straightness(hand) if hand is not None else float("nan"),
             "peak_time": velocity_profile(hand, result.frame_rate).peak_time_fraction if hand is not None
@@ -67,7 +71,7 @@ def render_novel(info: dict[str, Any]) -> str:
             f"from a motion sampled inside the style's score region, zero velocity at all three, joint limits on "
             f"every frame.\n  {r.method} in {r.solve_time_s * 1e3:.2f} ms, max constraint residual "
             f"{r.max_residual:.1e}; hand path straightness {100 * info['straightness']:.1f}%, hand-speed peak at "
-            f"{info['peak_time']:.2f} of the movement\n  BVH: {info['bvh']}")
+            f"{info['peak_time']:.2f} of the movement\n  BVH: {info['bvh']} (Rerun: {Path(info['bvh']).with_suffix('.rrd')})")
 
 
 def demo_nao_task(ms: MotionSet, out: Path, n_harmonics: int = 12) -> str:

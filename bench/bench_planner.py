@@ -1,0 +1,336 @@
+"""Benchmark: plan latency of the optimal humanlike planner, next to the ProMP peer, on the Bandai raises.
+
+Run ``python bench/bench_planner.py [--requests N] [--n-frames 60 75 90] [--profile]``. Kernels of the
+"normal" raise-up-right-hand style (29 harmonics, 30 B-splines, 75 frames); one Planner, warm (one untimed
+request per number of frames first), then ``--requests`` requests drawn at random (trial x n_frames) and
+timed one by one around ``Planner.plan``. Each request is the thesis task: positions at the start, at a via
+frame (``round(0.3 * (n - 1))``) and at the end, velocities at the same three frames, 30 fps. Cases:
+
+1. equality-only (no score bounds, no limits): real trials' poses, zero velocities: the closed form;
+2a. score bounds on, the same real-trial requests (the closed form leaves the score box for most);
+2b. score bounds on, poses and velocities read off trajectories sampled uniformly inside the score box
+    (feasible by construction);
+3. joint limits on every frame: the class's recorded range shrunk by 10% of its span at each side,
+   widened per request just enough (1e-3 rad) to contain that request's own constrained poses.
+
+The peer (movement_primitives' ProMP, imitated from the same trials) is conditioned on the same three
+poses of each request and asked for its mean trajectory on the same n_frames; it meets no velocities,
+bounds or limits. Targets on this machine: median <= 0.3 ms with score bounds, <= 1 ms with joint limits.
+``--profile`` adds where the time goes inside ``Planner.plan`` (inclusive time of its stages per plan).
+One BLAS thread throughout.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from threadpoolctl import threadpool_limits
+
+from fpca.datasets.bandai import load_bandai
+from fpca.kernels import ClassKernels, MotionKernels
+from fpca.planning.constraints import PlanRequest, PlanResult, position, velocity
+from fpca.planning.planner import Planner
+from fpca.planning.promp_peer import ProMPPeer, promp_available
+from fpca.preprocess import length_normalise
+from fpca.preprocess.normalise import resample
+
+FloatArray = NDArray[np.float64]
+LABEL = "normal"
+FRAME_RATE = 30.0
+VIA_FRACTION = 0.3
+LIMIT_SHRINK = 0.1  # of the recorded span, at each side
+LIMIT_MARGIN = 1e-3  # rad kept between a constrained pose and its widened limit
+TARGETS_MS = {"2a": 0.3, "2b": 0.3, "3": 1.0}
+STAGES = ("grid", "_checked_limits", "_rows", "hessian", "_closed_form", "_inequalities_hold", "_solve_qp",
+          "_inequality_rows", "_piqp", "_polish", "_violated_frames", "_result")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One request's task: poses (3, n_dof) rad and velocities (3, n_dof) rad/s at start / via / end."""
+
+    n_frames: int
+    poses: FloatArray
+    velocities: FloatArray
+
+    @property
+    def frames(self) -> tuple[int, int, int]:
+        return 0, round(VIA_FRACTION * (self.n_frames - 1)), self.n_frames - 1
+
+    @property
+    def times(self) -> list[float]:
+        return [f / (self.n_frames - 1) for f in self.frames]
+
+
+@dataclass(frozen=True)
+class Case:
+    key: str
+    title: str
+    requests: tuple[PlanRequest, ...]
+    tasks: tuple[Task, ...]
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Per-request wall times (s) and the planner's results, in request order."""
+
+    seconds: FloatArray
+    results: tuple[PlanResult, ...] = ()
+
+    @property
+    def median_ms(self) -> float:
+        return float(np.median(self.seconds) * 1e3)
+
+    @property
+    def p99_ms(self) -> float:
+        return float(np.percentile(self.seconds, 99) * 1e3)
+
+
+# ---------------------------------------------------------------------------------------- requests
+def request(task: Task, score_bounds: bool = False, joint_limits: FloatArray | None = None) -> PlanRequest:
+    cons = [position(p, f, name) for p, f, name in zip(task.poses, task.frames, ("start", "via", "end"), strict=True)]
+    cons += [velocity(v, f) for v, f in zip(task.velocities, task.frames, strict=True)]
+    return PlanRequest(task.n_frames, constraints=tuple(cons), frame_rate=FRAME_RATE, objective="velocity",
+                       score_bounds=score_bounds, joint_limits=joint_limits)
+
+
+def real_tasks(trials: Sequence[FloatArray], draws: Sequence[tuple[int, int]]) -> list[Task]:
+    """Poses of real trials (resampled to each draw's n_frames), zero velocities; draws = (trial, n_frames)."""
+    tasks = []
+    for i, n in draws:
+        x = resample(trials[i], n)
+        task = Task(n, np.zeros((3, x.shape[1])), np.zeros((3, x.shape[1])))
+        tasks.append(Task(n, x[list(task.frames)], task.velocities))
+    return tasks
+
+
+def sampled_tasks(mk: MotionKernels, ck: ClassKernels, n_frames: Sequence[int], rng: np.random.Generator) -> list[Task]:
+    """Poses and velocities of trajectories whose scores are drawn uniformly inside the class's score box."""
+    scores = mk.sample_scores(LABEL, len(n_frames), rng)
+    tasks = []
+    for s, n in zip(scores, n_frames, strict=True):
+        probe = Task(n, np.zeros(0), np.zeros(0))
+        tau = np.array(probe.times)
+        duration = (n - 1) / FRAME_RATE
+        tasks.append(Task(n, ck.trajectories(s, tau), ck.trajectories(s, tau, deriv=1) / duration))
+    return tasks
+
+
+def shrunk_limits(trials: Sequence[FloatArray]) -> FloatArray:
+    """The class's recorded joint range shrunk by LIMIT_SHRINK of its span at each side, (n_dof, 2) rad."""
+    frames = np.concatenate(trials)
+    lo, hi = frames.min(axis=0), frames.max(axis=0)
+    span = hi - lo
+    return np.stack([lo + LIMIT_SHRINK * span, hi - LIMIT_SHRINK * span], axis=1)
+
+
+def limits_containing(limits: FloatArray, task: Task) -> FloatArray:
+    out = limits.copy()
+    out[:, 0] = np.minimum(out[:, 0], task.poses.min(axis=0) - LIMIT_MARGIN)
+    out[:, 1] = np.maximum(out[:, 1], task.poses.max(axis=0) + LIMIT_MARGIN)
+    return out
+
+
+def build_cases(mk: MotionKernels, ck: ClassKernels, trials: Sequence[FloatArray], n_requests: int,
+                n_frames: Sequence[int], rng: np.random.Generator) -> list[Case]:
+    draws = [(int(rng.integers(len(trials))), int(rng.choice(n_frames))) for _ in range(n_requests)]
+    real = real_tasks(trials, draws)
+    sampled = sampled_tasks(mk, ck, [n for _, n in draws], rng)
+    limits = shrunk_limits(trials)
+    return [
+        Case("1", "equality only (closed form)", tuple(request(t) for t in real), tuple(real)),
+        Case("2a", "score bounds, real-trial constraints", tuple(request(t, True) for t in real), tuple(real)),
+        Case("2b", "score bounds, sampled-in-box constraints", tuple(request(t, True) for t in sampled),
+             tuple(sampled)),
+        Case("3", "joint limits on all frames", tuple(request(t, False, limits_containing(limits, t)) for t in real),
+             tuple(real)),
+    ]
+
+
+# ---------------------------------------------------------------------------------------- timing
+def warm_up(planner: Planner, case: Case) -> None:
+    """One untimed request per number of frames: grids, gains and solvers of each structure are built."""
+    seen: set[int] = set()
+    for req in case.requests:
+        if req.n_frames not in seen:
+            seen.add(req.n_frames)
+            planner.plan(req)
+
+
+def time_both(planner: Planner, peer: ProMPPeer | None, case: Case) -> tuple[Timing, Timing | None]:
+    """Per-request wall times of our plan and the peer's, interleaved so both see the same machine load."""
+    ours, theirs, results = [], [], []
+    for req, task in zip(case.requests, case.tasks, strict=True):
+        start = time.perf_counter()
+        results.append(planner.plan(req))
+        ours.append(time.perf_counter() - start)
+        if peer is not None:
+            start = time.perf_counter()
+            peer.plan(task.times, task.poses, task.n_frames)
+            theirs.append(time.perf_counter() - start)
+    return Timing(np.array(ours), tuple(results)), (Timing(np.array(theirs)) if peer is not None else None)
+
+
+def cold_ms(ck: ClassKernels, case: Case) -> float:
+    """Median over the distinct n_frames of the first request on a fresh Planner (grid, gain, solver setup)."""
+    planner = Planner(ck)
+    firsts: dict[int, PlanRequest] = {}
+    for req in case.requests:
+        firsts.setdefault(req.n_frames, req)
+    seconds = []
+    for req in firsts.values():
+        start = time.perf_counter()
+        planner.plan(req)
+        seconds.append(time.perf_counter() - start)
+    return float(np.median(seconds) * 1e3)
+
+
+def qp_rounds(planner: Planner, case: Case) -> Counter[int]:
+    """PIQP solves per plan (joint-limit rounds), counted in an untimed pass by wrapping ``Planner._piqp``."""
+    calls = [0]
+    inner = planner._piqp
+
+    def counted(*args: Any, **kwargs: Any) -> Any:
+        calls[0] += 1
+        return inner(*args, **kwargs)
+
+    setattr(planner, "_piqp", counted)  # noqa: B010 - an instance attribute shadows the method
+    rounds: Counter[int] = Counter()
+    try:
+        for req in case.requests:
+            calls[0] = 0
+            planner.plan(req)
+            rounds[calls[0]] += 1
+    finally:
+        delattr(planner, "_piqp")
+    return rounds
+
+
+def stage_profile(planner: Planner, case: Case) -> dict[str, tuple[float, float]]:
+    """Inclusive wall time of each stage of ``Planner.plan``: name -> (ms per plan, calls per plan)."""
+    totals = dict.fromkeys(STAGES, 0.0)
+    counts = dict.fromkeys(STAGES, 0)
+
+    def timed(name: str, inner: Callable[..., Any]) -> Callable[..., Any]:
+        def call(*args: Any, **kwargs: Any) -> Any:
+            start = time.perf_counter()
+            try:
+                return inner(*args, **kwargs)
+            finally:
+                totals[name] += time.perf_counter() - start
+                counts[name] += 1
+        return call
+
+    for name in STAGES:
+        setattr(planner, name, timed(name, getattr(planner, name)))
+    start = time.perf_counter()
+    try:
+        for req in case.requests:
+            planner.plan(req)
+    finally:
+        for name in STAGES:
+            delattr(planner, name)
+    n = len(case.requests)
+    out = {name: (totals[name] / n * 1e3, counts[name] / n) for name in STAGES}
+    out["plan (whole, instrumented)"] = ((time.perf_counter() - start) / n * 1e3, 1.0)
+    return out
+
+
+# ---------------------------------------------------------------------------------------- report
+def describe_methods(timing: Timing) -> str:
+    methods = Counter(r.method for r in timing.results)
+    return ", ".join(f"{m} {c}" for m, c in sorted(methods.items()))
+
+
+def limit_frames_summary(timing: Timing) -> str:
+    counts = [len(r.limit_frames) for r in timing.results if r.limit_frames]
+    if not counts:
+        return "-"
+    return f"{int(np.median(counts))} ({min(counts)}-{max(counts)})"
+
+
+def print_table(rows: list[tuple[Case, Timing, Timing | None, float]]) -> None:
+    print(f"{'case':46s} {'methods':26s} {'limit frames':>13s} {'ours med':>9s} {'ours p99':>9s} "
+          f"{'cold':>7s} {'ProMP med':>10s} {'ProMP p99':>10s} {'ProMP/ours':>11s} {'target':>14s}")
+    for case, ours, peer, cold in rows:
+        peer_med = f"{peer.median_ms:8.3f}ms" if peer else f"{'n/a':>10s}"
+        peer_p99 = f"{peer.p99_ms:8.3f}ms" if peer else f"{'n/a':>10s}"
+        ratio = f"{peer.median_ms / ours.median_ms:10.2f}x" if peer else f"{'n/a':>11s}"
+        target = TARGETS_MS.get(case.key)
+        verdict = "" if target is None else f"<= {target:g} ms {'met' if ours.median_ms <= target else 'NOT met'}"
+        print(f"{case.key + ' ' + case.title:46s} {describe_methods(ours):26s} {limit_frames_summary(ours):>13s} "
+              f"{ours.median_ms:7.3f}ms {ours.p99_ms:7.3f}ms {cold:5.1f}ms {peer_med} {peer_p99} {ratio} "
+              f"{verdict:>14s}")
+
+
+def print_profile(case: Case, stages: dict[str, tuple[float, float]], timing: Timing) -> None:
+    iterations = [r.iterations for r in timing.results if r.method == "piqp"]
+    its = f"; PIQP iterations per plan median {np.median(iterations):g}" if iterations else ""
+    print(f"\n  {case.key} {case.title}{its}; mean over all {len(case.requests)} plans")
+    for name, (ms, calls) in stages.items():
+        if calls:
+            print(f"    {name:30s} {ms:8.3f} ms/plan  ({calls:.2f} calls/plan)")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--requests", type=int, default=1000)
+    p.add_argument("--n-frames", type=int, nargs="+", default=[60, 75, 90])
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--data", default=None)
+    p.add_argument("--profile", action="store_true", help="break Planner.plan down into its stages")
+    args = p.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    with threadpool_limits(1, user_api="blas"):
+        ms = load_bandai(args.data, "raise-up-right-hand", styles=[LABEL])
+        mk = MotionKernels(n_harmonics=29, n_basis=30, n_frames=75).fit(length_normalise(ms, 75))
+        ck = mk.classes_[LABEL]
+        trials = [t.data for t in ms.trials]
+        start = time.perf_counter()
+        planner = Planner(ck)
+        setup_ms = (time.perf_counter() - start) * 1e3
+        peer = ProMPPeer(trials, n_weights_per_dim=12, n_steps=75) if promp_available() else None
+        cases = build_cases(mk, ck, trials, args.requests, args.n_frames, rng)
+        rows, timings = [], {}
+        for case in cases:
+            warm_up(planner, case)
+            if peer is not None:
+                peer.plan(case.tasks[0].times, case.tasks[0].poses, case.tasks[0].n_frames)  # warm-up
+            ours, theirs = time_both(planner, peer, case)
+            rows.append((case, ours, theirs, cold_ms(ck, case)))
+            timings[case.key] = ours
+        rounds = qp_rounds(planner, cases[-1])
+        stages = {case.key: stage_profile(planner, case) for case in cases} if args.profile else {}
+    print(f"Bandai raise-up-right-hand, style {LABEL!r}: {len(ms)} trials, {ck.n_postures} postures x "
+          f"{ck.n_harmonics} harmonics = {ck.n_postures * ck.n_harmonics} weights, {ck.basis.n_basis} B-splines; "
+          f"Planner() {setup_ms:.1f} ms")
+    print(f"{args.requests} requests per case, drawn at random from {len(trials)} trials x n_frames "
+          f"{sorted(args.n_frames)} (via frame round({VIA_FRACTION} (n-1))), {FRAME_RATE:g} fps; one BLAS thread; "
+          f"'cold' = first request per n_frames on a fresh Planner (median over n_frames)")
+    peer_note = "12 RBF weights per DOF; 3 position conditionings + mean_trajectory" if peer else "not installed"
+    print(f"ProMP (movement_primitives): {peer_note}")
+    print()
+    print_table(rows)
+    print(f"\ncase 3: PIQP solves (limit rounds) per plan: "
+          f"{', '.join(f'{k} solves: {v}' for k, v in sorted(rounds.items()))}; limit frames = frames carrying "
+          f"joint-limit rows in the final round (median (min-max) over plans that took PIQP)")
+    infeasible = {k: sum(r.status != "solved" for r in t.results) for k, t in timings.items()}
+    print(f"status other than 'solved': {infeasible}")
+    if stages:
+        print("\nWhere the time goes inside Planner.plan (inclusive wall time per plan; nested stages overlap: "
+              "_solve_qp contains _inequality_rows, _piqp, _polish and _violated_frames):")
+        for case in cases:
+            print_profile(case, stages[case.key], timings[case.key])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
