@@ -71,7 +71,8 @@ def render_novel(info: dict[str, Any]) -> str:
             f"from a motion sampled inside the style's score region, zero velocity at all three, joint limits on "
             f"every frame.\n  {r.method} in {r.solve_time_s * 1e3:.2f} ms, max constraint residual "
             f"{r.max_residual:.1e}; hand path straightness {100 * info['straightness']:.1f}%, hand-speed peak at "
-            f"{info['peak_time']:.2f} of the movement\n  BVH: {info['bvh']} (Rerun: {Path(info['bvh']).with_suffix('.rrd')})")
+            f"{info['peak_time']:.2f} of the movement\n  BVH: {info['bvh']} "
+            f"(Rerun: {Path(info['bvh']).with_suffix('.rrd')})")
 
 
 def demo_nao_task(ms: MotionSet, out: Path, n_harmonics: int = 12) -> str:
