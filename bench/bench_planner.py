@@ -1,8 +1,8 @@
 """Benchmark: plan latency of the optimal humanlike planner, next to the ProMP peer, on the Bandai raises.
 
 Run ``python bench/bench_planner.py [--requests N] [--n-frames 60 75 90] [--profile]``. Kernels of the
-"normal" raise-up-right-hand style (29 harmonics, 30 B-splines, 75 frames); one Planner, warm (one untimed
-request per number of frames first), then ``--requests`` requests drawn at random (trial x n_frames) and
+"normal" raise-up-right-hand style (``--n-harmonics``, default 29; 30 B-splines, 75 frames); one Planner,
+warm (one untimed request per number of frames first), then ``--requests`` requests drawn at random (trial x n_frames) and
 timed one by one around ``Planner.plan``. Each request is the thesis task: positions at the start, at a via
 frame (``round(0.3 * (n - 1))``) and at the end, velocities at the same three frames, 30 fps. Cases:
 
@@ -36,7 +36,7 @@ from threadpoolctl import threadpool_limits
 
 from fpca.datasets.bandai import load_bandai
 from fpca.kernels import ClassKernels, MotionKernels
-from fpca.planning.constraints import PlanRequest, PlanResult, position, velocity
+from fpca.planning.constraints import PlanError, PlanRequest, PlanResult, position, velocity
 from fpca.planning.planner import Planner
 from fpca.planning.promp_peer import ProMPPeer, promp_available
 from fpca.preprocess import length_normalise
@@ -156,6 +156,21 @@ def build_cases(mk: MotionKernels, ck: ClassKernels, trials: Sequence[FloatArray
 
 
 # ---------------------------------------------------------------------------------------- timing
+def feasible_only(planner: Planner, case: Case) -> Case:
+    """The case without the requests the kernels cannot meet (e.g. real constraints outside a small score box);
+    how many were dropped goes into the title."""
+    keep = []
+    for i, req in enumerate(case.requests):
+        try:
+            planner.plan(req)
+        except PlanError:
+            continue
+        keep.append(i)
+    dropped = len(case.requests) - len(keep)
+    title = case.title + (f" ({dropped} infeasible dropped)" if dropped else "")
+    return Case(case.key, title, tuple(case.requests[i] for i in keep), tuple(case.tasks[i] for i in keep))
+
+
 def warm_up(planner: Planner, case: Case) -> None:
     """One untimed request per number of frames: grids, gains and solvers of each structure are built."""
     seen: set[int] = set()
@@ -285,20 +300,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--requests", type=int, default=1000)
     p.add_argument("--n-frames", type=int, nargs="+", default=[60, 75, 90])
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-harmonics", type=int, default=29, help="harmonics per posture (weights = 4 x this)")
     p.add_argument("--data", default=None)
     p.add_argument("--profile", action="store_true", help="break Planner.plan down into its stages")
     args = p.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     with threadpool_limits(1, user_api="blas"):
         ms = load_bandai(args.data, "raise-up-right-hand", styles=[LABEL])
-        mk = MotionKernels(n_harmonics=29, n_basis=30, n_frames=75).fit(length_normalise(ms, 75))
+        mk = MotionKernels(n_harmonics=args.n_harmonics, n_basis=30, n_frames=75).fit(length_normalise(ms, 75))
         ck = mk.classes_[LABEL]
         trials = [t.data for t in ms.trials]
         start = time.perf_counter()
         planner = Planner(ck)
         setup_ms = (time.perf_counter() - start) * 1e3
         peer = ProMPPeer(trials, n_weights_per_dim=12, n_steps=75) if promp_available() else None
-        cases = build_cases(mk, ck, trials, args.requests, args.n_frames, rng)
+        cases = [feasible_only(planner, c) for c in build_cases(mk, ck, trials, args.requests, args.n_frames, rng)]
         rows, timings = [], {}
         for case in cases:
             warm_up(planner, case)

@@ -108,7 +108,7 @@ def test_active_joint_limits_are_met_on_every_frame(planner: Planner, kernels: C
     request = PlanRequest(120, free_request_constraints(x, zero), frame_rate=30.0, joint_limits=limits,
                           score_bounds=False, limit_stride=10)
     result = planner.plan(request)
-    assert result.method == "piqp" and result.limit_frames
+    assert result.method in ("active-set", "piqp")
     _assert_constraints_met(result, request)
     _assert_within(result.trajectory, limits)
     assert np.any(np.isclose(result.trajectory, limits[:, 0], atol=1e-6) | np.isclose(result.trajectory, limits[:, 1],
@@ -129,7 +129,7 @@ def test_velocity_limits_are_met_on_every_frame(planner: Planner, kernels: Class
     free = planner.plan(base)
     vmax = 0.8 * np.abs(free.velocities).max(axis=0)
     result = planner.plan(PlanRequest(**{**base.__dict__, "velocity_limits": vmax}))
-    assert result.method == "piqp"
+    assert result.method in ("active-set", "piqp")
     assert np.all(np.abs(result.velocities) <= vmax + 1e-7)
     _assert_constraints_met(result, base)
 
@@ -217,3 +217,28 @@ def test_malformed_requests_get_a_specific_error(planner: Planner, kernels: Clas
     _, x, _ = _sampled(kernels, 50, seed=0)
     with pytest.raises(InputError, match=message):
         planner.plan(make(x))
+
+
+def test_active_set_and_piqp_reach_the_same_optimum(planner: Planner, kernels: ClassKernels,
+                                                    monkeypatch: pytest.MonkeyPatch) -> None:
+    """The active-set fast path stops only at a KKT point; PIQP (the fallback) must agree with it."""
+    checked = 0
+    for seed in range(16):
+        _, x, _ = _sampled(kernels, 75, seed)
+        zero = np.zeros(4)
+        lo, hi = x.min(axis=0), x.max(axis=0)
+        limits = np.column_stack([lo - 0.01, hi - 0.15 * (hi - lo)])
+        limits[:, 1] = np.maximum(limits[:, 1], x[[0, 30, 74]].max(axis=0) + 1e-3)
+        request = PlanRequest(75, (position(x[0], 0), position(x[30], 30), position(x[-1], 74), velocity(zero, 0),
+                                   velocity(zero, 74)), frame_rate=30.0, joint_limits=limits, score_bounds=True)
+        fast = planner.plan(request)
+        if fast.method != "active-set":
+            continue
+        with monkeypatch.context() as m:
+            m.setattr(Planner, "_active_set_solve", lambda *args, **kwargs: None)
+            slow = Planner(kernels).plan(request)
+        assert slow.method == "piqp"
+        np.testing.assert_allclose(fast.trajectory, slow.trajectory, atol=1e-6)
+        assert fast.objective <= slow.objective + 1e-7 * max(1.0, slow.objective)
+        checked += 1
+    assert checked >= 3

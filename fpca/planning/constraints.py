@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 from numpy.typing import NDArray
@@ -175,8 +176,9 @@ class PlanResult:
     status : "solved" or PIQP's status name
     iterations : PIQP iterations summed over limit rounds (0 for the closed form)
     solve_time_s : wall time of ``plan``
-    residuals : one per constrained joint value
-    limit_frames : frames on which joint-limit rows were imposed
+    residual_labels, residual_targets, residual_achieved : per constrained joint value: (constraint, kind,
+        frame, joint), the target and the achieved value; ``residuals`` gives them as objects
+    limit_frames : frames on which joint-limit rows were imposed (PIQP path)
     frame_rate : Hz
     """
 
@@ -189,14 +191,24 @@ class PlanResult:
     status: str
     iterations: int
     solve_time_s: float
-    residuals: tuple[ConstraintResidual, ...]
+    residual_labels: tuple[tuple[str, str, float, str], ...]
+    residual_targets: FloatArray
+    residual_achieved: FloatArray
     limit_frames: tuple[int, ...]
     frame_rate: float
     dof_names: tuple[str, ...] = field(default=())
 
+    @cached_property
+    def residuals(self) -> tuple[ConstraintResidual, ...]:
+        """One per constrained joint value."""
+        return tuple(ConstraintResidual(label, kind, frame, joint, float(t), float(a))
+                     for (label, kind, frame, joint), t, a in zip(self.residual_labels, self.residual_targets,
+                                                                   self.residual_achieved, strict=True))
+
     @property
     def max_residual(self) -> float:
-        return max((r.residual for r in self.residuals), default=0.0)
+        diff = np.abs(self.residual_achieved - self.residual_targets)
+        return float(diff.max()) if diff.size else 0.0
 
     @property
     def n_frames(self) -> int:

@@ -1,30 +1,34 @@
 """The optimal humanlike trajectory planner (Dai 2013, ch. 5), solved jointly over all postures' weights.
 
 For a class's kernels the joint trajectory is ``x(t) = m + sum_k p_k (mu_k(t) + Phi_k(t) w_k)``. The weights
-are posed in whitened form around the class centroid, ``w = c + S z`` with ``S = diag(sqrt(var))`` of the
-class's scores, so that
+are scaled around the class centroid, ``w = c + D z`` with ``D = sqrt(diag(Sigma))`` of the class's score
+prior ``Sigma`` (see :func:`score_prior`), so that
 
 - the velocity-shape objective (thesis) is ``||D Phi (w - c)||^2 = ||D J z||^2`` over all output frames and
   joints (D: forward difference; the postures are orthonormal, so the sum over postures equals the
   joint-space norm),
-- the Gaussian-prior objective ("map": the most likely scores under N(c, S^2)) is ``||z||^2``,
-- and a mix is a weighted sum (each term scaled to unit mean curvature).
+- the Gaussian-prior objective ("map": the most likely scores under N(c, Sigma)) is ``z' R^-1 z`` with
+  ``R = D^-1 Sigma D^-1`` (a correlation matrix, well conditioned thanks to the shrinkage),
+- a mix is a weighted sum (each term scaled to unit mean curvature),
+- and the score region (the class's min/max box) stays a box on z.
 
 Equality constraints (position/velocity/acceleration of chosen joints at chosen instants) are rows of
 ``A z = b``. Without active inequalities the optimum is the closed form of the KKT system, an affine map of
-``b`` cached per constraint structure (a few microseconds per request). When the closed form leaves the
-score region or a joint/velocity limit, PIQP solves the QP with those inequalities; joint limits are imposed
-on a subsampled frame grid first, checked on every frame, and violated frames are added until none is left.
-Infeasible requests are diagnosed (which constraint cannot be met, by how much), not just reported as a
-solver status.
+``b`` cached per constraint structure. When the closed form leaves the score box or a joint/velocity limit,
+an active-set loop on matrices cached per structure (limits on every frame at once) finds the optimum and
+verifies it (primal feasibility and multiplier signs: the KKT conditions of this convex QP); if it does not
+converge, PIQP solves the QP with the limits on a growing frame set. Infeasible requests are diagnosed
+(which constraint cannot be met, by how much), not just reported as a solver status.
 """
 
 from __future__ import annotations
 
 import time
 from collections import OrderedDict
-from dataclasses import dataclass, replace
+from collections.abc import Callable, Hashable
+from dataclasses import dataclass
 from functools import cached_property
+from typing import Any, TypeVar
 
 import numpy as np
 import piqp
@@ -33,22 +37,41 @@ from numpy.typing import NDArray
 
 from fpca.errors import InputError
 from fpca.kernels import ClassKernels
-from fpca.planning.constraints import Constraint, ConstraintResidual, PlanError, PlanRequest, PlanResult
+from fpca.planning.constraints import PlanError, PlanRequest, PlanResult
 
 FloatArray = NDArray[np.float64]
-EQ_TOL = 1e-9  # equality residual accepted from the least-squares feasibility check (DOF units)
+IntArray = NDArray[np.intp]
+EQ_TOL = 1e-9  # equality residual accepted from the feasibility check (DOF units)
 LIMIT_TOL = 1e-9  # joint-limit violation tolerated on the full grid (rad)
 MAX_LIMIT_ROUNDS = 8
+MAX_ACTIVE_SET_ITERATIONS = 60
 _CACHE = 64
+_T = TypeVar("_T")
+
+
+class _LRU:
+    """A small least-recently-used cache of values built on first use."""
+
+    def __init__(self) -> None:
+        self._items: OrderedDict[Hashable, Any] = OrderedDict()
+
+    def get_or(self, key: Hashable, build: Callable[[], _T]) -> _T:
+        if key in self._items:
+            self._items.move_to_end(key)
+            return self._items[key]
+        value = self._items[key] = build()
+        if len(self._items) > _CACHE:
+            self._items.popitem(last=False)
+        return value
 
 
 @dataclass(frozen=True, eq=False)
 class _Grid:
     """Everything that depends on the number of output frames only.
 
-    ``J[r]`` maps whitened weights to the r-th derivative (per unit normalised time) of the joint
-    trajectory at every frame, shape (n_frames, n_dof, n_var); ``x0[r]`` is the same derivative of the
-    centroid trajectory, shape (n_frames, n_dof).
+    ``J[r]`` maps scaled weights z to the r-th derivative (per unit normalised time) of the joint trajectory
+    at every frame, shape (n_frames, n_dof, n_var); ``x0[r]`` is the same derivative of the centroid
+    trajectory, shape (n_frames, n_dof).
     """
 
     n_frames: int
@@ -58,14 +81,31 @@ class _Grid:
 
 
 @dataclass(frozen=True, eq=False)
-class _Rows:
-    """Equality rows of a request: ``A z = b``, with what each row means."""
+class _Structure:
+    """The equality rows of one constraint structure (which kinds, instants and joints), for one length
+    and duration: ``A z = values * 1 - offset``. Built once, reused by every request of that structure."""
 
-    A: FloatArray
-    b: FloatArray
-    labels: tuple[tuple[str, str, float, int], ...]  # (constraint label, kind, frame, joint index)
-    targets: FloatArray
+    A: FloatArray  # (m, n_var), already divided by T^r
+    offset: FloatArray  # (m,), the centroid's value of each row (divided by T^r)
+    labels: tuple[tuple[str, str, float, int], ...]  # (constraint label, kind, frame, joint)
+    pinned: tuple[tuple[int, int, int], ...]  # (deriv, frame, joint) of rows on a frame
     key: tuple[object, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class _ActiveSet:
+    """Per structure, objective and inequality layout: everything the active-set loop needs."""
+
+    HiAt: FloatArray  # H^-1 A'
+    S_e: FloatArray  # A H^-1 A'
+    G: FloatArray  # (m_i, n_var) inequality rows
+    HiGt: FloatArray  # H^-1 G'
+    AHG: FloatArray  # A H^-1 G'
+    names: tuple[str, ...]
+    offset: FloatArray  # (m_i,) centroid's value of each inequality row
+    kinds: IntArray  # (m_i,) 0 score box, 1 joint limit (joint index in ``joints``), 2 velocity limit
+    joints: IntArray  # (m_i,)
+    frames: IntArray  # (m_i,) frame of a limit row (score-box rows: their variable index)
 
 
 class Planner:
@@ -79,7 +119,7 @@ class Planner:
     covariance : prior covariance of the flattened scores, (n_var, n_var); default
         :func:`score_prior`: the class's score covariance (all postures jointly: scores of different
         postures are correlated) shrunk toward its diagonal by ``shrinkage``, plus ``local_variance`` of
-        local B-spline deviations (see :func:`score_prior`)
+        local B-spline deviations
     ridge : relative ridge on the velocity objective: a constant offset has no velocity, so without
         position constraints the objective would be singular along it
     """
@@ -90,68 +130,70 @@ class Planner:
         self.kernels = kernels
         shape = (kernels.n_postures, kernels.n_harmonics)
         self.n_var = kernels.n_postures * kernels.n_harmonics
+        self.n_dof = len(kernels.dof_names)
         self.centroid = np.asarray(kernels.centroid if centroid is None else centroid, dtype=np.float64)
         if self.centroid.shape != shape:
             raise InputError(f"centroid must have shape {shape}", field="centroid")
         cov = score_prior(kernels, shrinkage, local_variance) if covariance is None else np.asarray(covariance, float)
-        if cov.shape != (self.n_var, self.n_var):
-            raise InputError(f"covariance must have shape ({self.n_var}, {self.n_var})", field="covariance")
-        self.factor = np.linalg.cholesky(cov)  # L: w = c + L z
+        if cov.shape != (self.n_var, self.n_var) or not np.all(np.diag(cov) > 0):
+            raise InputError(f"covariance must be ({self.n_var}, {self.n_var}) with a positive diagonal",
+                             field="covariance")
+        self.scale = np.sqrt(np.diag(cov))  # D
+        correlation = cov / np.outer(self.scale, self.scale)
+        precision = np.linalg.inv(correlation)
+        self.precision = (precision + precision.T) / (2 * np.mean(np.diag(precision)))  # R^-1, unit mean diagonal
         self.ridge = ridge
-        self.n_dof = len(kernels.dof_names)
         self._harmonics = np.stack([k.harmonics for k in kernels.kernels])  # (K, L, n_basis)
         self._means = np.stack([k.mean for k in kernels.kernels])  # (K, n_basis)
-        self._grids: OrderedDict[int, _Grid] = OrderedDict()
-        self._maps: OrderedDict[tuple[object, ...], FloatArray] = OrderedDict()
+        self._grids = _LRU()
+        self._structures = _LRU()
+        self._hessians = _LRU()
+        self._active_sets = _LRU()
         self._solvers: OrderedDict[tuple[object, ...], piqp.DenseSolver] = OrderedDict()
 
     @cached_property
-    def score_box(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The class's score region as rows on whitened weights: lo <= L z <= hi, (L, lo, hi)."""
+    def score_box(self) -> tuple[FloatArray, FloatArray]:
+        """The class's score region on the scaled weights z, each shape (n_var,)."""
         c = self.centroid.reshape(-1)
-        return self.factor, self.kernels.score_min.reshape(-1) - c, self.kernels.score_max.reshape(-1) - c
+        return ((self.kernels.score_min.reshape(-1) - c) / self.scale,
+                (self.kernels.score_max.reshape(-1) - c) / self.scale)
 
     # ------------------------------------------------------------------ precomputation
     def grid(self, n_frames: int) -> _Grid:
         """The per-length matrices (computed once per number of frames, kept for the next requests)."""
-        if n_frames in self._grids:
-            self._grids.move_to_end(n_frames)
-            return self._grids[n_frames]
+        return self._grids.get_or(n_frames, lambda: self._build_grid(n_frames))
+
+    def _build_grid(self, n_frames: int) -> _Grid:
         tau = np.linspace(0.0, 1.0, n_frames)
-        J, x0 = [], []
-        for r in range(3):
-            J_r, x0_r = self._maps_at(tau, r)
-            J.append(J_r)
-            x0.append(x0_r)
+        J, x0 = zip(*(self._maps_at(tau, r) for r in range(3)), strict=True)
         dJ = np.diff(J[0], axis=0).reshape(-1, self.n_var)
         H = dJ.T @ dJ
         H /= np.trace(H) / self.n_var
-        grid = _Grid(n_frames, (J[0], J[1], J[2]), (x0[0], x0[1], x0[2]), H)
-        self._grids[n_frames] = grid
-        if len(self._grids) > _CACHE:
-            self._grids.popitem(last=False)
-        return grid
+        return _Grid(n_frames, (J[0], J[1], J[2]), (x0[0], x0[1], x0[2]), H)
 
     def _maps_at(self, tau: FloatArray, deriv: int) -> tuple[FloatArray, FloatArray]:
         """(J (n_t, n_dof, n_var), x0 (n_t, n_dof)) of the ``deriv``-th derivative at normalised times."""
         ck = self.kernels
         design = ck.basis.design(tau, deriv)  # (n_t, n_basis)
         phi = np.einsum("tb,klb->tkl", design, self._harmonics)  # (n_t, K, L)
-        J = np.einsum("tkl,kd->tdkl", phi, ck.postures).reshape(len(tau), self.n_dof, self.n_var) @ self.factor
+        J = np.einsum("tkl,kd->tdkl", phi, ck.postures).reshape(len(tau), self.n_dof, self.n_var) * self.scale
         curves = design @ self._means.T + np.einsum("tkl,kl->tk", phi, self.centroid)  # (n_t, K)
         x0 = curves @ ck.postures + (ck.mean_posture if deriv == 0 else 0.0)
         return J, x0
 
     def hessian(self, grid: _Grid, request: PlanRequest) -> FloatArray:
-        """The objective's Hessian in whitened weights (the linear term is zero: both targets are z = 0)."""
-        eye = np.eye(self.n_var)
+        """The objective's Hessian in z (the linear term is zero: both targets are z = 0)."""
+        key = (grid.n_frames, request.objective, request.weights)
+        return self._hessians.get_or(key, lambda: self._build_hessian(grid, request))
+
+    def _build_hessian(self, grid: _Grid, request: PlanRequest) -> FloatArray:
         if request.objective == "map":
-            return eye
-        H = grid.H_velocity + self.ridge * eye
+            return self.precision
+        H = grid.H_velocity + self.ridge * np.eye(self.n_var)
         if request.objective == "velocity":
             return H
         wv, wp = request.weights
-        return wv * H + wp * eye
+        return np.asarray(wv * H + wp * self.precision)
 
     # ------------------------------------------------------------------ planning
     def plan(self, request: PlanRequest) -> PlanResult:
@@ -160,15 +202,26 @@ class Planner:
         grid = self.grid(request.n_frames)
         T = request.duration_s(self.kernels.duration)
         limits = self._checked_limits(request)
-        rows = self._rows(grid, request, T, limits)
+        vmax = self._checked_velocity_limits(request)
+        structure, values = self._structure(grid, request, T)
+        b = values - structure.offset
+        self._check_against_limits(structure, values, limits)
         H = self.hessian(grid, request)
-        z = self._closed_form(H, rows, request)
+        z = self._closed_form(H, structure, b, request)
         method, status, iterations = "closed-form", "solved", 0
         limit_frames: tuple[int, ...] = ()
-        if not self._inequalities_hold(z, grid, request, T, limits):
-            z, status, iterations, limit_frames = self._solve_qp(H, rows, grid, request, T, limits)
-            method = "piqp"
-        return self._result(z, grid, rows, request, T, H, method, status, iterations, limit_frames,
+        if request.score_bounds or limits is not None or vmax is not None:
+            active = self._active_set_of(grid, structure, H, request, T)
+            lo, hi = self._bounds(active, grid, request, T, limits, vmax)
+            if not _feasible(active.G @ z, lo, hi):
+                solved = self._active_set_solve(active, b, lo, hi)
+                if solved is not None:
+                    z, iterations = solved
+                    method = "active-set"
+                else:
+                    z, status, iterations, limit_frames = self._solve_qp(H, structure, b, grid, request, T, limits)
+                    method = "piqp"
+        return self._result(z, grid, structure, values, T, H, method, status, iterations, limit_frames,
                             time.perf_counter() - start)
 
     def _checked_limits(self, request: PlanRequest) -> FloatArray | None:
@@ -180,99 +233,217 @@ class Planner:
                              field="joint_limits")
         return lim
 
-    def _rows(self, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None) -> _Rows:
-        A, b, labels, targets, key = [], [], [], [], []
+    def _checked_velocity_limits(self, request: PlanRequest) -> FloatArray | None:
+        if request.velocity_limits is None:
+            return None
+        vmax = np.asarray(request.velocity_limits, dtype=np.float64).reshape(-1)
+        if vmax.shape != (self.n_dof,) or not np.all(vmax > 0):
+            raise InputError(f"velocity_limits must be {self.n_dof} positive values (rad/s)",
+                             field="velocity_limits")
+        return vmax
+
+    # ------------------------------------------------------------------ equality rows
+    def _structure(self, grid: _Grid, request: PlanRequest, T: float) -> tuple[_Structure, FloatArray]:
+        """The cached rows of this request's constraint structure and its constrained values, shape (m,)."""
+        key_parts, values = [], []
         seen: dict[tuple[int, float, int], tuple[str, float]] = {}
         for con in request.constraints:
             if con.values.shape != (self.n_dof,):
                 raise InputError(f"constraint {con.label}: {con.values.size} values for {self.n_dof} joints "
                                  f"({', '.join(self.kernels.dof_names)})", field="values")
-            tau = con.tau(request.n_frames)
-            frame = tau * (request.n_frames - 1)
-            J_r, x0_r = self._rows_at(grid, con, tau)
-            for d in np.flatnonzero(~np.isnan(con.values)):
+            tau = round(con.tau(request.n_frames), 12)
+            joints = []
+            for d in np.flatnonzero(~np.isnan(con.values)).tolist():
                 value = float(con.values[d])
-                self._check_against_limits(con, int(d), value, limits)
-                previous = seen.setdefault((con.deriv, round(tau, 12), int(d)), (con.label, value))
+                previous = seen.setdefault((con.deriv, tau, d), (con.label, value))
                 if previous[1] != value:
-                    raise PlanError(f"constraints {previous[0]} and {con.label} contradict each other: "
-                                    f"{con.kind} of {self.kernels.dof_names[d]} at frame {frame:g} is "
+                    raise PlanError(f"constraints {previous[0]} and {con.label} contradict each other: {con.kind} "
+                                    f"of {self.kernels.dof_names[d]} at frame {tau * (request.n_frames - 1):g} is "
                                     f"{previous[1]:.6g} and {value:.6g}", constraint=con.label)
-                if previous[0] != con.label:
-                    continue  # the same requirement twice: one row is enough
-                scale = T ** -con.deriv
-                A.append(J_r[d] * scale)
-                b.append(value - x0_r[d] * scale)
-                labels.append((con.label, con.kind, frame, int(d)))
-                targets.append(value)
-                key.append((con.deriv, round(tau, 12), int(d)))
-        key_t = (request.n_frames, round(T, 12), tuple(key))
-        A_arr = np.array(A).reshape(len(A), self.n_var)
-        return _Rows(A_arr, np.array(b), tuple(labels), np.array(targets), key_t)
+                if previous[0] == con.label:  # the same requirement twice needs one row
+                    joints.append(d)
+                    values.append(value)
+            key_parts.append((con.deriv, tau, tuple(joints), con.label, con.kind))
+        key = (request.n_frames, round(T, 12), tuple(key_parts))
+        structure = self._structures.get_or(key, lambda: self._build_structure(grid, key_parts, T, key))
+        return structure, np.array(values)
 
-    def _rows_at(self, grid: _Grid, con: Constraint, tau: float) -> tuple[FloatArray, FloatArray]:
-        frame = tau * (grid.n_frames - 1)
-        if abs(frame - round(frame)) < 1e-9:
-            j = int(round(frame))
-            return grid.J[con.deriv][j], grid.x0[con.deriv][j]
-        J, x0 = self._maps_at(np.array([tau]), con.deriv)
-        return J[0], x0[0]
+    def _build_structure(self, grid: _Grid, parts: list[tuple[int, float, tuple[int, ...], str, str]],
+                         T: float, key: tuple[object, ...]) -> _Structure:
+        A, offset, labels, pinned = [], [], [], []
+        for deriv, tau, joints, label, kind in parts:
+            frame = tau * (grid.n_frames - 1)
+            on_frame = abs(frame - round(frame)) < 1e-9
+            if on_frame:
+                J_r, x0_r = grid.J[deriv][int(round(frame))], grid.x0[deriv][int(round(frame))]
+            else:
+                J, x0 = self._maps_at(np.array([tau]), deriv)
+                J_r, x0_r = J[0], x0[0]
+            for d in joints:
+                A.append(J_r[d] * T**-deriv)
+                offset.append(x0_r[d] * T**-deriv)
+                labels.append((label, kind, frame, d))
+                if on_frame:
+                    pinned.append((deriv, int(round(frame)), d))
+        return _Structure(np.array(A).reshape(len(A), self.n_var), np.array(offset), tuple(labels), tuple(pinned),
+                          key)
 
-    def _check_against_limits(self, con: Constraint, d: int, value: float, limits: FloatArray | None) -> None:
-        if limits is None or con.kind != "position":
+    def _check_against_limits(self, structure: _Structure, values: FloatArray, limits: FloatArray | None) -> None:
+        if limits is None:
             return
-        lo, hi = limits[d]
-        if not lo - LIMIT_TOL <= value <= hi + LIMIT_TOL:
-            raise PlanError(f"constraint {con.label}: {self.kernels.dof_names[d]} = {value:.6g} rad is outside "
-                            f"its joint limits [{lo:.6g}, {hi:.6g}]", constraint=con.label)
+        for (label, kind, _, d), value in zip(structure.labels, values, strict=True):
+            lo, hi = limits[d]
+            if kind == "position" and not lo - LIMIT_TOL <= value <= hi + LIMIT_TOL:
+                raise PlanError(f"constraint {label}: {self.kernels.dof_names[d]} = {value:.6g} rad is outside "
+                                f"its joint limits [{lo:.6g}, {hi:.6g}]", constraint=label)
 
     # ------------------------------------------------------------------ equality-only closed form
-    def _closed_form(self, H: FloatArray, rows: _Rows, request: PlanRequest) -> FloatArray:
-        if rows.A.shape[0] == 0:
+    def _closed_form(self, H: FloatArray, structure: _Structure, b: FloatArray, request: PlanRequest) -> FloatArray:
+        if structure.A.shape[0] == 0:
             return np.zeros(self.n_var)
-        key = (rows.key, request.objective, request.weights)
-        gain = self._maps.get(key)
-        if gain is None:
-            gain = self._gain(H, rows)
-            self._maps[key] = gain
-            if len(self._maps) > _CACHE:
-                self._maps.popitem(last=False)
-        z = gain @ rows.b
-        residual = rows.A @ z - rows.b
-        if np.max(np.abs(residual)) > EQ_TOL * max(1.0, float(np.max(np.abs(rows.b)))):
-            self._raise_unmeetable(rows, residual)
-        return z
+        gain = self._gain(H, structure, request)
+        z = gain @ b
+        residual = structure.A @ z - b
+        if np.max(np.abs(residual)) > EQ_TOL * max(1.0, float(np.max(np.abs(b)))):
+            self._raise_unmeetable(structure, residual)
+        return np.asarray(z)
 
-    def _gain(self, H: FloatArray, rows: _Rows) -> FloatArray:
+    def _gain(self, H: FloatArray, structure: _Structure, request: PlanRequest) -> FloatArray:
         """The map b -> z minimising z'Hz subject to A z = b: H^-1 A' (A H^-1 A')^+ (pseudo-inverse, so that
         consistent redundant rows are fine and inconsistent ones show up as a residual)."""
-        chol = scipy.linalg.cho_factor(H)
-        HiAt = scipy.linalg.cho_solve(chol, rows.A.T)  # (n_var, m)
-        S = rows.A @ HiAt
-        return HiAt @ np.linalg.pinv(S, rcond=1e-10, hermitian=True)
+        def build() -> FloatArray:
+            HiAt = scipy.linalg.cho_solve(scipy.linalg.cho_factor(H), structure.A.T)
+            return np.asarray(HiAt @ np.linalg.pinv(structure.A @ HiAt, rcond=1e-10, hermitian=True))
 
-    def _raise_unmeetable(self, rows: _Rows, residual: FloatArray) -> None:
+        return self._structures.get_or(("gain", structure.key, request.objective, request.weights), build)
+
+    def _raise_unmeetable(self, structure: _Structure, residual: FloatArray) -> None:
         worst = int(np.argmax(np.abs(residual)))
-        label, kind, frame, d = rows.labels[worst]
-        rank = np.linalg.matrix_rank(rows.A)
+        label, kind, frame, d = structure.labels[worst]
+        rank = np.linalg.matrix_rank(structure.A)
         raise PlanError(
             f"the kernels cannot meet constraint {label}: {kind} of {self.kernels.dof_names[d]} at frame {frame:g} "
-            f"misses by {abs(residual[worst]):.3g}; {rows.A.shape[0]} constrained values but only {rank} independent "
-            f"ones are reachable with {self.kernels.n_postures} postures x {self.kernels.n_harmonics} harmonics "
-            "(add harmonics, or drop or move constraints)", constraint=label)
+            f"misses by {abs(residual[worst]):.3g}; {structure.A.shape[0]} constrained values but only {rank} "
+            f"independent ones are reachable with {self.kernels.n_postures} postures x {self.kernels.n_harmonics} "
+            "harmonics (add harmonics, or drop or move constraints)", constraint=label)
 
-    # ------------------------------------------------------------------ inequalities
-    def _inequality_rows(self, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None,
-                         frames: NDArray[np.intp]) -> tuple[FloatArray, FloatArray, FloatArray, list[str]]:
-        """(G, h_l, h_u, names) of joint limits at ``frames`` and velocity limits on every frame."""
-        G, lo, hi, names = [], [], [], []
+    # ------------------------------------------------------------------ inequalities: active set
+    def _active_set_of(self, grid: _Grid, structure: _Structure, H: FloatArray, request: PlanRequest,
+                       T: float) -> _ActiveSet:
+        key = ("active", structure.key, request.objective, request.weights, request.score_bounds,
+               request.joint_limits is not None, request.velocity_limits is not None)
+        return self._active_sets.get_or(key, lambda: self._build_active_set(grid, structure, H, request, T))
+
+    def _build_active_set(self, grid: _Grid, structure: _Structure, H: FloatArray, request: PlanRequest,
+                          T: float) -> _ActiveSet:
+        G, offset, kinds, joints, frames, names = [], [], [], [], [], []
+        pinned = set(structure.pinned)
         if request.score_bounds:
-            L, s_lo, s_hi = self.score_box
-            G.append(L)
-            lo.append(s_lo)
-            hi.append(s_hi)
+            G.append(np.eye(self.n_var))
+            offset.append(np.zeros(self.n_var))
+            kinds.append(np.zeros(self.n_var, dtype=np.intp))
+            joints.append(np.zeros(self.n_var, dtype=np.intp))
+            frames.append(np.arange(self.n_var, dtype=np.intp))
             names += [f"score bound of posture {k} harmonic {h}" for k in range(self.kernels.n_postures)
                       for h in range(self.kernels.n_harmonics)]
+        for kind, deriv, present in ((1, 0, request.joint_limits is not None),
+                                     (2, 1, request.velocity_limits is not None)):
+            if not present:
+                continue
+            # rows pinned by an equality constraint on the same frame and joint are met by it
+            rows = [(f, d) for f in range(grid.n_frames) for d in range(self.n_dof) if (deriv, f, d) not in pinned]
+            f_idx, d_idx = (np.array(x, dtype=np.intp) for x in zip(*rows, strict=True))
+            G.append(grid.J[deriv][f_idx, d_idx] / T**deriv)
+            offset.append(grid.x0[deriv][f_idx, d_idx] / T**deriv)
+            kinds.append(np.full(len(rows), kind, dtype=np.intp))
+            joints.append(d_idx)
+            frames.append(f_idx)
+            what = "joint limit" if kind == 1 else "velocity limit"
+            names += [f"{what} of {self.kernels.dof_names[d]} at frame {f}" for f, d in rows]
+        G_all = np.vstack(G)
+        chol = scipy.linalg.cho_factor(H)
+        HiGt = scipy.linalg.cho_solve(chol, G_all.T)
+        HiAt = scipy.linalg.cho_solve(chol, structure.A.T) if structure.A.shape[0] else np.zeros((self.n_var, 0))
+        return _ActiveSet(HiAt=HiAt, S_e=structure.A @ HiAt, G=G_all, HiGt=HiGt,
+                          AHG=structure.A @ HiGt, names=tuple(names), offset=np.concatenate(offset),
+                          kinds=np.concatenate(kinds), joints=np.concatenate(joints), frames=np.concatenate(frames))
+
+    def _bounds(self, active: _ActiveSet, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None,
+                vmax: FloatArray | None) -> tuple[FloatArray, FloatArray]:
+        """Lower and upper bounds of every inequality row for this request, each shape (m_i,)."""
+        lo = np.empty(active.G.shape[0])
+        hi = np.empty_like(lo)
+        box = active.kinds == 0
+        if box.any():
+            lo[box], hi[box] = self.score_box
+        for kind, bounds in ((1, limits), (2, None if vmax is None else np.column_stack([-vmax, vmax]))):
+            rows = active.kinds == kind
+            if bounds is not None and rows.any():
+                lo[rows] = bounds[active.joints[rows], 0] - active.offset[rows]
+                hi[rows] = bounds[active.joints[rows], 1] - active.offset[rows]
+        return lo, hi
+
+    def _active_set_solve(self, active: _ActiveSet, b: FloatArray, lo: FloatArray, hi: FloatArray
+                          ) -> tuple[FloatArray, int] | None:
+        """Primal-dual active-set iterations on cached matrices; None if they do not reach a KKT point.
+
+        The working set holds inequality rows at a bound (+1 upper, -1 lower). Each iteration solves the
+        equality-constrained problem with those rows as equalities, adds every row then violated, or, when
+        none is, drops the row whose multiplier has the wrong sign; it stops at a point that is feasible
+        with correct multiplier signs, which for this convex QP is the optimum.
+        """
+        working: dict[int, int] = {}
+        m_e = b.size
+        seen: set[frozenset[tuple[int, int]]] = set()
+        skipped: set[int] = set()  # rows found (nearly) dependent on the working set
+        added: list[int] = []
+        careful = False  # after a repeated working set: one change per iteration (anti-cycling)
+        for iteration in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
+            state = frozenset(working.items())
+            careful = careful or state in seen
+            seen.add(state)
+            rows = np.fromiter(working, dtype=np.intp, count=len(working))
+            side = np.fromiter(working.values(), dtype=np.float64, count=len(working))
+            d = np.concatenate([b, np.where(side > 0, hi[rows], lo[rows])])
+            HiGt_w = active.HiGt[:, rows]
+            S = np.block([[active.S_e, active.AHG[:, rows]], [active.AHG[:, rows].T, active.G[rows] @ HiGt_w]])
+            lam = _solve_spd(S, d)
+            if lam is None:  # the rows just added depend on the others: set them aside
+                if not added:
+                    return None
+                for i in added:
+                    del working[i]
+                    skipped.add(i)
+                added = []
+                continue
+            z = active.HiAt @ lam[:m_e] + HiGt_w @ lam[m_e:]
+            g = active.G @ z
+            excess = np.maximum(g - hi, lo - g)
+            excess[rows] = 0.0
+            violated = np.flatnonzero(excess > LIMIT_TOL)
+            if violated.size:
+                fresh = violated[~np.isin(violated, list(skipped))] if skipped else violated
+                if fresh.size == 0:
+                    return None  # only dependent rows are violated: leave it to PIQP (and its diagnosis)
+                added = [int(fresh[np.argmax(excess[fresh])])] if careful else \
+                    _representatives(fresh, excess, active).tolist()
+                for i in added:
+                    working[i] = 1 if g[i] > hi[i] else -1
+                continue
+            added = []
+            wrong = lam[m_e:] * side  # must be <= 0: upper rows need lam <= 0, lower rows lam >= 0
+            tol = 1e-10 * max(1.0, float(np.max(np.abs(lam))))
+            if wrong.size == 0 or np.max(wrong) <= tol:
+                return z, iteration
+            for i in [rows[int(np.argmax(wrong))]] if careful else rows[wrong > tol]:
+                del working[int(i)]
+        return None
+
+    # ------------------------------------------------------------------ inequalities: PIQP fallback
+    def _ineq_rows_at(self, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None,
+                      frames: IntArray) -> tuple[FloatArray, FloatArray, FloatArray, list[str]]:
+        """(G, h_l, h_u, names) of joint limits at ``frames`` and velocity limits on every frame."""
+        G, lo, hi, names = [], [], [], []
         if limits is not None and frames.size:
             G.append(grid.J[0][frames].reshape(-1, self.n_var))
             x0 = grid.x0[0][frames]
@@ -280,11 +451,8 @@ class Planner:
             hi.append((limits[:, 1] - x0).reshape(-1))
             names += [f"joint limit of {self.kernels.dof_names[d]} at frame {f}" for f in frames
                       for d in range(self.n_dof)]
-        if request.velocity_limits is not None:
-            vmax = np.asarray(request.velocity_limits, dtype=np.float64).reshape(-1)
-            if vmax.shape != (self.n_dof,) or np.any(vmax <= 0):
-                raise InputError(f"velocity_limits must be {self.n_dof} positive values (rad/s)",
-                                 field="velocity_limits")
+        vmax = self._checked_velocity_limits(request)
+        if vmax is not None:
             G.append(grid.J[1].reshape(-1, self.n_var) / T)
             v0 = grid.x0[1] / T
             lo.append((-vmax - v0).reshape(-1))
@@ -295,45 +463,28 @@ class Planner:
             return np.zeros((0, self.n_var)), np.zeros(0), np.zeros(0), []
         return np.vstack(G), np.concatenate(lo), np.concatenate(hi), names
 
-    def _violated_frames(self, z: FloatArray, grid: _Grid, limits: FloatArray | None) -> NDArray[np.intp]:
+    def _violated_frames(self, z: FloatArray, grid: _Grid, limits: FloatArray | None) -> IntArray:
         if limits is None:
             return np.zeros(0, dtype=np.intp)
         x = grid.x0[0] + grid.J[0] @ z
         bad = (x < limits[:, 0] - LIMIT_TOL) | (x > limits[:, 1] + LIMIT_TOL)
         return np.flatnonzero(bad.any(axis=1))
 
-    def _inequalities_hold(self, z: FloatArray, grid: _Grid, request: PlanRequest, T: float,
-                           limits: FloatArray | None) -> bool:
-        if request.score_bounds:
-            L, lo, hi = self.score_box
-            w = L @ z
-            if np.any(w < lo - 1e-12) or np.any(w > hi + 1e-12):
-                return False
-        if self._violated_frames(z, grid, limits).size:
-            return False
-        if request.velocity_limits is not None:
-            G, lo_v, hi_v, _ = self._inequality_rows(grid, replace(request, score_bounds=False), T, None,
-                                                     np.zeros(0, dtype=np.intp))
-            v = G @ z
-            if np.any(v < lo_v - LIMIT_TOL) or np.any(v > hi_v + LIMIT_TOL):
-                return False
-        return True
-
-    def _solve_qp(self, H: FloatArray, rows: _Rows, grid: _Grid, request: PlanRequest, T: float,
-                  limits: FloatArray | None) -> tuple[FloatArray, str, int, tuple[int, ...]]:
+    def _solve_qp(self, H: FloatArray, structure: _Structure, b: FloatArray, grid: _Grid, request: PlanRequest,
+                  T: float, limits: FloatArray | None) -> tuple[FloatArray, str, int, tuple[int, ...]]:
         """PIQP with the inequalities; joint limits on a growing frame set until every frame is met."""
-        constrained = {int(round(f)) for _, _, f, _ in rows.labels}
+        constrained = {int(round(f)) for _, _, f, _ in structure.labels}
         frames = np.array(sorted(set(range(0, grid.n_frames, request.limit_stride)) | constrained
                                  | {grid.n_frames - 1}), dtype=np.intp) if limits is not None else \
             np.zeros(0, dtype=np.intp)
         iterations = 0
         for _ in range(MAX_LIMIT_ROUNDS):
-            G, h_l, h_u, names = self._inequality_rows(grid, request, T, limits, frames)
-            z, status, iters = self._piqp(H, rows, G, h_l, h_u, request, frames)
+            G, h_l, h_u, names = self._ineq_rows_at(grid, request, T, limits, frames)
+            z, status, iters = self._piqp(H, structure, b, G, h_l, h_u, request, frames)
             iterations += iters
             if status != "solved":
-                self._raise_infeasible(rows, G, h_l, h_u, names, request, status)
-            z = self._polish(z, rows)
+                self._raise_infeasible(structure, b, G, h_l, h_u, names, request, status)
+            z = self._polish(z, structure, b)
             violated = self._violated_frames(z, grid, limits)
             if violated.size == 0:
                 return z, status, iterations, tuple(int(f) for f in frames)
@@ -341,28 +492,27 @@ class Planner:
         raise PlanError(f"joint limits still violated after {MAX_LIMIT_ROUNDS} rounds of adding frames "
                         f"(frames {violated[:10].tolist()})", constraint="joint_limits")
 
-    def _piqp(self, H: FloatArray, rows: _Rows, G: FloatArray, h_l: FloatArray, h_u: FloatArray,
-              request: PlanRequest, frames: NDArray[np.intp]) -> tuple[FloatArray, str, int]:
-        key = (rows.key, request.objective, request.weights, request.score_bounds, G.shape, tuple(frames.tolist()),
-               request.velocity_limits is not None)
+    def _piqp(self, H: FloatArray, structure: _Structure, b: FloatArray, G: FloatArray, h_l: FloatArray,
+              h_u: FloatArray, request: PlanRequest, frames: IntArray) -> tuple[FloatArray, str, int]:
+        key = (structure.key, request.objective, request.weights, request.score_bounds, G.shape,
+               tuple(frames.tolist()), request.velocity_limits is not None)
         solver = self._solvers.get(key)
-        A = rows.A if rows.A.shape[0] else None
-        b = rows.b if rows.A.shape[0] else None
-        Gm = G if G.shape[0] else None
-        hl = h_l if G.shape[0] else None
-        hu = h_u if G.shape[0] else None
+        has_eq, has_g = structure.A.shape[0] > 0, G.shape[0] > 0
+        box = self.score_box if request.score_bounds else (None, None)
         if solver is None:
             solver = piqp.DenseSolver()
             solver.settings.verbose = False
             solver.settings.eps_abs = 1e-10
             solver.settings.eps_rel = 1e-10
             solver.settings.max_iter = 200
-            solver.setup(P=np.asfortranarray(H), c=np.zeros(self.n_var), A=_f(A), b=b, G=_f(Gm), h_l=hl, h_u=hu)
+            solver.setup(P=np.asfortranarray(H), c=np.zeros(self.n_var), A=_f(structure.A) if has_eq else None,
+                         b=b if has_eq else None, G=_f(G) if has_g else None, h_l=h_l if has_g else None,
+                         h_u=h_u if has_g else None, x_l=box[0], x_u=box[1])
             self._solvers[key] = solver
             if len(self._solvers) > _CACHE:
                 self._solvers.popitem(last=False)
         else:
-            solver.update(b=b, h_l=hl, h_u=hu)
+            solver.update(b=b if has_eq else None, h_l=h_l if has_g else None, h_u=h_u if has_g else None)
         status = solver.solve()
         info = solver.result.info
         if status != piqp.PIQP_SOLVED:
@@ -370,17 +520,24 @@ class Planner:
         name = "solved" if status == piqp.PIQP_SOLVED else str(status).rsplit(".", 1)[-1]
         return np.array(solver.result.x, copy=True), name, int(info.iter)
 
-    def _polish(self, z: FloatArray, rows: _Rows) -> FloatArray:
+    def _polish(self, z: FloatArray, structure: _Structure, b: FloatArray) -> FloatArray:
         """Remove the interior-point method's last ~1e-10 of equality residual (minimal-norm correction)."""
-        if rows.A.shape[0] == 0:
+        if structure.A.shape[0] == 0:
             return z
-        r = rows.b - rows.A @ z
-        return z + np.linalg.lstsq(rows.A, r, rcond=None)[0]
+        r = b - structure.A @ z
+        return z + np.linalg.lstsq(structure.A, r, rcond=None)[0]
 
-    def _raise_infeasible(self, rows: _Rows, G: FloatArray, h_l: FloatArray, h_u: FloatArray, names: list[str],
-                          request: PlanRequest, status: str) -> None:
+    def _raise_infeasible(self, structure: _Structure, b: FloatArray, G: FloatArray, h_l: FloatArray,
+                          h_u: FloatArray, names: list[str], request: PlanRequest, status: str) -> None:
         """Solve with a slack on every inequality; the largest slack names what cannot be met."""
-        n, m = self.n_var, G.shape[0]
+        n = self.n_var
+        if request.score_bounds:
+            lo, hi = self.score_box
+            G = np.vstack([np.eye(n), G])
+            h_l, h_u = np.concatenate([lo, h_l]), np.concatenate([hi, h_u])
+            names = [f"score bound of posture {k} harmonic {h}" for k in range(self.kernels.n_postures)
+                     for h in range(self.kernels.n_harmonics)] + names
+        m = G.shape[0]
         # variables [z, s (m)]: minimise the sum of slacks (+ a tiny ridge for uniqueness)
         P = np.zeros((n + m, n + m))
         P[np.diag_indices_from(P)] = 1e-8
@@ -391,9 +548,9 @@ class Planner:
         solver = piqp.DenseSolver()
         solver.settings.verbose = False
         x_l = np.concatenate([np.full(n, -np.inf), np.zeros(m)])
-        A_s = np.hstack([rows.A, np.zeros((rows.A.shape[0], m))])
-        solver.setup(P=np.asfortranarray(P), c=c, A=_f(A_s) if rows.A.shape[0] else None,
-                     b=rows.b if rows.A.shape[0] else None, G=_f(Gs[finite]), h_l=None, h_u=hs_u[finite], x_l=x_l,
+        A_s = np.hstack([structure.A, np.zeros((structure.A.shape[0], m))])
+        solver.setup(P=np.asfortranarray(P), c=c, A=_f(A_s) if structure.A.shape[0] else None,
+                     b=b if structure.A.shape[0] else None, G=_f(Gs[finite]), h_l=None, h_u=hs_u[finite], x_l=x_l,
                      x_u=None)
         if solver.solve() != piqp.PIQP_SOLVED:
             raise PlanError(f"no plan meets the constraints and limits (solver status {status}); the slack "
@@ -405,24 +562,64 @@ class Planner:
                         "relax that limit or move the constraints", constraint=what)
 
     # ------------------------------------------------------------------ result
-    def _result(self, z: FloatArray, grid: _Grid, rows: _Rows, request: PlanRequest, T: float, H: FloatArray,
-                method: str, status: str, iterations: int, limit_frames: tuple[int, ...],
+    def _result(self, z: FloatArray, grid: _Grid, structure: _Structure, values: FloatArray, T: float,
+                H: FloatArray, method: str, status: str, iterations: int, limit_frames: tuple[int, ...],
                 elapsed: float) -> PlanResult:
         x = grid.x0[0] + grid.J[0] @ z
         v = (grid.x0[1] + grid.J[1] @ z) / T
         a = (grid.x0[2] + grid.J[2] @ z) / T**2
-        achieved = rows.A @ z - rows.b + rows.targets if rows.A.shape[0] else np.zeros(0)
-        residuals = tuple(ConstraintResidual(label, kind, frame, self.kernels.dof_names[d], float(t), float(ach))
-                          for (label, kind, frame, d), t, ach in zip(rows.labels, rows.targets, achieved, strict=True))
-        w = (self.centroid.reshape(-1) + self.factor @ z).reshape(self.centroid.shape)
+        achieved = structure.A @ z + structure.offset if structure.A.shape[0] else np.zeros(0)
+        w = (self.centroid.reshape(-1) + self.scale * z).reshape(self.centroid.shape)
+        labels = tuple((label, kind, frame, self.kernels.dof_names[d]) for label, kind, frame, d in structure.labels)
         return PlanResult(trajectory=x, velocities=v, accelerations=a, weights=w, objective=float(z @ H @ z),
                           method=method, status=status, iterations=iterations, solve_time_s=elapsed,
-                          residuals=residuals, limit_frames=limit_frames, frame_rate=(request.n_frames - 1) / T,
+                          residual_labels=labels, residual_targets=values, residual_achieved=achieved,
+                          limit_frames=limit_frames, frame_rate=(grid.n_frames - 1) / T,
                           dof_names=self.kernels.dof_names)
 
     def mean_trajectory(self, n_frames: int) -> FloatArray:
         """The class centroid's trajectory (no constraints), shape (n_frames, n_dof)."""
         return self.grid(n_frames).x0[0].copy()
+
+
+def _representatives(violated: IntArray, excess: FloatArray, active: _ActiveSet) -> IntArray:
+    """The rows to add: every violated score bound (independent rows), and of joint/velocity limit rows only
+    the worst of each run of consecutive frames of a joint (neighbouring frames' rows are nearly parallel,
+    which would make the working-set system singular)."""
+    box = violated[active.kinds[violated] == 0]
+    limit = violated[active.kinds[violated] != 0]
+    if limit.size == 0:
+        return box
+    order = np.lexsort((active.frames[limit], active.joints[limit], active.kinds[limit]))
+    limit = limit[order]
+    new_run = np.ones(limit.size, dtype=bool)
+    new_run[1:] = ((np.diff(active.frames[limit]) != 1) | (np.diff(active.joints[limit]) != 0)
+                   | (np.diff(active.kinds[limit]) != 0))
+    run_id = np.cumsum(new_run) - 1
+    best = np.full(run_id[-1] + 1, -1, dtype=np.intp)
+    for r, i in zip(run_id, limit, strict=True):
+        if best[r] < 0 or excess[i] > excess[best[r]]:
+            best[r] = i
+    return np.concatenate([box, best])
+
+
+def _solve_spd(S: FloatArray, d: FloatArray) -> FloatArray | None:
+    """Solve the working-set system (symmetric positive definite when its rows are independent); None when
+    it is singular or nearly so (a Cholesky pivot below 1e-7 of the largest)."""
+    if d.size == 0:
+        return d
+    try:
+        factor, lower = scipy.linalg.cho_factor(S, check_finite=False)
+    except np.linalg.LinAlgError:
+        return None
+    pivots = np.abs(np.diag(factor))
+    if pivots.min() < 1e-7 * pivots.max():
+        return None
+    return np.asarray(scipy.linalg.cho_solve((factor, lower), d, check_finite=False))
+
+
+def _feasible(g: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
+    return bool(np.all(g >= lo - LIMIT_TOL) and np.all(g <= hi + LIMIT_TOL))
 
 
 def score_covariance(scores: FloatArray, shrinkage: float = 0.1) -> FloatArray:
