@@ -2,9 +2,10 @@
 
 Run ``python bench/bench_planner.py [--requests N] [--n-frames 60 75 90] [--profile]``. Kernels of the
 "normal" raise-up-right-hand style (``--n-harmonics``, default 29; 30 B-splines, 75 frames); one Planner,
-warm (one untimed request per number of frames first), then ``--requests`` requests drawn at random (trial x n_frames) and
-timed one by one around ``Planner.plan``. Each request is the thesis task: positions at the start, at a via
-frame (``round(0.3 * (n - 1))``) and at the end, velocities at the same three frames, 30 fps. Cases:
+warm (one untimed request per number of frames first), then ``--requests`` requests drawn at random
+(trial x n_frames) and timed one by one around ``Planner.plan``. Each request is the thesis task: positions
+at the start, at a via frame (``round(0.3 * (n - 1))``) and at the end, velocities at the same three frames,
+30 fps. Cases:
 
 1. equality-only (no score bounds, no limits): real trials' poses, zero velocities: the closed form;
 2a. score bounds on, the same real-trial requests (the closed form leaves the score box for most);
