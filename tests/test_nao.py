@@ -18,7 +18,6 @@ from fpca.robot.nao import (
     THESIS_TABLE_6_1,
     arm_frames,
     check_limits,
-    hand_path_straightness,
     segment_axes,
 )
 from fpca.robot.nao import forward_kinematics as nao_fk
@@ -246,16 +245,6 @@ def test_missing_trajectory_file_raises_input_error(tmp_path: Path) -> None:
 
 
 # --------------------------------------------------------------------------------------------- straightness
-
-
-def test_hand_path_straightness_is_one_for_a_line_and_half_for_a_circle() -> None:
-    s = np.linspace(0, 1, 50)[:, None]
-    assert hand_path_straightness(s * [1.0, 2.0, -3.0] + [5, 5, 5]) == pytest.approx(1.0, abs=1e-12)
-    angle = np.linspace(0, 2 * np.pi, 400, endpoint=False)
-    circle = np.column_stack([np.cos(angle), np.sin(angle), np.zeros_like(angle)])
-    assert hand_path_straightness(circle) == pytest.approx(0.5, abs=1e-12)
-    with pytest.raises(InputError, match="do not move"):
-        hand_path_straightness(np.ones((5, 3)))
 
 
 # --------------------------------------------------------------------------------------------- thesis task

@@ -10,7 +10,6 @@ from fpca.robot.nao import (
     NaoArm,
     check_limits,
     forward_kinematics,
-    hand_path_straightness,
 )
 from fpca.robot.retarget import Retargeting, human_arm_directions, nao_angles_from_directions, retarget, retarget_motion
 
@@ -24,7 +23,6 @@ __all__ = [
     "check_limits",
     "export_trajectory",
     "forward_kinematics",
-    "hand_path_straightness",
     "human_arm_directions",
     "nao_angles_from_directions",
     "read_trajectory",

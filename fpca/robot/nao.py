@@ -223,32 +223,6 @@ def clip_to_limits(q: ArrayLike, arm: NaoArm = NAO_RIGHT) -> FloatArray:
 # --------------------------------------------------------------------------------------------- evaluation
 
 
-def hand_path_straightness(points: ArrayLike) -> float:
-    """Share of the variance of a 3-D path on its first principal component (1 = a straight line).
-
-    The thesis's straightness measure: PCA of the hand positions over a reach; real human reaches give over
-    98% (98.38% real, 98.01% generated).
-
-    Parameters
-    ----------
-    points : array, shape (n, 3), any length unit
-
-    Returns
-    -------
-    float in [1/3, 1]
-    """
-    pts = np.asarray(points, dtype=np.float64)
-    if pts.ndim != 2 or pts.shape[1] != 3 or pts.shape[0] < 2:
-        raise InputError(f"points must have shape (n >= 2, 3), got {np.shape(points)}", field="points")
-    if not np.all(np.isfinite(pts)):
-        raise InputError("points contain non-finite values", field="points")
-    sv = np.linalg.svd(pts - pts.mean(axis=0), compute_uv=False)
-    total = float(np.sum(sv**2))
-    if total <= 0.0:
-        raise InputError("points do not move: the path has no direction", field="points")
-    return float(sv[0] ** 2 / total)
-
-
 # --------------------------------------------------------------------------------------------- the thesis task
 
 

@@ -44,6 +44,7 @@ from fpca.io.bvh import BvhMotion
 from fpca.kernels import ClassKernels
 from fpca.motion import MotionSet, Trial
 from fpca.planning.constraints import Constraint, PlanRequest, PlanResult, position, velocity
+from fpca.planning.metrics import path_straightness
 from fpca.planning.planner import Planner
 from fpca.robot.export import export_trajectory
 from fpca.robot.nao import (
@@ -53,7 +54,6 @@ from fpca.robot.nao import (
     NaoArm,
     check_limits,
     forward_kinematics,
-    hand_path_straightness,
 )
 from fpca.robot.retarget import Retargeting, retarget
 
@@ -316,7 +316,7 @@ def plan_thesis_task(kernels: ClassKernels, objective: str = "velocity", table: 
     q = plan.trajectory
     clearance = np.minimum(q - nao.lower, nao.upper - q).min(axis=0)
     hand = forward_kinematics(q, nao)["hand"]
-    return NaoTaskResult(plan=plan, hand=hand, straightness=hand_path_straightness(hand),
+    return NaoTaskResult(plan=plan, hand=hand, straightness=path_straightness(hand),
                          limit_violations=tuple(check_limits(q, nao)), limit_clearance=clearance, frames=frames,
                          kernels_label=kernels.label)
 
