@@ -46,6 +46,7 @@ LIMIT_TOL = 1e-9  # joint-limit violation tolerated on the full grid (rad)
 MAX_LIMIT_ROUNDS = 8
 MAX_ACTIVE_SET_ITERATIONS = 60
 _CACHE = 64
+GHG_MAX_ROWS = 800  # keep G H^-1 G' (8 * rows^2 bytes) per structure up to this many inequality rows
 _T = TypeVar("_T")
 
 
@@ -106,6 +107,7 @@ class _ActiveSet:
     kinds: IntArray  # (m_i,) 0 score box, 1 joint limit (joint index in ``joints``), 2 velocity limit
     joints: IntArray  # (m_i,)
     frames: IntArray  # (m_i,) frame of a limit row (score-box rows: their variable index)
+    GHG: FloatArray | None  # G H^-1 G' when small enough to keep (<= GHG_MAX_ROWS rows), else None
 
 
 class Planner:
@@ -251,19 +253,20 @@ class Planner:
             if con.values.shape != (self.n_dof,):
                 raise InputError(f"constraint {con.label}: {con.values.size} values for {self.n_dof} joints "
                                  f"({', '.join(self.kernels.dof_names)})", field="values")
+            label, deriv = con.label, con.deriv
             tau = round(con.tau(request.n_frames), 12)
             joints = []
             for d in np.flatnonzero(~np.isnan(con.values)).tolist():
                 value = float(con.values[d])
-                previous = seen.setdefault((con.deriv, tau, d), (con.label, value))
+                previous = seen.setdefault((deriv, tau, d), (label, value))
                 if previous[1] != value:
-                    raise PlanError(f"constraints {previous[0]} and {con.label} contradict each other: {con.kind} "
+                    raise PlanError(f"constraints {previous[0]} and {label} contradict each other: {con.kind} "
                                     f"of {self.kernels.dof_names[d]} at frame {tau * (request.n_frames - 1):g} is "
-                                    f"{previous[1]:.6g} and {value:.6g}", constraint=con.label)
-                if previous[0] == con.label:  # the same requirement twice needs one row
+                                    f"{previous[1]:.6g} and {value:.6g}", constraint=label)
+                if previous[0] == label:  # the same requirement twice needs one row
                     joints.append(d)
                     values.append(value)
-            key_parts.append((con.deriv, tau, tuple(joints), con.label, con.kind))
+            key_parts.append((deriv, tau, tuple(joints), label, con.kind))
         key = (request.n_frames, round(T, 12), tuple(key_parts))
         structure = self._structures.get_or(key, lambda: self._build_structure(grid, key_parts, T, key))
         return structure, np.array(values)
@@ -366,7 +369,8 @@ class Planner:
         HiAt = scipy.linalg.cho_solve(chol, structure.A.T) if structure.A.shape[0] else np.zeros((self.n_var, 0))
         return _ActiveSet(HiAt=HiAt, S_e=structure.A @ HiAt, G=G_all, HiGt=HiGt,
                           AHG=structure.A @ HiGt, names=tuple(names), offset=np.concatenate(offset),
-                          kinds=np.concatenate(kinds), joints=np.concatenate(joints), frames=np.concatenate(frames))
+                          kinds=np.concatenate(kinds), joints=np.concatenate(joints), frames=np.concatenate(frames),
+                          GHG=G_all @ HiGt if G_all.shape[0] <= GHG_MAX_ROWS else None)
 
     def _bounds(self, active: _ActiveSet, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None,
                 vmax: FloatArray | None) -> tuple[FloatArray, FloatArray]:
@@ -406,7 +410,12 @@ class Planner:
             side = np.fromiter(working.values(), dtype=np.float64, count=len(working))
             d = np.concatenate([b, np.where(side > 0, hi[rows], lo[rows])])
             HiGt_w = active.HiGt[:, rows]
-            S = np.block([[active.S_e, active.AHG[:, rows]], [active.AHG[:, rows].T, active.G[rows] @ HiGt_w]])
+            AHG_w = active.AHG[:, rows]
+            S = np.empty((d.size, d.size))
+            S[:m_e, :m_e] = active.S_e
+            S[:m_e, m_e:] = AHG_w
+            S[m_e:, :m_e] = AHG_w.T
+            S[m_e:, m_e:] = active.GHG[np.ix_(rows, rows)] if active.GHG is not None else active.G[rows] @ HiGt_w
             lam = _solve_spd(S, d)
             if lam is None:  # the rows just added depend on the others: set them aside
                 if not added:
@@ -609,13 +618,13 @@ def _solve_spd(S: FloatArray, d: FloatArray) -> FloatArray | None:
     if d.size == 0:
         return d
     try:
-        factor, lower = scipy.linalg.cho_factor(S, check_finite=False)
+        factor = np.linalg.cholesky(S)
     except np.linalg.LinAlgError:
         return None
-    pivots = np.abs(np.diag(factor))
+    pivots = np.abs(np.diagonal(factor))
     if pivots.min() < 1e-7 * pivots.max():
         return None
-    return np.asarray(scipy.linalg.cho_solve((factor, lower), d, check_finite=False))
+    return np.asarray(np.linalg.solve(S, d))
 
 
 def _feasible(g: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
