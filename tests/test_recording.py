@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +24,7 @@ from fpca.errors import InputError  # noqa: E402
 from fpca.motion import MotionSet  # noqa: E402
 from service.recording import make_recording, record_analysis  # noqa: E402
 
-RERUN_CLI = Path(__file__).resolve().parents[1].parent / "venv" / "bin" / "rerun"
+RERUN_CLI = Path(sys.executable).parent / "rerun"  # the console script next to this interpreter
 CONFIG = AnalysisConfig(repetitions=3)
 
 
