@@ -139,8 +139,8 @@ def test_every_style_class_plans_the_table_within_the_limits(kernels: MotionKern
     for result in results:
         assert_meets_table(result)
         assert 0.5 < result.straightness <= 1.0
-    # the style classes' kernels run into the limits: the constrained (PIQP) path is exercised and exact
-    assert any(r.plan.method == "piqp" and r.active_limits for r in results)
+    # the style classes' kernels run into the limits: the constrained path is exercised and exact
+    assert any(r.plan.method in ("active-set", "piqp") and r.active_limits for r in results)
 
 
 def test_kernels_not_learned_on_nao_joints_are_refused(kernels: MotionKernels) -> None:

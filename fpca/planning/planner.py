@@ -44,7 +44,7 @@ IntArray = NDArray[np.intp]
 EQ_TOL = 1e-9  # equality residual accepted from the feasibility check (DOF units)
 LIMIT_TOL = 1e-9  # joint-limit violation tolerated on the full grid (rad)
 MAX_LIMIT_ROUNDS = 8
-MAX_ACTIVE_SET_ITERATIONS = 60
+MAX_ACTIVE_SET_ITERATIONS = 200
 _CACHE = 64
 GHG_MAX_ROWS = 800  # keep G H^-1 G' (8 * rows^2 bytes) per structure up to this many inequality rows
 _T = TypeVar("_T")
@@ -108,6 +108,18 @@ class _ActiveSet:
     joints: IntArray  # (m_i,)
     frames: IntArray  # (m_i,) frame of a limit row (score-box rows: their variable index)
     GHG: FloatArray | None  # G H^-1 G' when small enough to keep (<= GHG_MAX_ROWS rows), else None
+
+    def GHG_block(self, rows: IntArray) -> FloatArray:
+        """(G H^-1 G')[rows][:, rows]."""
+        if self.GHG is not None:
+            return np.asarray(self.GHG[np.ix_(rows, rows)])
+        return np.asarray(self.G[rows] @ self.HiGt[:, rows])
+
+    def GHG_of(self, rows: IntArray, p: int) -> FloatArray:
+        """(G H^-1 G')[rows, p]."""
+        if self.GHG is not None:
+            return np.asarray(self.GHG[rows, p])
+        return np.asarray(self.G[rows] @ self.HiGt[:, p])
 
 
 class Planner:
@@ -389,64 +401,87 @@ class Planner:
 
     def _active_set_solve(self, active: _ActiveSet, b: FloatArray, lo: FloatArray, hi: FloatArray
                           ) -> tuple[FloatArray, int] | None:
-        """Primal-dual active-set iterations on cached matrices; None if they do not reach a KKT point.
+        """Goldfarb-Idnani dual active-set method on cached matrices; None if it does not converge.
 
-        The working set holds inequality rows at a bound (+1 upper, -1 lower). Each iteration solves the
-        equality-constrained problem with those rows as equalities, adds every row then violated, or, when
-        none is, drops the row whose multiplier has the wrong sign; it stops at a point that is feasible
-        with correct multiplier signs, which for this convex QP is the optimum.
+        Starts at the equality-constrained optimum (dual feasible) and adds the most violated inequality
+        row at a time, taking the largest step that keeps every multiplier >= 0 and dropping the row whose
+        multiplier reaches zero first (Goldfarb & Idnani 1983). It ends at the QP's optimum when no row is
+        violated; the last working set is then solved once more so the equalities hold to round-off.
+        Inequality rows are written as ``s_j g_j z >= s_j bound_j`` (s = +1 at a lower bound, -1 at upper).
         """
-        working: dict[int, int] = {}
         m_e = b.size
-        seen: set[frozenset[tuple[int, int]]] = set()
-        skipped: set[int] = set()  # rows found (nearly) dependent on the working set
-        added: list[int] = []
-        careful = False  # after a repeated working set: one change per iteration (anti-cycling)
-        for iteration in range(1, MAX_ACTIVE_SET_ITERATIONS + 1):
-            state = frozenset(working.items())
-            careful = careful or state in seen
-            seen.add(state)
-            rows = np.fromiter(working, dtype=np.intp, count=len(working))
-            side = np.fromiter(working.values(), dtype=np.float64, count=len(working))
-            d = np.concatenate([b, np.where(side > 0, hi[rows], lo[rows])])
-            HiGt_w = active.HiGt[:, rows]
-            AHG_w = active.AHG[:, rows]
-            S = np.empty((d.size, d.size))
-            S[:m_e, :m_e] = active.S_e
-            S[:m_e, m_e:] = AHG_w
-            S[m_e:, :m_e] = AHG_w.T
-            S[m_e:, m_e:] = active.GHG[np.ix_(rows, rows)] if active.GHG is not None else active.G[rows] @ HiGt_w
-            lam = _solve_spd(S, d)
-            if lam is None:  # the rows just added depend on the others: set them aside
-                if not added:
-                    return None
-                for i in added:
-                    del working[i]
-                    skipped.add(i)
-                added = []
-                continue
-            z = active.HiAt @ lam[:m_e] + HiGt_w @ lam[m_e:]
+        z = active.HiAt @ np.linalg.solve(active.S_e, b) if m_e else np.zeros(self.n_var)
+        rows: list[int] = []
+        signs: list[float] = []
+        u: list[float] = []  # multipliers of the active inequality rows, >= 0
+        steps = 0
+        while steps < MAX_ACTIVE_SET_ITERATIONS:
             g = active.G @ z
-            excess = np.maximum(g - hi, lo - g)
-            excess[rows] = 0.0
-            violated = np.flatnonzero(excess > LIMIT_TOL)
-            if violated.size:
-                fresh = violated[~np.isin(violated, list(skipped))] if skipped else violated
-                if fresh.size == 0:
-                    return None  # only dependent rows are violated: leave it to PIQP (and its diagnosis)
-                added = [int(fresh[np.argmax(excess[fresh])])] if careful else \
-                    _representatives(fresh, excess, active).tolist()
-                for i in added:
-                    working[i] = 1 if g[i] > hi[i] else -1
-                continue
-            added = []
-            wrong = lam[m_e:] * side  # must be <= 0: upper rows need lam <= 0, lower rows lam >= 0
-            tol = 1e-10 * max(1.0, float(np.max(np.abs(lam))))
-            if wrong.size == 0 or np.max(wrong) <= tol:
-                return z, iteration
-            for i in [rows[int(np.argmax(wrong))]] if careful else rows[wrong > tol]:
-                del working[int(i)]
+            excess = np.maximum(lo - g, g - hi)
+            excess[rows] = -np.inf
+            p = int(np.argmax(excess))
+            if excess[p] <= LIMIT_TOL:
+                return self._resolve_working_set(active, b, lo, hi, rows, signs), steps
+            s_p = 1.0 if g[p] < lo[p] else -1.0
+            bound_p = lo[p] if s_p > 0 else hi[p]
+            u_p = 0.0
+            while True:
+                steps += 1
+                if steps > MAX_ACTIVE_SET_ITERATIONS:
+                    return None
+                idx = np.array(rows, dtype=np.intp)
+                sw = np.array(signs)
+                # v = C_A H^-1 n_p with n_p = s_p g_p; N = C_A H^-1 C_A'
+                v = s_p * np.concatenate([active.AHG[:, p], sw * active.GHG_of(idx, p)])
+                N = np.empty((m_e + idx.size, m_e + idx.size))
+                N[:m_e, :m_e] = active.S_e
+                AHG_w = active.AHG[:, idx] * sw
+                N[:m_e, m_e:] = AHG_w
+                N[m_e:, :m_e] = AHG_w.T
+                N[m_e:, m_e:] = active.GHG_block(idx) * np.outer(sw, sw)
+                try:
+                    r = np.linalg.solve(N, v) if v.size else v
+                except np.linalg.LinAlgError:
+                    return None
+                z_dir = s_p * active.HiGt[:, p] - active.HiAt @ r[:m_e] - active.HiGt[:, idx] @ (sw * r[m_e:])
+                r_w = r[m_e:]
+                blocking = [(u[j] / r_w[j], j) for j in range(idx.size) if r_w[j] > 1e-12]
+                t1, j1 = min(blocking) if blocking else (np.inf, -1)
+                denom = s_p * float(active.G[p] @ z_dir)
+                scale = float(np.linalg.norm(active.HiGt[:, p]) * np.linalg.norm(active.G[p])) or 1.0
+                if abs(denom) <= 1e-12 * scale:  # n_p depends on the working set: a dual-only step
+                    if j1 < 0:
+                        return None  # infeasible: leave it to PIQP and its diagnosis
+                    u = [uj - t1 * rj for uj, rj in zip(u, r_w, strict=True)]
+                    u_p += t1
+                    del rows[j1], signs[j1], u[j1]
+                    continue
+                t2 = (s_p * bound_p - s_p * float(active.G[p] @ z)) / denom
+                t = min(t1, t2)
+                z = z + t * z_dir
+                u = [uj - t * rj for uj, rj in zip(u, r_w, strict=True)]
+                u_p += t
+                if t2 <= t1:
+                    rows.append(p)
+                    signs.append(s_p)
+                    u.append(u_p)
+                    break
+                del rows[j1], signs[j1], u[j1]
         return None
+
+    def _resolve_working_set(self, active: _ActiveSet, b: FloatArray, lo: FloatArray, hi: FloatArray,
+                             rows: list[int], signs: list[float]) -> FloatArray:
+        """z of the equality-constrained problem with the working set's rows at their bounds."""
+        idx = np.array(rows, dtype=np.intp)
+        m_e = b.size
+        d = np.concatenate([b, np.where(np.array(signs) > 0, lo[idx], hi[idx])]) if idx.size else b
+        S = np.empty((d.size, d.size))
+        S[:m_e, :m_e] = active.S_e
+        S[:m_e, m_e:] = active.AHG[:, idx]
+        S[m_e:, :m_e] = active.AHG[:, idx].T
+        S[m_e:, m_e:] = active.GHG_block(idx)
+        lam = np.linalg.solve(S, d) if d.size else d
+        return np.asarray(active.HiAt @ lam[:m_e] + active.HiGt[:, idx] @ lam[m_e:])
 
     # ------------------------------------------------------------------ inequalities: PIQP fallback
     def _ineq_rows_at(self, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None,
@@ -589,42 +624,6 @@ class Planner:
     def mean_trajectory(self, n_frames: int) -> FloatArray:
         """The class centroid's trajectory (no constraints), shape (n_frames, n_dof)."""
         return self.grid(n_frames).x0[0].copy()
-
-
-def _representatives(violated: IntArray, excess: FloatArray, active: _ActiveSet) -> IntArray:
-    """The rows to add: every violated score bound (independent rows), and of joint/velocity limit rows only
-    the worst of each run of consecutive frames of a joint (neighbouring frames' rows are nearly parallel,
-    which would make the working-set system singular)."""
-    box = violated[active.kinds[violated] == 0]
-    limit = violated[active.kinds[violated] != 0]
-    if limit.size == 0:
-        return box
-    order = np.lexsort((active.frames[limit], active.joints[limit], active.kinds[limit]))
-    limit = limit[order]
-    new_run = np.ones(limit.size, dtype=bool)
-    new_run[1:] = ((np.diff(active.frames[limit]) != 1) | (np.diff(active.joints[limit]) != 0)
-                   | (np.diff(active.kinds[limit]) != 0))
-    run_id = np.cumsum(new_run) - 1
-    best = np.full(run_id[-1] + 1, -1, dtype=np.intp)
-    for r, i in zip(run_id, limit, strict=True):
-        if best[r] < 0 or excess[i] > excess[best[r]]:
-            best[r] = i
-    return np.concatenate([box, best])
-
-
-def _solve_spd(S: FloatArray, d: FloatArray) -> FloatArray | None:
-    """Solve the working-set system (symmetric positive definite when its rows are independent); None when
-    it is singular or nearly so (a Cholesky pivot below 1e-7 of the largest)."""
-    if d.size == 0:
-        return d
-    try:
-        factor = np.linalg.cholesky(S)
-    except np.linalg.LinAlgError:
-        return None
-    pivots = np.abs(np.diagonal(factor))
-    if pivots.min() < 1e-7 * pivots.max():
-        return None
-    return np.asarray(np.linalg.solve(S, d))
 
 
 def _feasible(g: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
