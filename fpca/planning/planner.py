@@ -15,9 +15,10 @@ prior ``Sigma`` (see :func:`score_prior`), so that
 Equality constraints (position/velocity/acceleration of chosen joints at chosen instants) are rows of
 ``A z = b``. Without active inequalities the optimum is the closed form of the KKT system, an affine map of
 ``b`` cached per constraint structure. When the closed form leaves the score box or a joint/velocity limit,
-an active-set loop on matrices cached per structure (limits on every frame at once) finds the optimum and
-verifies it (primal feasibility and multiplier signs: the KKT conditions of this convex QP); if it does not
-converge, PIQP solves the QP with the limits on a growing frame set. Infeasible requests are diagnosed
+the Goldfarb-Idnani dual active-set method starts from it and adds the most violated inequality row at a
+time, on matrices cached per structure (limits on every frame at once), until none is violated: the
+optimum of this strictly convex QP. Should it not converge, PIQP solves the QP with the limits on a growing
+frame set. Infeasible requests are diagnosed
 (which constraint cannot be met, by how much), not just reported as a solver status.
 """
 
