@@ -109,6 +109,7 @@ class _ActiveSet:
     joints: IntArray  # (m_i,)
     frames: IntArray  # (m_i,) frame of a limit row (score-box rows: their variable index)
     GHG: FloatArray | None  # G H^-1 G' when small enough to keep (<= GHG_MAX_ROWS rows), else None
+    row_scale: FloatArray  # (m_i,) |H^-1 g_i| |g_i|: the scale of a row's curvature, for dependency tests
 
     def GHG_block(self, rows: IntArray) -> FloatArray:
         """(G H^-1 G')[rows][:, rows]."""
@@ -121,6 +122,61 @@ class _ActiveSet:
         if self.GHG is not None:
             return np.asarray(self.GHG[rows, p])
         return np.asarray(self.G[rows] @ self.HiGt[:, p])
+
+
+class _WorkingSet:
+    """The working set of the dual active-set method, with ``N = C H^-1 C'`` and ``Q = H^-1 C'`` of its rows
+    (equality rows first) kept in preallocated buffers and updated in place as rows come and go."""
+
+    def __init__(self, active: _ActiveSet, m_e: int, n_var: int) -> None:
+        self.active, self.m_e = active, m_e
+        capacity = m_e + min(active.G.shape[0], n_var) + 1
+        self.N = np.empty((capacity, capacity))
+        self.Q = np.empty((n_var, capacity))
+        self.N[:m_e, :m_e] = active.S_e
+        self.Q[:, :m_e] = active.HiAt
+        self.size = m_e
+        self.rows: list[int] = []
+        self.signs: list[float] = []
+        self.u: list[float] = []
+
+    def column(self, p: int, s_p: float) -> FloatArray:
+        """C H^-1 n_p for n_p = s_p g_p, shape (size,)."""
+        out = np.empty(self.size)
+        out[:self.m_e] = self.active.AHG[:, p]
+        if self.rows:
+            out[self.m_e:] = self.active.GHG_of(np.array(self.rows, dtype=np.intp), p) * np.array(self.signs)
+        return s_p * out
+
+    def solve(self, column: FloatArray) -> FloatArray | None:
+        if self.size == 0:
+            return column
+        try:
+            return np.asarray(np.linalg.solve(self.N[:self.size, :self.size], column))
+        except np.linalg.LinAlgError:
+            return None
+
+    def step_multipliers(self, t: float, r_w: FloatArray) -> None:
+        self.u = [uj - t * rj for uj, rj in zip(self.u, r_w.tolist(), strict=True)]
+
+    def add(self, p: int, s_p: float, u_p: float, column: FloatArray) -> None:
+        k = self.size
+        self.N[:k, k] = column
+        self.N[k, :k] = column
+        self.N[k, k] = self.active.GHG_of(np.array([p], dtype=np.intp), p)[0]
+        self.Q[:, k] = s_p * self.active.HiGt[:, p]
+        self.size += 1
+        self.rows.append(p)
+        self.signs.append(s_p)
+        self.u.append(u_p)
+
+    def drop(self, j: int) -> None:
+        k, pos = self.size, self.m_e + j
+        self.N[pos:k - 1, :k] = self.N[pos + 1:k, :k]
+        self.N[:k - 1, pos:k - 1] = self.N[:k - 1, pos + 1:k]
+        self.Q[:, pos:k - 1] = self.Q[:, pos + 1:k]
+        self.size -= 1
+        del self.rows[j], self.signs[j], self.u[j]
 
 
 class Planner:
@@ -383,7 +439,8 @@ class Planner:
         return _ActiveSet(HiAt=HiAt, S_e=structure.A @ HiAt, G=G_all, HiGt=HiGt,
                           AHG=structure.A @ HiGt, names=tuple(names), offset=np.concatenate(offset),
                           kinds=np.concatenate(kinds), joints=np.concatenate(joints), frames=np.concatenate(frames),
-                          GHG=G_all @ HiGt if G_all.shape[0] <= GHG_MAX_ROWS else None)
+                          GHG=G_all @ HiGt if G_all.shape[0] <= GHG_MAX_ROWS else None,
+                          row_scale=np.maximum(np.linalg.norm(HiGt, axis=0) * np.linalg.norm(G_all, axis=1), 1e-300))
 
     def _bounds(self, active: _ActiveSet, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None,
                 vmax: FloatArray | None) -> tuple[FloatArray, FloatArray]:
@@ -412,62 +469,51 @@ class Planner:
         """
         m_e = b.size
         z = active.HiAt @ np.linalg.solve(active.S_e, b) if m_e else np.zeros(self.n_var)
-        rows: list[int] = []
-        signs: list[float] = []
-        u: list[float] = []  # multipliers of the active inequality rows, >= 0
+        ws = _WorkingSet(active, m_e, self.n_var)
         steps = 0
         while steps < MAX_ACTIVE_SET_ITERATIONS:
             g = active.G @ z
             excess = np.maximum(lo - g, g - hi)
-            excess[rows] = -np.inf
+            excess[ws.rows] = -np.inf
             p = int(np.argmax(excess))
             if excess[p] <= LIMIT_TOL:
-                return self._resolve_working_set(active, b, lo, hi, rows, signs), steps
+                return self._resolve_working_set(active, b, lo, hi, ws.rows, ws.signs), steps
             s_p = 1.0 if g[p] < lo[p] else -1.0
             bound_p = lo[p] if s_p > 0 else hi[p]
             u_p = 0.0
+            column = ws.column(p, s_p)  # C_A H^-1 n_p
             while True:
                 steps += 1
                 if steps > MAX_ACTIVE_SET_ITERATIONS:
                     return None
-                idx = np.array(rows, dtype=np.intp)
-                sw = np.array(signs)
-                # v = C_A H^-1 n_p with n_p = s_p g_p; N = C_A H^-1 C_A'
-                v = s_p * np.concatenate([active.AHG[:, p], sw * active.GHG_of(idx, p)])
-                N = np.empty((m_e + idx.size, m_e + idx.size))
-                N[:m_e, :m_e] = active.S_e
-                AHG_w = active.AHG[:, idx] * sw
-                N[:m_e, m_e:] = AHG_w
-                N[m_e:, :m_e] = AHG_w.T
-                N[m_e:, m_e:] = active.GHG_block(idx) * np.outer(sw, sw)
-                try:
-                    r = np.linalg.solve(N, v) if v.size else v
-                except np.linalg.LinAlgError:
+                r = ws.solve(column)
+                if r is None:
                     return None
-                z_dir = s_p * active.HiGt[:, p] - active.HiAt @ r[:m_e] - active.HiGt[:, idx] @ (sw * r[m_e:])
+                z_dir = s_p * active.HiGt[:, p] - ws.Q[:, :ws.size] @ r
                 r_w = r[m_e:]
-                blocking = [(u[j] / r_w[j], j) for j in range(idx.size) if r_w[j] > 1e-12]
-                t1, j1 = min(blocking) if blocking else (np.inf, -1)
+                t1, j1 = np.inf, -1
+                for j, rj in enumerate(r_w.tolist()):
+                    if rj > 1e-12 and ws.u[j] / rj < t1:
+                        t1, j1 = ws.u[j] / rj, j
                 denom = s_p * float(active.G[p] @ z_dir)
-                scale = float(np.linalg.norm(active.HiGt[:, p]) * np.linalg.norm(active.G[p])) or 1.0
-                if abs(denom) <= 1e-12 * scale:  # n_p depends on the working set: a dual-only step
+                if abs(denom) <= 1e-12 * active.row_scale[p]:  # n_p depends on the working set: dual-only step
                     if j1 < 0:
                         return None  # infeasible: leave it to PIQP and its diagnosis
-                    u = [uj - t1 * rj for uj, rj in zip(u, r_w, strict=True)]
+                    ws.step_multipliers(t1, r_w)
                     u_p += t1
-                    del rows[j1], signs[j1], u[j1]
+                    ws.drop(j1)
+                    column = ws.column(p, s_p)
                     continue
                 t2 = (s_p * bound_p - s_p * float(active.G[p] @ z)) / denom
                 t = min(t1, t2)
                 z = z + t * z_dir
-                u = [uj - t * rj for uj, rj in zip(u, r_w, strict=True)]
+                ws.step_multipliers(t, r_w)
                 u_p += t
                 if t2 <= t1:
-                    rows.append(p)
-                    signs.append(s_p)
-                    u.append(u_p)
+                    ws.add(p, s_p, u_p, column)
                     break
-                del rows[j1], signs[j1], u[j1]
+                ws.drop(j1)
+                column = ws.column(p, s_p)
         return None
 
     def _resolve_working_set(self, active: _ActiveSet, b: FloatArray, lo: FloatArray, hi: FloatArray,
