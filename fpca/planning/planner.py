@@ -34,6 +34,7 @@ from typing import Any, TypeVar
 import numpy as np
 import piqp
 import scipy.linalg
+import scipy.linalg.lapack
 from numpy.typing import NDArray
 
 from fpca.errors import InputError
@@ -111,12 +112,6 @@ class _ActiveSet:
     GHG: FloatArray | None  # G H^-1 G' when small enough to keep (<= GHG_MAX_ROWS rows), else None
     row_scale: FloatArray  # (m_i,) |H^-1 g_i| |g_i|: the scale of a row's curvature, for dependency tests
 
-    def GHG_block(self, rows: IntArray) -> FloatArray:
-        """(G H^-1 G')[rows][:, rows]."""
-        if self.GHG is not None:
-            return np.asarray(self.GHG[np.ix_(rows, rows)])
-        return np.asarray(self.G[rows] @ self.HiGt[:, rows])
-
     def GHG_of(self, rows: IntArray, p: int) -> FloatArray:
         """(G H^-1 G')[rows, p]."""
         if self.GHG is not None:
@@ -148,13 +143,18 @@ class _WorkingSet:
             out[self.m_e:] = self.active.GHG_of(np.array(self.rows, dtype=np.intp), p) * np.array(self.signs)
         return s_p * out
 
-    def solve(self, column: FloatArray) -> FloatArray | None:
+    def solve(self, rhs: FloatArray) -> FloatArray | None:
+        """N^-1 rhs (N is positive definite while the rows are independent); None when it is not."""
         if self.size == 0:
-            return column
-        try:
-            return np.asarray(np.linalg.solve(self.N[:self.size, :self.size], column))
-        except np.linalg.LinAlgError:
-            return None
+            return rhs
+        _, x, info = scipy.linalg.lapack.dposv(self.N[:self.size, :self.size], rhs)
+        return None if info != 0 else np.asarray(x)
+
+    def point(self, b: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray | None:
+        """z of the equality-constrained problem with every working-set row at its bound."""
+        bounds = [s * (lo[p] if s > 0 else hi[p]) for p, s in zip(self.rows, self.signs, strict=True)]
+        lam = self.solve(np.concatenate([b, bounds]))
+        return None if lam is None else np.asarray(self.Q[:, :self.size] @ lam)
 
     def step_multipliers(self, t: float, r_w: FloatArray) -> None:
         self.u = [uj - t * rj for uj, rj in zip(self.u, r_w.tolist(), strict=True)]
@@ -317,25 +317,29 @@ class Planner:
     def _structure(self, grid: _Grid, request: PlanRequest, T: float) -> tuple[_Structure, FloatArray]:
         """The cached rows of this request's constraint structure and its constrained values, shape (m,)."""
         key_parts, values = [], []
-        seen: dict[tuple[int, float, int], tuple[str, float]] = {}
+        seen: dict[tuple[int, float], tuple[str, FloatArray]] = {}
         for con in request.constraints:
             if con.values.shape != (self.n_dof,):
                 raise InputError(f"constraint {con.label}: {con.values.size} values for {self.n_dof} joints "
                                  f"({', '.join(self.kernels.dof_names)})", field="values")
-            label, deriv = con.label, con.deriv
-            tau = round(con.tau(request.n_frames), 12)
-            joints = []
-            for d in np.flatnonzero(~np.isnan(con.values)).tolist():
-                value = float(con.values[d])
-                previous = seen.setdefault((deriv, tau, d), (label, value))
-                if previous[1] != value:
-                    raise PlanError(f"constraints {previous[0]} and {label} contradict each other: {con.kind} "
+            deriv, tau = con.deriv, round(con.tau(request.n_frames), 12)
+            free = np.isnan(con.values)
+            previous = seen.get((deriv, tau))
+            if previous is not None:  # the same instant again: equal values need no row, others contradict
+                both = ~free & ~np.isnan(previous[1])
+                clash = np.flatnonzero(both & (con.values != previous[1]))
+                if clash.size:
+                    d = int(clash[0])
+                    raise PlanError(f"constraints {previous[0]} and {con.label} contradict each other: {con.kind} "
                                     f"of {self.kernels.dof_names[d]} at frame {tau * (request.n_frames - 1):g} is "
-                                    f"{previous[1]:.6g} and {value:.6g}", constraint=label)
-                if previous[0] == label:  # the same requirement twice needs one row
-                    joints.append(d)
-                    values.append(value)
-            key_parts.append((deriv, tau, tuple(joints), label, con.kind))
+                                    f"{previous[1][d]:.6g} and {con.values[d]:.6g}", constraint=con.label)
+                free = free | both
+                seen[(deriv, tau)] = (previous[0], np.where(np.isnan(previous[1]), con.values, previous[1]))
+            else:
+                seen[(deriv, tau)] = (con.label, con.values)
+            joints = tuple(np.flatnonzero(~free).tolist())
+            values.extend(con.values[list(joints)].tolist())
+            key_parts.append((deriv, tau, joints, con.label, con.kind))
         key = (request.n_frames, round(T, 12), tuple(key_parts))
         structure = self._structures.get_or(key, lambda: self._build_structure(grid, key_parts, T, key))
         return structure, np.array(values)
@@ -468,8 +472,11 @@ class Planner:
         Inequality rows are written as ``s_j g_j z >= s_j bound_j`` (s = +1 at a lower bound, -1 at upper).
         """
         m_e = b.size
-        z = active.HiAt @ np.linalg.solve(active.S_e, b) if m_e else np.zeros(self.n_var)
         ws = _WorkingSet(active, m_e, self.n_var)
+        start = ws.point(b, lo, hi)
+        if start is None:
+            return None
+        z = start
         steps = 0
         while steps < MAX_ACTIVE_SET_ITERATIONS:
             g = active.G @ z
@@ -477,7 +484,8 @@ class Planner:
             excess[ws.rows] = -np.inf
             p = int(np.argmax(excess))
             if excess[p] <= LIMIT_TOL:
-                return self._resolve_working_set(active, b, lo, hi, ws.rows, ws.signs), steps
+                final = ws.point(b, lo, hi)  # re-solved once so the equalities hold to round-off
+                return None if final is None else (final, steps)
             s_p = 1.0 if g[p] < lo[p] else -1.0
             bound_p = lo[p] if s_p > 0 else hi[p]
             u_p = 0.0
@@ -515,20 +523,6 @@ class Planner:
                 ws.drop(j1)
                 column = ws.column(p, s_p)
         return None
-
-    def _resolve_working_set(self, active: _ActiveSet, b: FloatArray, lo: FloatArray, hi: FloatArray,
-                             rows: list[int], signs: list[float]) -> FloatArray:
-        """z of the equality-constrained problem with the working set's rows at their bounds."""
-        idx = np.array(rows, dtype=np.intp)
-        m_e = b.size
-        d = np.concatenate([b, np.where(np.array(signs) > 0, lo[idx], hi[idx])]) if idx.size else b
-        S = np.empty((d.size, d.size))
-        S[:m_e, :m_e] = active.S_e
-        S[:m_e, m_e:] = active.AHG[:, idx]
-        S[m_e:, :m_e] = active.AHG[:, idx].T
-        S[m_e:, m_e:] = active.GHG_block(idx)
-        lam = np.linalg.solve(S, d) if d.size else d
-        return np.asarray(active.HiAt @ lam[:m_e] + active.HiGt[:, idx] @ lam[m_e:])
 
     # ------------------------------------------------------------------ inequalities: PIQP fallback
     def _ineq_rows_at(self, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None,
