@@ -378,6 +378,8 @@ def _pose(text: str, n_dof: int, what: str) -> list[float | None]:
 
 
 def _request_from_flags(args: argparse.Namespace, n_dof: int) -> dict[str, Any]:
+    from service.plan_io import read_json
+
     if args.n_frames is None or args.start is None or args.end is None:
         raise InputError("give --request FILE.json, or --n-frames, --start and --end (and optional --via)",
                          field="request")
@@ -399,7 +401,7 @@ def _request_from_flags(args: argparse.Namespace, n_dof: int) -> dict[str, Any]:
     if args.frame_rate:
         doc["frame_rate"] = args.frame_rate
     if args.joint_limits:
-        doc["joint_limits"] = "nao" if args.joint_limits == "nao" else json.loads(Path(args.joint_limits).read_text())
+        doc["joint_limits"] = "nao" if args.joint_limits == "nao" else read_json(Path(args.joint_limits))
     return doc
 
 

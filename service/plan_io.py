@@ -115,13 +115,17 @@ def request_from_dict(doc: Mapping[str, Any], n_dof: int, *, source: str | None 
 
 def read_request(path: str | Path, n_dof: int, nao_limits: np.ndarray | None = None) -> tuple[str | None, PlanRequest]:
     path = Path(path)
+    return request_from_dict(read_json(path), n_dof, source=str(path), nao_limits=nao_limits)
+
+
+def read_json(path: Path) -> Any:
+    """A JSON file's content; InputError naming the file (and line) when it is missing or malformed."""
     try:
-        doc = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except FileNotFoundError:
         raise InputError("file not found", source=path) from None
     except json.JSONDecodeError as exc:
         raise InputError(f"not valid JSON: {exc.msg}", source=path, line=exc.lineno) from None
-    return request_from_dict(doc, n_dof, source=str(path), nao_limits=nao_limits)
 
 
 def result_csv(result: PlanResult) -> str:
