@@ -293,14 +293,17 @@ def render_evaluation(report: Any, train: Any, test: Any, out: Path | None) -> s
              "of the six constraints (rad or rad/s); peak t: hand-speed peak as a fraction of the movement; "
              "straight: first-PC share of the hand path.", "", "All classes:", report.table(), ""]
     lines.append("Per class: median SSE relative to quintic's / median hand RMSE (cm):")
-    lines.append(f"  {'class':10s} " + " ".join(f"{m:>13s}" for m in report.methods))
+    width = max(10, *(len(c) for c in test.classes))
+    lines.append(f"  {'class':{width}s} " + " ".join(f"{m:>13s}" for m in report.methods))
     for label in sorted(set(test.labels)):
         s = report.summary(label)
-        cells = " ".join(f"{s[m]['sse_vs_quintic']:6.3f}/{s[m]['median_hand_rmse_cm']:5.1f}" for m in report.methods)
-        lines.append(f"  {label:10s} {cells}")
+        cells = " ".join(f"{s[m]['sse_vs_quintic']:6.3f}/{s[m]['median_hand_rmse_cm']:5.1f}"
+                         if np.isfinite(s[m]["median_hand_rmse_cm"]) else f"{s[m]['sse_vs_quintic']:6.3f}/    -"
+                         for m in report.methods)
+        lines.append(f"  {label:{width}s} {cells}")
     failed = sum(len(t.failures) for t in report.trials)
     if failed:
-        first = next(iter(t.failures.values()) for t in report.trials if t.failures)
+        first = next(message for t in report.trials for message in t.failures.values())
         lines.append(f"\n{failed} plan(s) failed; first: {first}")
     if out is not None:
         lines.append(f"\nWritten to {out}/: evaluation.json, side-by-side BVH (real/optimal/mean/cubic/linear) "

@@ -104,3 +104,17 @@ def test_plan_command_errors_name_the_argument(data_root: Path, tmp_path: Path, 
     code = main(argv + extra)
     err = capsys.readouterr().err
     assert code == 2 and message in err and "Traceback" not in err
+
+
+def test_evaluation_of_glove_grasps_without_a_skeleton(data_root: Path) -> None:
+    """23-DOF CyberGlove grasps: all postures are kept so joint-space constraints can be met; no hand FK."""
+    from fpca.datasets.west import load_west
+
+    ms = load_west(data_root)
+    two = ms.subset([i for i, label in enumerate(ms.labels) if label in ("scissors", "zip tie")])
+    train, test = holdout_split(two, 0.2, seed=1)
+    report = evaluate(train, test, EvaluationConfig(peers=False))
+    s = report.summary()
+    assert s["optimal"]["max_residual"] <= 1e-8 and s["map"]["max_residual"] <= 1e-8
+    assert s["optimal"]["sse_vs_quintic"] < 1.0 and not np.isfinite(s["map"]["median_hand_rmse_cm"])
+    assert "-" in report.table()

@@ -123,12 +123,14 @@ class EvaluationReport:
         lines = [head, "-" * len(head)]
         for m in self.methods:
             r = s[m]
+            hand = f"{r['median_hand_rmse_cm']:8.2f}cm" if np.isfinite(r["median_hand_rmse_cm"]) else f"{'-':>10s}"
+            straight = f"{r['median_straightness']:8.3f}" if np.isfinite(r["median_straightness"]) else f"{'-':>8s}"
             lines.append(f"{m:9s} {r['median_sse']:11.4f} {r['sse_vs_quintic']:10.3f} {r['mean_sse']:9.4f} "
-                         f"{r['median_hand_rmse_cm']:8.2f}cm {r['max_residual']:10.2e} "
-                         f"{r['median_peak_time']:7.2f} {r['median_straightness']:8.3f}")
+                         f"{hand} {r['max_residual']:10.2e} {r['median_peak_time']:7.2f} {straight}")
         real = s["real"]
-        lines.append(f"{'real':9s} {'':11s} {'':10s} {'':9s} {'':10s} {'':10s} {real['median_peak_time']:7.2f} "
-                     f"{real['median_straightness']:8.3f}")
+        straight = f"{real['median_straightness']:8.3f}" if np.isfinite(real["median_straightness"]) else f"{'-':>8s}"
+        blank = " " * 55
+        lines.append(f"{'real':9s} {blank} {real['median_peak_time']:7.2f} {straight}")
         return "\n".join(lines)
 
 
@@ -185,8 +187,9 @@ def _class_models(train: MotionSet, label: str, config: EvaluationConfig) -> _Cl
     if len(trials) < 3:
         raise InputError(f"class {label!r} has {len(trials)} training trial(s); need at least 3", field="train")
     n_frames = config.n_frames or int(np.median([t.n_frames for t in trials]))
-    kernels = MotionKernels(n_harmonics=config.n_harmonics, n_basis=config.n_basis, n_frames=n_frames).fit(
-        length_normalise(trials, n_frames))
+    # every principal posture: the constraints are in joint space, so the kernels must span all of it
+    kernels = MotionKernels(n_postures=trials.n_dof, n_harmonics=config.n_harmonics, n_basis=config.n_basis,
+                            n_frames=n_frames).fit(length_normalise(trials, n_frames))
     planner = Planner(kernels.classes_[label], shrinkage=config.shrinkage, local_variance=config.local_variance)
     promp = ProMPPeer([t.data for t in trials], config.promp_weights, n_frames) \
         if config.peers and promp_available() else None
@@ -233,6 +236,8 @@ def evaluate_trial(trial: Trial, models: _ClassModels, config: EvaluationConfig)
     if real_hand is not None:
         peak_d["real"] = velocity_profile(real_hand, trial.frame_rate).peak_time_fraction
         straight_d["real"] = path_straightness(real_hand)
+    else:  # no skeleton: the speed profile of the joint trajectory itself
+        peak_d["real"] = velocity_profile(trial.data, trial.frame_rate).peak_time_fraction
     for method, (traj, residual) in plans.items():
         sse_d[method] = sse(traj, trial.data).total
         res_d[method] = residual
