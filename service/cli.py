@@ -96,7 +96,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 def _analyze(ms: Any, info: dict[str, object], args: argparse.Namespace, show_progress: bool) -> int:
     from fpca.analysis import AnalysisConfig, analyze
 
-    config = AnalysisConfig(n_harmonics=args.n_harmonics, n_basis=args.n_basis, lam=args.lam,
+    config = AnalysisConfig(n_postures=getattr(args, "n_postures", None), n_harmonics=args.n_harmonics, n_basis=args.n_basis, lam=args.lam,
                             n_frames=args.n_frames, segment=not args.no_segment, dtw=args.dtw,
                             remove_outliers=args.remove_outliers, recognition=not args.no_recognition,
                             repetitions=args.repetitions, seed=args.seed)
@@ -454,6 +454,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--data", help="data root (default: $FPCA_DATA, ../shared/data, the cache)")
     a.add_argument("--out", help="write the kernel set and analysis.json to this folder")
     a.add_argument("--n-harmonics", type=int, default=20, help="harmonics per posture (planning needs many)")
+    a.add_argument("--n-postures", type=int, help="principal postures to keep (default: up to 99.9%% of the "
+                   "variance; planning with constraints on every joint needs all of them)")
     a.add_argument("--n-basis", type=int, default=30)
     a.add_argument("--lam", type=float, help="roughness penalty (default: GCV per posture)")
     a.add_argument("--n-frames", type=int, help="common length (default: median trial length)")

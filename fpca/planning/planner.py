@@ -401,7 +401,13 @@ class Planner:
             f"the kernels cannot meet constraint {label}: {kind} of {self.kernels.dof_names[d]} at frame {frame:g} "
             f"misses by {abs(residual[worst]):.3g}; {structure.A.shape[0]} constrained values but only {rank} "
             f"independent ones are reachable with {self.kernels.n_postures} postures x {self.kernels.n_harmonics} "
-            "harmonics (add harmonics, or drop or move constraints)", constraint=label)
+            f"harmonics (add harmonics{self._posture_hint()}, or drop or move constraints)", constraint=label)
+
+    def _posture_hint(self) -> str:
+        if self.kernels.n_postures >= self.n_dof:
+            return ""
+        return (f"; the {self.kernels.n_postures} postures span only {self.kernels.n_postures} of the {self.n_dof} "
+                "joint dimensions: keep all postures")
 
     # ------------------------------------------------------------------ inequalities: active set
     def _active_set_of(self, grid: _Grid, structure: _Structure, H: FloatArray, request: PlanRequest,
