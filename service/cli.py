@@ -96,8 +96,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 def _analyze(ms: Any, info: dict[str, object], args: argparse.Namespace, show_progress: bool) -> int:
     from fpca.analysis import AnalysisConfig, analyze
 
-    config = AnalysisConfig(n_postures=getattr(args, "n_postures", None), n_harmonics=args.n_harmonics, n_basis=args.n_basis, lam=args.lam,
-                            n_frames=args.n_frames, segment=not args.no_segment, dtw=args.dtw,
+    config = AnalysisConfig(n_postures=getattr(args, "n_postures", None), n_harmonics=args.n_harmonics,
+                            n_basis=args.n_basis, lam=args.lam, n_frames=args.n_frames,
+                            segment=not args.no_segment, dtw=args.dtw,
                             remove_outliers=args.remove_outliers, recognition=not args.no_recognition,
                             repetitions=args.repetitions, seed=args.seed)
     started = time.perf_counter()
