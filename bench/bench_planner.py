@@ -50,8 +50,8 @@ VIA_FRACTION = 0.3
 LIMIT_SHRINK = 0.1  # of the recorded span, at each side
 LIMIT_MARGIN = 1e-3  # rad kept between a constrained pose and its widened limit
 TARGETS_MS = {"2a": 0.3, "2b": 0.3, "3": 1.0}
-STAGES = ("grid", "_checked_limits", "_rows", "hessian", "_closed_form", "_inequalities_hold", "_solve_qp",
-          "_inequality_rows", "_piqp", "_polish", "_violated_frames", "_result")
+STAGES = ("grid", "_checked_limits", "_structure", "hessian", "_closed_form", "_active_set_of", "_bounds",
+          "_solve_qp", "_piqp", "_polish", "_violated_frames", "_result")
 
 
 @dataclass(frozen=True)
@@ -343,7 +343,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"status other than 'solved': {infeasible}")
     if stages:
         print("\nWhere the time goes inside Planner.plan (inclusive wall time per plan; nested stages overlap: "
-              "_solve_qp contains _inequality_rows, _piqp, _polish and _violated_frames):")
+              "_solve_qp (the PIQP fallback) contains _piqp, _polish and _violated_frames; "
+              "the active-set solve is the rest):")
         for case in cases:
             print_profile(case, stages[case.key], timings[case.key])
     return 0

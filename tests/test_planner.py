@@ -12,7 +12,8 @@ from fpca.datasets.bandai import load_bandai
 from fpca.errors import InputError
 from fpca.kernels import ClassKernels, MotionKernels
 from fpca.planning.constraints import Constraint, PlanError, PlanRequest, acceleration, position, velocity
-from fpca.planning.planner import Planner, score_prior
+from fpca.planning.planner import Planner
+from fpca.planning.prior import score_prior
 from fpca.preprocess import length_normalise
 
 EQ_TOL = 1e-8  # every equality constraint, in rad, rad/s, rad/s^2
@@ -235,7 +236,7 @@ def test_active_set_and_piqp_reach_the_same_optimum(planner: Planner, kernels: C
         if fast.method != "active-set":
             continue
         with monkeypatch.context() as m:
-            m.setattr(Planner, "_active_set_solve", lambda *args, **kwargs: None)
+            m.setattr("fpca.planning.planner.dual_active_set", lambda *args, **kwargs: None)
             slow = Planner(kernels).plan(request)
         assert slow.method == "piqp"
         np.testing.assert_allclose(fast.trajectory, slow.trajectory, atol=1e-6)

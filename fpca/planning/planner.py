@@ -34,21 +34,19 @@ from typing import Any, TypeVar
 import numpy as np
 import piqp
 import scipy.linalg
-import scipy.linalg.lapack
 from numpy.typing import NDArray
 
 from fpca.errors import InputError
 from fpca.kernels import ClassKernels
+from fpca.planning.active_set import LIMIT_TOL, InequalityRows, dual_active_set, feasible
 from fpca.planning.constraints import PlanError, PlanRequest, PlanResult
+from fpca.planning.prior import score_prior
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 EQ_TOL = 1e-9  # equality residual accepted from the feasibility check (DOF units)
-LIMIT_TOL = 1e-9  # joint-limit violation tolerated on the full grid (rad)
 MAX_LIMIT_ROUNDS = 8
-MAX_ACTIVE_SET_ITERATIONS = 200
 _CACHE = 64
-GHG_MAX_ROWS = 800  # keep G H^-1 G' (8 * rows^2 bytes) per structure up to this many inequality rows
 _T = TypeVar("_T")
 
 
@@ -93,90 +91,7 @@ class _Structure:
     labels: tuple[tuple[str, str, float, int], ...]  # (constraint label, kind, frame, joint)
     pinned: tuple[tuple[int, int, int], ...]  # (deriv, frame, joint) of rows on a frame
     key: tuple[object, ...]
-
-
-@dataclass(frozen=True, eq=False)
-class _ActiveSet:
-    """Per structure, objective and inequality layout: everything the active-set loop needs."""
-
-    HiAt: FloatArray  # H^-1 A'
-    S_e: FloatArray  # A H^-1 A'
-    G: FloatArray  # (m_i, n_var) inequality rows
-    HiGt: FloatArray  # H^-1 G'
-    AHG: FloatArray  # A H^-1 G'
-    names: tuple[str, ...]
-    offset: FloatArray  # (m_i,) centroid's value of each inequality row
-    kinds: IntArray  # (m_i,) 0 score box, 1 joint limit (joint index in ``joints``), 2 velocity limit
-    joints: IntArray  # (m_i,)
-    frames: IntArray  # (m_i,) frame of a limit row (score-box rows: their variable index)
-    GHG: FloatArray | None  # G H^-1 G' when small enough to keep (<= GHG_MAX_ROWS rows), else None
-    row_scale: FloatArray  # (m_i,) |H^-1 g_i| |g_i|: the scale of a row's curvature, for dependency tests
-
-    def GHG_of(self, rows: IntArray, p: int) -> FloatArray:
-        """(G H^-1 G')[rows, p]."""
-        if self.GHG is not None:
-            return np.asarray(self.GHG[rows, p])
-        return np.asarray(self.G[rows] @ self.HiGt[:, p])
-
-
-class _WorkingSet:
-    """The working set of the dual active-set method, with ``N = C H^-1 C'`` and ``Q = H^-1 C'`` of its rows
-    (equality rows first) kept in preallocated buffers and updated in place as rows come and go."""
-
-    def __init__(self, active: _ActiveSet, m_e: int, n_var: int) -> None:
-        self.active, self.m_e = active, m_e
-        capacity = m_e + min(active.G.shape[0], n_var) + 1
-        self.N = np.empty((capacity, capacity))
-        self.Q = np.empty((n_var, capacity))
-        self.N[:m_e, :m_e] = active.S_e
-        self.Q[:, :m_e] = active.HiAt
-        self.size = m_e
-        self.rows: list[int] = []
-        self.signs: list[float] = []
-        self.u: list[float] = []
-
-    def column(self, p: int, s_p: float) -> FloatArray:
-        """C H^-1 n_p for n_p = s_p g_p, shape (size,)."""
-        out = np.empty(self.size)
-        out[:self.m_e] = self.active.AHG[:, p]
-        if self.rows:
-            out[self.m_e:] = self.active.GHG_of(np.array(self.rows, dtype=np.intp), p) * np.array(self.signs)
-        return s_p * out
-
-    def solve(self, rhs: FloatArray) -> FloatArray | None:
-        """N^-1 rhs (N is positive definite while the rows are independent); None when it is not."""
-        if self.size == 0:
-            return rhs
-        _, x, info = scipy.linalg.lapack.dposv(self.N[:self.size, :self.size], rhs)
-        return None if info != 0 else np.asarray(x)
-
-    def point(self, b: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray | None:
-        """z of the equality-constrained problem with every working-set row at its bound."""
-        bounds = [s * (lo[p] if s > 0 else hi[p]) for p, s in zip(self.rows, self.signs, strict=True)]
-        lam = self.solve(np.concatenate([b, bounds]))
-        return None if lam is None else np.asarray(self.Q[:, :self.size] @ lam)
-
-    def step_multipliers(self, t: float, r_w: FloatArray) -> None:
-        self.u = [uj - t * rj for uj, rj in zip(self.u, r_w.tolist(), strict=True)]
-
-    def add(self, p: int, s_p: float, u_p: float, column: FloatArray) -> None:
-        k = self.size
-        self.N[:k, k] = column
-        self.N[k, :k] = column
-        self.N[k, k] = self.active.GHG_of(np.array([p], dtype=np.intp), p)[0]
-        self.Q[:, k] = s_p * self.active.HiGt[:, p]
-        self.size += 1
-        self.rows.append(p)
-        self.signs.append(s_p)
-        self.u.append(u_p)
-
-    def drop(self, j: int) -> None:
-        k, pos = self.size, self.m_e + j
-        self.N[pos:k - 1, :k] = self.N[pos + 1:k, :k]
-        self.N[:k - 1, pos:k - 1] = self.N[:k - 1, pos + 1:k]
-        self.Q[:, pos:k - 1] = self.Q[:, pos + 1:k]
-        self.size -= 1
-        del self.rows[j], self.signs[j], self.u[j]
+    named: tuple[tuple[str, str, float, str], ...]  # labels with joint names, as results report them
 
 
 class Planner:
@@ -284,8 +199,8 @@ class Planner:
         if request.score_bounds or limits is not None or vmax is not None:
             active = self._active_set_of(grid, structure, H, request, T)
             lo, hi = self._bounds(active, grid, request, T, limits, vmax)
-            if not _feasible(active.G @ z, lo, hi):
-                solved = self._active_set_solve(active, b, lo, hi)
+            if not feasible(active.G @ z, lo, hi):
+                solved = dual_active_set(active, b, lo, hi, self.n_var)
                 if solved is not None:
                     z, iterations = solved
                     method = "active-set"
@@ -361,8 +276,9 @@ class Planner:
                 labels.append((label, kind, frame, d))
                 if on_frame:
                     pinned.append((deriv, int(round(frame)), d))
+        named = tuple((label, kind, frame, self.kernels.dof_names[d]) for label, kind, frame, d in labels)
         return _Structure(np.array(A).reshape(len(A), self.n_var), np.array(offset), tuple(labels), tuple(pinned),
-                          key)
+                          key, named)
 
     def _check_against_limits(self, structure: _Structure, values: FloatArray, limits: FloatArray | None) -> None:
         if limits is None:
@@ -411,13 +327,13 @@ class Planner:
 
     # ------------------------------------------------------------------ inequalities: active set
     def _active_set_of(self, grid: _Grid, structure: _Structure, H: FloatArray, request: PlanRequest,
-                       T: float) -> _ActiveSet:
+                       T: float) -> InequalityRows:
         key = ("active", structure.key, request.objective, request.weights, request.score_bounds,
                request.joint_limits is not None, request.velocity_limits is not None)
         return self._active_sets.get_or(key, lambda: self._build_active_set(grid, structure, H, request, T))
 
     def _build_active_set(self, grid: _Grid, structure: _Structure, H: FloatArray, request: PlanRequest,
-                          T: float) -> _ActiveSet:
+                          T: float) -> InequalityRows:
         G, offset, kinds, joints, frames, names = [], [], [], [], [], []
         pinned = set(structure.pinned)
         if request.score_bounds:
@@ -442,17 +358,11 @@ class Planner:
             frames.append(f_idx)
             what = "joint limit" if kind == 1 else "velocity limit"
             names += [f"{what} of {self.kernels.dof_names[d]} at frame {f}" for f, d in rows]
-        G_all = np.vstack(G)
-        chol = scipy.linalg.cho_factor(H)
-        HiGt = scipy.linalg.cho_solve(chol, G_all.T)
-        HiAt = scipy.linalg.cho_solve(chol, structure.A.T) if structure.A.shape[0] else np.zeros((self.n_var, 0))
-        return _ActiveSet(HiAt=HiAt, S_e=structure.A @ HiAt, G=G_all, HiGt=HiGt,
-                          AHG=structure.A @ HiGt, names=tuple(names), offset=np.concatenate(offset),
-                          kinds=np.concatenate(kinds), joints=np.concatenate(joints), frames=np.concatenate(frames),
-                          GHG=G_all @ HiGt if G_all.shape[0] <= GHG_MAX_ROWS else None,
-                          row_scale=np.maximum(np.linalg.norm(HiGt, axis=0) * np.linalg.norm(G_all, axis=1), 1e-300))
+        return InequalityRows.build(H, structure.A, np.vstack(G), offset=np.concatenate(offset),
+                                    kinds=np.concatenate(kinds), joints=np.concatenate(joints),
+                                    frames=np.concatenate(frames), names=tuple(names))
 
-    def _bounds(self, active: _ActiveSet, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None,
+    def _bounds(self, active: InequalityRows, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None,
                 vmax: FloatArray | None) -> tuple[FloatArray, FloatArray]:
         """Lower and upper bounds of every inequality row for this request, each shape (m_i,)."""
         lo = np.empty(active.G.shape[0])
@@ -466,69 +376,6 @@ class Planner:
                 lo[rows] = bounds[active.joints[rows], 0] - active.offset[rows]
                 hi[rows] = bounds[active.joints[rows], 1] - active.offset[rows]
         return lo, hi
-
-    def _active_set_solve(self, active: _ActiveSet, b: FloatArray, lo: FloatArray, hi: FloatArray
-                          ) -> tuple[FloatArray, int] | None:
-        """Goldfarb-Idnani dual active-set method on cached matrices; None if it does not converge.
-
-        Starts at the equality-constrained optimum (dual feasible) and adds the most violated inequality
-        row at a time, taking the largest step that keeps every multiplier >= 0 and dropping the row whose
-        multiplier reaches zero first (Goldfarb & Idnani 1983). It ends at the QP's optimum when no row is
-        violated; the last working set is then solved once more so the equalities hold to round-off.
-        Inequality rows are written as ``s_j g_j z >= s_j bound_j`` (s = +1 at a lower bound, -1 at upper).
-        """
-        m_e = b.size
-        ws = _WorkingSet(active, m_e, self.n_var)
-        start = ws.point(b, lo, hi)
-        if start is None:
-            return None
-        z = start
-        steps = 0
-        while steps < MAX_ACTIVE_SET_ITERATIONS:
-            g = active.G @ z
-            excess = np.maximum(lo - g, g - hi)
-            excess[ws.rows] = -np.inf
-            p = int(np.argmax(excess))
-            if excess[p] <= LIMIT_TOL:
-                final = ws.point(b, lo, hi)  # re-solved once so the equalities hold to round-off
-                return None if final is None else (final, steps)
-            s_p = 1.0 if g[p] < lo[p] else -1.0
-            bound_p = lo[p] if s_p > 0 else hi[p]
-            u_p = 0.0
-            column = ws.column(p, s_p)  # C_A H^-1 n_p
-            while True:
-                steps += 1
-                if steps > MAX_ACTIVE_SET_ITERATIONS:
-                    return None
-                r = ws.solve(column)
-                if r is None:
-                    return None
-                z_dir = s_p * active.HiGt[:, p] - ws.Q[:, :ws.size] @ r
-                r_w = r[m_e:]
-                t1, j1 = np.inf, -1
-                for j, rj in enumerate(r_w.tolist()):
-                    if rj > 1e-12 and ws.u[j] / rj < t1:
-                        t1, j1 = ws.u[j] / rj, j
-                denom = s_p * float(active.G[p] @ z_dir)
-                if abs(denom) <= 1e-12 * active.row_scale[p]:  # n_p depends on the working set: dual-only step
-                    if j1 < 0:
-                        return None  # infeasible: leave it to PIQP and its diagnosis
-                    ws.step_multipliers(t1, r_w)
-                    u_p += t1
-                    ws.drop(j1)
-                    column = ws.column(p, s_p)
-                    continue
-                t2 = (s_p * bound_p - s_p * float(active.G[p] @ z)) / denom
-                t = min(t1, t2)
-                z = z + t * z_dir
-                ws.step_multipliers(t, r_w)
-                u_p += t
-                if t2 <= t1:
-                    ws.add(p, s_p, u_p, column)
-                    break
-                ws.drop(j1)
-                column = ws.column(p, s_p)
-        return None
 
     # ------------------------------------------------------------------ inequalities: PIQP fallback
     def _ineq_rows_at(self, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None,
@@ -661,60 +508,15 @@ class Planner:
         a = (grid.x0[2] + grid.J[2] @ z) / T**2
         achieved = structure.A @ z + structure.offset if structure.A.shape[0] else np.zeros(0)
         w = (self.centroid.reshape(-1) + self.scale * z).reshape(self.centroid.shape)
-        labels = tuple((label, kind, frame, self.kernels.dof_names[d]) for label, kind, frame, d in structure.labels)
         return PlanResult(trajectory=x, velocities=v, accelerations=a, weights=w, objective=float(z @ H @ z),
                           method=method, status=status, iterations=iterations, solve_time_s=elapsed,
-                          residual_labels=labels, residual_targets=values, residual_achieved=achieved,
+                          residual_labels=structure.named, residual_targets=values, residual_achieved=achieved,
                           limit_frames=limit_frames, frame_rate=(grid.n_frames - 1) / T,
                           dof_names=self.kernels.dof_names)
 
     def mean_trajectory(self, n_frames: int) -> FloatArray:
         """The class centroid's trajectory (no constraints), shape (n_frames, n_dof)."""
         return self.grid(n_frames).x0[0].copy()
-
-
-def _feasible(g: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
-    return bool(np.all(g >= lo - LIMIT_TOL) and np.all(g <= hi + LIMIT_TOL))
-
-
-def score_covariance(scores: FloatArray, shrinkage: float = 0.1) -> FloatArray:
-    """Covariance of flattened scores (n_trials, K, L) -> (K*L, K*L), shrunk toward its diagonal.
-
-    ``(1 - shrinkage) * C + shrinkage * diag(C)``, plus a floor of 1e-10 of the largest variance, so that
-    it is positive definite even with fewer trials than scores.
-    """
-    if not 0.0 <= shrinkage <= 1.0:
-        raise InputError(f"shrinkage must be in [0, 1], got {shrinkage}", field="shrinkage")
-    flat = scores.reshape(scores.shape[0], -1)
-    cov = np.cov(flat, rowvar=False, ddof=1) if flat.shape[0] > 1 else np.zeros((flat.shape[1],) * 2)
-    cov = np.atleast_2d(cov)
-    diag = np.diag(np.diag(cov))
-    out = (1.0 - shrinkage) * cov + shrinkage * diag
-    out[np.diag_indices_from(out)] += 1e-10 * max(float(np.max(np.diag(cov))), 1e-300)
-    return np.asarray(out)
-
-
-def score_prior(kernels: ClassKernels, shrinkage: float = 0.1, local_variance: float = 0.1) -> FloatArray:
-    """Prior covariance of a class's flattened scores, shape (K*L, K*L).
-
-    ``score_covariance(scores, shrinkage) + local_variance * s * C_local``, where ``C_local`` is the score
-    covariance that independent, identically distributed B-spline coefficients would give
-    (``H_k G G H_k'`` per posture, G the Gram matrix, H_k the harmonics) and ``s`` scales it to the same
-    mean variance as the empirical part. The empirical covariance of a few dozen trials says the class
-    never deviates locally from its modes, so meeting a velocity constraint at the start would bend the
-    whole motion; the local term lets a constraint be met by a local change, as a Gaussian process prior
-    would (measured on held-out Bandai raises: median SSE 0.05-0.09 of quintic's, against 0.07-0.23
-    without it).
-    """
-    if local_variance < 0:
-        raise InputError(f"local_variance must be >= 0, got {local_variance}", field="local_variance")
-    base = score_covariance(kernels.scores, shrinkage)
-    if local_variance == 0:
-        return base
-    gram = kernels.basis.gram
-    local = scipy.linalg.block_diag(*[pk.harmonics @ gram @ gram @ pk.harmonics.T for pk in kernels.kernels])
-    local *= np.mean(np.diag(base)) / max(float(np.mean(np.diag(local))), 1e-300)
-    return np.asarray(base + local_variance * local)
 
 
 def _f(a: FloatArray | None) -> FloatArray | None:
