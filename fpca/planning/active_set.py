@@ -7,7 +7,7 @@ structure (:class:`InequalityRows`); a request then only supplies ``b``, ``lo`` 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
@@ -37,6 +37,7 @@ class InequalityRows:
     frames: IntArray  # (m_i,) frame of a limit row (score-box rows: their variable index)
     GHG: FloatArray | None  # G H^-1 G' when small enough to keep (<= GHG_MAX_ROWS rows), else None
     row_scale: FloatArray  # (m_i,) |H^-1 g_i| |g_i|: the scale of a row's curvature, for dependency tests
+    last: list[tuple[int, float]] = field(default_factory=list)  # the previous request's active rows
 
     @classmethod
     def build(cls, H: FloatArray, A: FloatArray, G: FloatArray, *, offset: FloatArray, kinds: IntArray,
@@ -116,6 +117,29 @@ class _WorkingSet:
         del self.rows[j], self.signs[j], self.u[j]
 
 
+def _warm_start(ws: _WorkingSet, b: FloatArray, lo: FloatArray, hi: FloatArray,
+                previous: list[tuple[int, float]]) -> FloatArray | None:
+    """The optimum with the previous request's active rows as equalities, after dropping every row whose
+    multiplier comes out negative: a dual-feasible start for the dual method (the equality-only optimum
+    when there is no previous request)."""
+    for p, s_p in previous:
+        ws.add(p, s_p, 0.0, ws.column(p, s_p))
+    while True:
+        bounds = [s * (lo[p] if s > 0 else hi[p]) for p, s in zip(ws.rows, ws.signs, strict=True)]
+        lam = ws.solve(np.concatenate([b, bounds]))
+        if lam is None:
+            if not ws.rows:
+                return None
+            while ws.rows:  # dependent rows: start from the equality-only optimum instead
+                ws.drop(len(ws.rows) - 1)
+            continue
+        lam_w = lam[ws.m_e:]
+        if lam_w.size == 0 or lam_w.min() >= 0.0:
+            ws.u = lam_w.tolist()
+            return np.asarray(ws.Q[:, :ws.size] @ lam)
+        ws.drop(int(np.argmin(lam_w)))
+
+
 def dual_active_set(active: InequalityRows, b: FloatArray, lo: FloatArray, hi: FloatArray, n_var: int
                     ) -> tuple[FloatArray, int] | None:
     """Goldfarb-Idnani dual active-set method on cached matrices; None if it does not converge.
@@ -128,7 +152,7 @@ def dual_active_set(active: InequalityRows, b: FloatArray, lo: FloatArray, hi: F
     """
     m_e = b.size
     ws = _WorkingSet(active, m_e, n_var)
-    start = ws.point(b, lo, hi)
+    start = _warm_start(ws, b, lo, hi, active.last)
     if start is None:
         return None
     z = start
@@ -140,6 +164,7 @@ def dual_active_set(active: InequalityRows, b: FloatArray, lo: FloatArray, hi: F
         p = int(np.argmax(excess))
         if excess[p] <= LIMIT_TOL:
             final = ws.point(b, lo, hi)  # re-solved once so the equalities hold to round-off
+            active.last[:] = list(zip(ws.rows, ws.signs, strict=True))
             return None if final is None else (final, steps)
         s_p = 1.0 if g[p] < lo[p] else -1.0
         bound_p = lo[p] if s_p > 0 else hi[p]
