@@ -1,24 +1,26 @@
 """Inequality rows of a plan request and the Goldfarb-Idnani dual active-set method that meets them.
 
 The planner's QP is ``min z'Hz/2`` subject to ``A z = b`` and ``lo <= G z <= hi``. Everything that depends only
-on the constraint structure (``H^-1 A'``, ``A H^-1 A'``, ``H^-1 G'``, ``G H^-1 G'``) is computed once per
-structure (:class:`InequalityRows`); a request then only supplies ``b``, ``lo`` and ``hi``.
+on the constraint structure (``H^-1 A'``, ``A H^-1 A'``, ``H^-1 G'``) is computed once per structure
+(:class:`InequalityRows`); a request then only supplies ``b``, ``lo`` and ``hi``. The iterations are compiled
+with numba: each step is a few small dot products and one small Cholesky solve, so interpreted NumPy spent
+most of its time in call overhead (measured ~60 us a step, against a few us compiled).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 import scipy.linalg
-import scipy.linalg.lapack
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 LIMIT_TOL = 1e-9  # inequality violation tolerated (rad, rad/s or whitened score units)
 MAX_ACTIVE_SET_ITERATIONS = 200
-GHG_MAX_ROWS = 800  # keep G H^-1 G' (8 * rows^2 bytes) per structure up to this many inequality rows
+DEPENDENT = 1e-12  # a row is taken as dependent on the working set below this share of its own curvature
 
 
 @dataclass(frozen=True, eq=False)
@@ -35,9 +37,11 @@ class InequalityRows:
     kinds: IntArray  # (m_i,) 0 score box, 1 joint limit (joint index in ``joints``), 2 velocity limit
     joints: IntArray  # (m_i,)
     frames: IntArray  # (m_i,) frame of a limit row (score-box rows: their variable index)
-    GHG: FloatArray | None  # G H^-1 G' when small enough to keep (<= GHG_MAX_ROWS rows), else None
     row_scale: FloatArray  # (m_i,) |H^-1 g_i| |g_i|: the scale of a row's curvature, for dependency tests
-    last: list[tuple[int, float]] = field(default_factory=list)  # the previous request's active rows
+    HiG: FloatArray  # (H^-1 G')' = G H^-1, rows contiguous for the compiled kernel
+    HiA: FloatArray  # (H^-1 A')' = A H^-1, likewise
+    last: dict[str, NDArray[np.int64] | FloatArray] = field(default_factory=dict)  # the previous request's
+    # active rows and their sides: a warm start for the next request of this structure
 
     @classmethod
     def build(cls, H: FloatArray, A: FloatArray, G: FloatArray, *, offset: FloatArray, kinds: IntArray,
@@ -46,165 +50,258 @@ class InequalityRows:
         chol = scipy.linalg.cho_factor(H)
         HiGt = scipy.linalg.cho_solve(chol, G.T)
         HiAt = scipy.linalg.cho_solve(chol, A.T) if A.shape[0] else np.zeros((H.shape[0], 0))
+        scale = np.maximum(np.linalg.norm(HiGt, axis=0) * np.linalg.norm(G, axis=1), 1e-300)
         return cls(HiAt=HiAt, S_e=A @ HiAt, G=G, HiGt=HiGt, AHG=A @ HiGt, names=names, offset=offset, kinds=kinds,
-                   joints=joints, frames=frames, GHG=G @ HiGt if G.shape[0] <= GHG_MAX_ROWS else None,
-                   row_scale=np.maximum(np.linalg.norm(HiGt, axis=0) * np.linalg.norm(G, axis=1), 1e-300))
-
-    def GHG_of(self, rows: IntArray, p: int) -> FloatArray:
-        """(G H^-1 G')[rows, p]."""
-        if self.GHG is not None:
-            return np.asarray(self.GHG[rows, p])
-        return np.asarray(self.G[rows] @ self.HiGt[:, p])
-
-
-class _WorkingSet:
-    """The working set of the dual active-set method, with ``N = C H^-1 C'`` and ``Q = H^-1 C'`` of its rows
-    (equality rows first) kept in preallocated buffers and updated in place as rows come and go."""
-
-    def __init__(self, active: InequalityRows, m_e: int, n_var: int) -> None:
-        self.active, self.m_e = active, m_e
-        capacity = m_e + min(active.G.shape[0], n_var) + 1
-        self.N = np.empty((capacity, capacity))
-        self.Q = np.empty((n_var, capacity))
-        self.N[:m_e, :m_e] = active.S_e
-        self.Q[:, :m_e] = active.HiAt
-        self.size = m_e
-        self.rows: list[int] = []
-        self.signs: list[float] = []
-        self.u: list[float] = []
-
-    def column(self, p: int, s_p: float) -> FloatArray:
-        """C H^-1 n_p for n_p = s_p g_p, shape (size,)."""
-        out = np.empty(self.size)
-        out[:self.m_e] = self.active.AHG[:, p]
-        if self.rows:
-            out[self.m_e:] = self.active.GHG_of(np.array(self.rows, dtype=np.intp), p) * np.array(self.signs)
-        return s_p * out
-
-    def solve(self, rhs: FloatArray) -> FloatArray | None:
-        """N^-1 rhs (N is positive definite while the rows are independent); None when it is not."""
-        if self.size == 0:
-            return rhs
-        _, x, info = scipy.linalg.lapack.dposv(self.N[:self.size, :self.size], rhs)
-        return None if info != 0 else np.asarray(x)
-
-    def point(self, b: FloatArray, lo: FloatArray, hi: FloatArray) -> FloatArray | None:
-        """z of the equality-constrained problem with every working-set row at its bound."""
-        bounds = [s * (lo[p] if s > 0 else hi[p]) for p, s in zip(self.rows, self.signs, strict=True)]
-        lam = self.solve(np.concatenate([b, bounds]))
-        return None if lam is None else np.asarray(self.Q[:, :self.size] @ lam)
-
-    def step_multipliers(self, t: float, r_w: FloatArray) -> None:
-        self.u = [uj - t * rj for uj, rj in zip(self.u, r_w.tolist(), strict=True)]
-
-    def add(self, p: int, s_p: float, u_p: float, column: FloatArray) -> None:
-        k = self.size
-        self.N[:k, k] = column
-        self.N[k, :k] = column
-        self.N[k, k] = self.active.GHG_of(np.array([p], dtype=np.intp), p)[0]
-        self.Q[:, k] = s_p * self.active.HiGt[:, p]
-        self.size += 1
-        self.rows.append(p)
-        self.signs.append(s_p)
-        self.u.append(u_p)
-
-    def drop(self, j: int) -> None:
-        k, pos = self.size, self.m_e + j
-        self.N[pos:k - 1, :k] = self.N[pos + 1:k, :k]
-        self.N[:k - 1, pos:k - 1] = self.N[:k - 1, pos + 1:k]
-        self.Q[:, pos:k - 1] = self.Q[:, pos + 1:k]
-        self.size -= 1
-        del self.rows[j], self.signs[j], self.u[j]
-
-
-def _warm_start(ws: _WorkingSet, b: FloatArray, lo: FloatArray, hi: FloatArray,
-                previous: list[tuple[int, float]]) -> FloatArray | None:
-    """The optimum with the previous request's active rows as equalities, after dropping every row whose
-    multiplier comes out negative: a dual-feasible start for the dual method (the equality-only optimum
-    when there is no previous request)."""
-    for p, s_p in previous:
-        ws.add(p, s_p, 0.0, ws.column(p, s_p))
-    while True:
-        bounds = [s * (lo[p] if s > 0 else hi[p]) for p, s in zip(ws.rows, ws.signs, strict=True)]
-        lam = ws.solve(np.concatenate([b, bounds]))
-        if lam is None:
-            if not ws.rows:
-                return None
-            while ws.rows:  # dependent rows: start from the equality-only optimum instead
-                ws.drop(len(ws.rows) - 1)
-            continue
-        lam_w = lam[ws.m_e:]
-        if lam_w.size == 0 or lam_w.min() >= 0.0:
-            ws.u = lam_w.tolist()
-            return np.asarray(ws.Q[:, :ws.size] @ lam)
-        ws.drop(int(np.argmin(lam_w)))
+                   joints=joints, frames=frames, row_scale=scale, HiG=np.ascontiguousarray(HiGt.T),
+                   HiA=np.ascontiguousarray(HiAt.T))
 
 
 def dual_active_set(active: InequalityRows, b: FloatArray, lo: FloatArray, hi: FloatArray, n_var: int
                     ) -> tuple[FloatArray, int] | None:
     """Goldfarb-Idnani dual active-set method on cached matrices; None if it does not converge.
 
-    Starts at the equality-constrained optimum (dual feasible) and adds the most violated inequality
-    row at a time, taking the largest step that keeps every multiplier >= 0 and dropping the row whose
-    multiplier reaches zero first (Goldfarb & Idnani 1983). It ends at the QP's optimum when no row is
-    violated; the last working set is then solved once more so the equalities hold to round-off.
-    Inequality rows are written as ``s_j g_j z >= s_j bound_j`` (s = +1 at a lower bound, -1 at upper).
+    Starts at the optimum with the previous request's active rows as equalities (after dropping every row
+    whose multiplier comes out negative: a dual-feasible start; the equality-only optimum the first time),
+    then adds the most violated inequality row at a time, taking the largest step that keeps every
+    multiplier >= 0 and dropping the row whose multiplier reaches zero first (Goldfarb & Idnani 1983). It
+    ends at the QP's optimum when no row is violated; the last working set is solved once more so the
+    equalities hold to round-off. Rows are written as ``s_j g_j z >= s_j bound_j`` (s = +1 lower, -1 upper).
     """
-    m_e = b.size
-    ws = _WorkingSet(active, m_e, n_var)
-    start = _warm_start(ws, b, lo, hi, active.last)
-    if start is None:
+    warm_rows = active.last.get("rows", np.zeros(0, dtype=np.int64))
+    warm_signs = active.last.get("signs", np.zeros(0))
+    ok, z, steps, rows, signs = _dual_active_set(
+        active.G, active.HiG, active.HiA, active.S_e, active.AHG, active.row_scale, np.ascontiguousarray(b),
+        lo, hi, np.asarray(warm_rows, dtype=np.int64), np.asarray(warm_signs, dtype=np.float64),
+        MAX_ACTIVE_SET_ITERATIONS, LIMIT_TOL, DEPENDENT)
+    if not ok:
         return None
-    z = start
-    steps = 0
-    while steps < MAX_ACTIVE_SET_ITERATIONS:
-        g = active.G @ z
-        excess = np.maximum(lo - g, g - hi)
-        excess[ws.rows] = -np.inf
-        p = int(np.argmax(excess))
-        if excess[p] <= LIMIT_TOL:
-            final = ws.point(b, lo, hi)  # re-solved once so the equalities hold to round-off
-            active.last[:] = list(zip(ws.rows, ws.signs, strict=True))
-            return None if final is None else (final, steps)
-        s_p = 1.0 if g[p] < lo[p] else -1.0
-        bound_p = lo[p] if s_p > 0 else hi[p]
-        u_p = 0.0
-        column = ws.column(p, s_p)  # C_A H^-1 n_p
-        while True:
-            steps += 1
-            if steps > MAX_ACTIVE_SET_ITERATIONS:
-                return None
-            r = ws.solve(column)
-            if r is None:
-                return None
-            z_dir = s_p * active.HiGt[:, p] - ws.Q[:, :ws.size] @ r
-            r_w = r[m_e:]
-            t1, j1 = np.inf, -1
-            for j, rj in enumerate(r_w.tolist()):
-                if rj > 1e-12 and ws.u[j] / rj < t1:
-                    t1, j1 = ws.u[j] / rj, j
-            denom = s_p * float(active.G[p] @ z_dir)
-            if abs(denom) <= 1e-12 * active.row_scale[p]:  # n_p depends on the working set: dual-only step
-                if j1 < 0:
-                    return None  # infeasible: leave it to PIQP and its diagnosis
-                ws.step_multipliers(t1, r_w)
-                u_p += t1
-                ws.drop(j1)
-                column = ws.column(p, s_p)
-                continue
-            t2 = (s_p * bound_p - s_p * float(active.G[p] @ z)) / denom
-            t = min(t1, t2)
-            z = z + t * z_dir
-            ws.step_multipliers(t, r_w)
-            u_p += t
-            if t2 <= t1:
-                ws.add(p, s_p, u_p, column)
-                break
-            ws.drop(j1)
-            column = ws.column(p, s_p)
-    return None
-
+    active.last["rows"], active.last["signs"] = rows, signs
+    return z, int(steps)
 
 
 def feasible(g: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
     return bool(np.all(g >= lo - LIMIT_TOL) and np.all(g <= hi + LIMIT_TOL))
+
+
+# ----------------------------------------------------------------------------------------- compiled kernel
+# The working set's N = C H^-1 C' and Qt = C H^-1 (equality rows first, then the active inequality rows with
+# their signs) live in preallocated buffers; ``size = m_e + k``. HiG = G H^-1 and HiA = A H^-1 by rows.
+
+
+@numba.njit(cache=True)
+def _column(p: int, s_p: float, AHG: FloatArray, G: FloatArray, HiG: FloatArray, rows: NDArray[np.int64],
+            signs: FloatArray, k: int, m_e: int) -> FloatArray:  # pragma: no cover - compiled
+    """C H^-1 n_p for n_p = s_p g_p, shape (m_e + k,)."""
+    out = np.empty(m_e + k)
+    for i in range(m_e):
+        out[i] = s_p * AHG[i, p]
+    for j in range(k):
+        out[m_e + j] = s_p * signs[j] * np.dot(G[rows[j]], HiG[p])
+    return out
+
+
+@numba.njit(cache=True)
+def _combine(Qt: FloatArray, size: int, coef: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """Qt[:size]' coef, shape (n,)."""
+    out = np.zeros(Qt.shape[1])
+    for i in range(size):
+        out += coef[i] * Qt[i]
+    return out
+
+
+@numba.njit(cache=True)
+def _factor(N: FloatArray, L: FloatArray, size: int) -> bool:  # pragma: no cover - compiled
+    """Cholesky factor of N[:size, :size] into L; False when not (numerically) positive definite."""
+    for i in range(size):
+        for j in range(i + 1):
+            acc = N[i, j]
+            for q in range(j):
+                acc -= L[i, q] * L[j, q]
+            if i == j:
+                if acc <= 0.0:
+                    return False
+                L[i, i] = np.sqrt(acc)
+            else:
+                L[i, j] = acc / L[j, j]
+    return _well_conditioned(L, size)
+
+
+@numba.njit(cache=True)
+def _well_conditioned(L: FloatArray, size: int) -> bool:  # pragma: no cover - compiled
+    if size == 0:
+        return True
+    lo, hi = np.inf, 0.0
+    for i in range(size):
+        d = abs(L[i, i])
+        lo, hi = min(lo, d), max(hi, d)
+    return lo >= 1e-7 * hi
+
+
+@numba.njit(cache=True)
+def _extend(L: FloatArray, size: int, column: FloatArray, diagonal: float) -> bool:  # pragma: no cover
+    """Append a row/column to the factor of N[:size, :size] (the new N entries: column, diagonal)."""
+    acc = diagonal
+    for i in range(size):
+        v = column[i]
+        for q in range(i):
+            v -= L[i, q] * L[size, q]
+        L[size, i] = v / L[i, i]
+        acc -= L[size, i] * L[size, i]
+    if acc <= 0.0:
+        return False
+    L[size, size] = np.sqrt(acc)
+    return _well_conditioned(L, size + 1)
+
+
+@numba.njit(cache=True)
+def _solve(L: FloatArray, size: int, rhs: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """N^-1 rhs from the factor L of N[:size, :size]."""
+    y = np.empty(size)
+    for i in range(size):
+        v = rhs[i]
+        for q in range(i):
+            v -= L[i, q] * y[q]
+        y[i] = v / L[i, i]
+    x = np.empty(size)
+    for i in range(size - 1, -1, -1):
+        v = y[i]
+        for q in range(i + 1, size):
+            v -= L[q, i] * x[q]
+        x[i] = v / L[i, i]
+    return x
+
+
+@numba.njit(cache=True)
+def _add(N: FloatArray, Qt: FloatArray, column: FloatArray, p: int, s_p: float, G: FloatArray, HiG: FloatArray,
+         size: int) -> None:  # pragma: no cover - compiled
+    N[:size, size] = column
+    N[size, :size] = column
+    N[size, size] = np.dot(G[p], HiG[p])
+    Qt[size] = s_p * HiG[p]
+
+
+@numba.njit(cache=True)
+def _drop(N: FloatArray, Qt: FloatArray, rows: NDArray[np.int64], signs: FloatArray, u: FloatArray, j: int,
+          m_e: int, k: int) -> None:  # pragma: no cover - compiled
+    size, pos = m_e + k, m_e + j
+    for i in range(pos, size - 1):
+        N[i, :size] = N[i + 1, :size]
+        Qt[i] = Qt[i + 1]
+    for i in range(pos, size - 1):
+        N[:size - 1, i] = N[:size - 1, i + 1]
+    for i in range(j, k - 1):
+        rows[i], signs[i], u[i] = rows[i + 1], signs[i + 1], u[i + 1]
+
+
+@numba.njit(cache=True)
+def _bounds_of(rows: NDArray[np.int64], signs: FloatArray, k: int, lo: FloatArray, hi: FloatArray,
+               b: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    m_e = b.size
+    rhs = np.empty(m_e + k)
+    rhs[:m_e] = b
+    for j in range(k):
+        rhs[m_e + j] = signs[j] * (lo[rows[j]] if signs[j] > 0 else hi[rows[j]])
+    return rhs
+
+
+@numba.njit(cache=True)
+def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: FloatArray, AHG: FloatArray,
+                     row_scale: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray,
+                     warm_rows: NDArray[np.int64], warm_signs: FloatArray, max_steps: int, tol: float,
+                     dependent: float) -> tuple[bool, FloatArray, int, NDArray[np.int64], FloatArray]:
+    """See :func:`dual_active_set`; returns (converged, z, steps, active rows, their signs)."""  # pragma: no cover
+    n, m_i, m_e = G.shape[1], G.shape[0], b.size
+    cap = m_e + min(m_i, n) + 1
+    N = np.zeros((cap, cap))
+    Qt = np.zeros((cap, n))
+    N[:m_e, :m_e] = S_e
+    Qt[:m_e] = HiA
+    L = np.zeros((cap, cap))
+    in_ws = np.zeros(m_i, dtype=np.bool_)
+    rows = np.empty(cap, dtype=np.int64)
+    signs = np.empty(cap)
+    u = np.zeros(cap)
+    k = 0
+    fail = (False, np.zeros(n), 0, rows[:0].copy(), signs[:0].copy())
+    for i in range(warm_rows.size):  # warm start, then drop rows until every multiplier is >= 0
+        if k + m_e + 1 >= cap:
+            break
+        col = _column(warm_rows[i], warm_signs[i], AHG, G, HiG, rows, signs, k, m_e)
+        _add(N, Qt, col, warm_rows[i], warm_signs[i], G, HiG, m_e + k)
+        rows[k], signs[k] = warm_rows[i], warm_signs[i]
+        k += 1
+    while True:
+        if not _factor(N, L, m_e + k):
+            if k == 0:
+                return fail
+            k = 0  # dependent warm rows: start from the equality-only optimum
+            continue
+        lam = _solve(L, m_e + k, _bounds_of(rows, signs, k, lo, hi, b))
+        if k == 0 or lam[m_e:m_e + k].min() >= 0.0:
+            u[:k] = lam[m_e:m_e + k]
+            z = _combine(Qt, m_e + k, lam)
+            break
+        j = int(np.argmin(lam[m_e:m_e + k]))
+        _drop(N, Qt, rows, signs, u, j, m_e, k)
+        k -= 1
+    for j in range(k):
+        in_ws[rows[j]] = True
+    steps = 0
+    while steps < max_steps:
+        g = G @ z
+        p, worst = -1, tol
+        for i in range(m_i):
+            e = max(lo[i] - g[i], g[i] - hi[i])
+            if e > worst and not in_ws[i]:
+                p, worst = i, e
+        if p < 0:
+            lam = _solve(L, m_e + k, _bounds_of(rows, signs, k, lo, hi, b))
+            return True, _combine(Qt, m_e + k, lam), steps, rows[:k].copy(), signs[:k].copy()
+        s_p = 1.0 if g[p] < lo[p] else -1.0
+        bound_p = lo[p] if s_p > 0 else hi[p]
+        u_p = 0.0
+        while True:
+            steps += 1
+            if steps > max_steps or m_e + k + 1 >= cap:
+                return fail
+            col = _column(p, s_p, AHG, G, HiG, rows, signs, k, m_e)
+            r = _solve(L, m_e + k, col)
+            z_dir = s_p * HiG[p] - _combine(Qt, m_e + k, r)
+            t1, j1 = np.inf, -1
+            for j in range(k):
+                rj = r[m_e + j]
+                if rj > 1e-12 and u[j] / rj < t1:
+                    t1, j1 = u[j] / rj, j
+            denom = s_p * np.dot(G[p], z_dir)
+            if abs(denom) <= dependent * row_scale[p]:  # n_p depends on the working set: a dual-only step
+                if j1 < 0:
+                    return fail  # infeasible: left to PIQP and its diagnosis
+                for j in range(k):
+                    u[j] -= t1 * r[m_e + j]
+                u_p += t1
+                in_ws[rows[j1]] = False
+                _drop(N, Qt, rows, signs, u, j1, m_e, k)
+                k -= 1
+                if not _factor(N, L, m_e + k):
+                    return fail
+                continue
+            t2 = (s_p * bound_p - s_p * np.dot(G[p], z)) / denom
+            t = min(t1, t2)
+            z = z + t * z_dir
+            for j in range(k):
+                u[j] -= t * r[m_e + j]
+            u_p += t
+            if t2 <= t1:
+                _add(N, Qt, col, p, s_p, G, HiG, m_e + k)
+                if not _extend(L, m_e + k, col, N[m_e + k, m_e + k]):
+                    return fail
+                rows[k], signs[k], u[k] = p, s_p, u_p
+                in_ws[p] = True
+                k += 1
+                break
+            in_ws[rows[j1]] = False
+            _drop(N, Qt, rows, signs, u, j1, m_e, k)
+            k -= 1
+            if not _factor(N, L, m_e + k):
+                return fail
+    return fail
