@@ -40,6 +40,7 @@ class InequalityRows:
     row_scale: FloatArray  # (m_i,) |H^-1 g_i| |g_i|: the scale of a row's curvature, for dependency tests
     HiG: FloatArray  # (H^-1 G')' = G H^-1, rows contiguous for the compiled kernel
     HiA: FloatArray  # (H^-1 A')' = A H^-1, likewise
+    n_identity: int  # the first rows of G are identity rows (the score box): their products are lookups
     last: dict[str, NDArray[np.int64] | FloatArray] = field(default_factory=dict)  # the previous request's
     # active rows and their sides: a warm start for the next request of this structure
 
@@ -53,7 +54,15 @@ class InequalityRows:
         scale = np.maximum(np.linalg.norm(HiGt, axis=0) * np.linalg.norm(G, axis=1), 1e-300)
         return cls(HiAt=HiAt, S_e=A @ HiAt, G=G, HiGt=HiGt, AHG=A @ HiGt, names=names, offset=offset, kinds=kinds,
                    joints=joints, frames=frames, row_scale=scale, HiG=np.ascontiguousarray(HiGt.T),
-                   HiA=np.ascontiguousarray(HiAt.T))
+                   HiA=np.ascontiguousarray(HiAt.T), n_identity=_leading_identity_rows(G))
+
+
+def _leading_identity_rows(G: FloatArray) -> int:
+    n = min(G.shape)
+    k = 0
+    while k < n and G[k, k] == 1.0 and np.count_nonzero(G[k]) == 1:
+        k += 1
+    return k
 
 
 def dual_active_set(active: InequalityRows, b: FloatArray, lo: FloatArray, hi: FloatArray, n_var: int
@@ -72,7 +81,7 @@ def dual_active_set(active: InequalityRows, b: FloatArray, lo: FloatArray, hi: F
     ok, z, steps, rows, signs = _dual_active_set(
         active.G, active.HiG, active.HiA, active.S_e, active.AHG, active.row_scale, np.ascontiguousarray(b),
         lo, hi, np.asarray(warm_rows, dtype=np.int64), np.asarray(warm_signs, dtype=np.float64),
-        MAX_ACTIVE_SET_ITERATIONS, LIMIT_TOL, DEPENDENT)
+        MAX_ACTIVE_SET_ITERATIONS, LIMIT_TOL, DEPENDENT, active.n_identity)
     if not ok:
         return None
     active.last["rows"], active.last["signs"] = rows, signs
@@ -89,14 +98,20 @@ def feasible(g: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
 
 
 @numba.njit(cache=True)
+def _row_dot(G: FloatArray, i: int, v: FloatArray, n_identity: int) -> float:  # pragma: no cover - compiled
+    """g_i . v (a lookup for the leading identity rows)."""
+    return v[i] if i < n_identity else np.dot(G[i], v)
+
+
+@numba.njit(cache=True)
 def _column(p: int, s_p: float, AHG: FloatArray, G: FloatArray, HiG: FloatArray, rows: NDArray[np.int64],
-            signs: FloatArray, k: int, m_e: int) -> FloatArray:  # pragma: no cover - compiled
+            signs: FloatArray, k: int, m_e: int, n_identity: int) -> FloatArray:  # pragma: no cover - compiled
     """C H^-1 n_p for n_p = s_p g_p, shape (m_e + k,)."""
     out = np.empty(m_e + k)
     for i in range(m_e):
         out[i] = s_p * AHG[i, p]
     for j in range(k):
-        out[m_e + j] = s_p * signs[j] * np.dot(G[rows[j]], HiG[p])
+        out[m_e + j] = s_p * signs[j] * _row_dot(G, rows[j], HiG[p], n_identity)
     return out
 
 
@@ -173,10 +188,10 @@ def _solve(L: FloatArray, size: int, rhs: FloatArray) -> FloatArray:  # pragma: 
 
 @numba.njit(cache=True)
 def _add(N: FloatArray, Qt: FloatArray, column: FloatArray, p: int, s_p: float, G: FloatArray, HiG: FloatArray,
-         size: int) -> None:  # pragma: no cover - compiled
+         size: int, n_identity: int) -> None:  # pragma: no cover - compiled
     N[:size, size] = column
     N[size, :size] = column
-    N[size, size] = np.dot(G[p], HiG[p])
+    N[size, size] = _row_dot(G, p, HiG[p], n_identity)
     Qt[size] = s_p * HiG[p]
 
 
@@ -208,7 +223,7 @@ def _bounds_of(rows: NDArray[np.int64], signs: FloatArray, k: int, lo: FloatArra
 def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: FloatArray, AHG: FloatArray,
                      row_scale: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray,
                      warm_rows: NDArray[np.int64], warm_signs: FloatArray, max_steps: int, tol: float,
-                     dependent: float) -> tuple[bool, FloatArray, int, NDArray[np.int64], FloatArray]:
+                     dependent: float, n_identity: int) -> tuple[bool, FloatArray, int, NDArray[np.int64], FloatArray]:
     """See :func:`dual_active_set`; returns (converged, z, steps, active rows, their signs)."""  # pragma: no cover
     n, m_i, m_e = G.shape[1], G.shape[0], b.size
     cap = m_e + min(m_i, n) + 1
@@ -226,8 +241,8 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
     for i in range(warm_rows.size):  # warm start, then drop rows until every multiplier is >= 0
         if k + m_e + 1 >= cap:
             break
-        col = _column(warm_rows[i], warm_signs[i], AHG, G, HiG, rows, signs, k, m_e)
-        _add(N, Qt, col, warm_rows[i], warm_signs[i], G, HiG, m_e + k)
+        col = _column(warm_rows[i], warm_signs[i], AHG, G, HiG, rows, signs, k, m_e, n_identity)
+        _add(N, Qt, col, warm_rows[i], warm_signs[i], G, HiG, m_e + k, n_identity)
         rows[k], signs[k] = warm_rows[i], warm_signs[i]
         k += 1
     while True:
@@ -248,7 +263,10 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
         in_ws[rows[j]] = True
     steps = 0
     while steps < max_steps:
-        g = G @ z
+        g = np.empty(m_i)
+        g[:n_identity] = z[:n_identity]
+        if n_identity < m_i:
+            g[n_identity:] = G[n_identity:] @ z
         p, worst = -1, tol
         for i in range(m_i):
             e = max(lo[i] - g[i], g[i] - hi[i])
@@ -264,7 +282,7 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
             steps += 1
             if steps > max_steps or m_e + k + 1 >= cap:
                 return fail
-            col = _column(p, s_p, AHG, G, HiG, rows, signs, k, m_e)
+            col = _column(p, s_p, AHG, G, HiG, rows, signs, k, m_e, n_identity)
             r = _solve(L, m_e + k, col)
             z_dir = s_p * HiG[p] - _combine(Qt, m_e + k, r)
             t1, j1 = np.inf, -1
@@ -272,7 +290,7 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
                 rj = r[m_e + j]
                 if rj > 1e-12 and u[j] / rj < t1:
                     t1, j1 = u[j] / rj, j
-            denom = s_p * np.dot(G[p], z_dir)
+            denom = s_p * _row_dot(G, p, z_dir, n_identity)
             if abs(denom) <= dependent * row_scale[p]:  # n_p depends on the working set: a dual-only step
                 if j1 < 0:
                     return fail  # infeasible: left to PIQP and its diagnosis
@@ -285,14 +303,14 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
                 if not _factor(N, L, m_e + k):
                     return fail
                 continue
-            t2 = (s_p * bound_p - s_p * np.dot(G[p], z)) / denom
+            t2 = (s_p * bound_p - s_p * _row_dot(G, p, z, n_identity)) / denom
             t = min(t1, t2)
             z = z + t * z_dir
             for j in range(k):
                 u[j] -= t * r[m_e + j]
             u_p += t
             if t2 <= t1:
-                _add(N, Qt, col, p, s_p, G, HiG, m_e + k)
+                _add(N, Qt, col, p, s_p, G, HiG, m_e + k, n_identity)
                 if not _extend(L, m_e + k, col, N[m_e + k, m_e + k]):
                     return fail
                 rows[k], signs[k], u[k] = p, s_p, u_p

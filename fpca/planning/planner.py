@@ -503,9 +503,9 @@ class Planner:
     def _result(self, z: FloatArray, grid: _Grid, structure: _Structure, values: FloatArray, T: float,
                 H: FloatArray, method: str, status: str, iterations: int, limit_frames: tuple[int, ...],
                 elapsed: float) -> PlanResult:
-        x = grid.x0[0] + grid.J[0] @ z
-        v = (grid.x0[1] + grid.J[1] @ z) / T
-        a = (grid.x0[2] + grid.J[2] @ z) / T**2
+        shape = grid.x0[0].shape
+        x, v, a = (grid.x0[r] + (grid.J[r].reshape(-1, self.n_var) @ z).reshape(shape) for r in range(3))
+        v, a = v / T, a / T**2
         achieved = structure.A @ z + structure.offset if structure.A.shape[0] else np.zeros(0)
         w = (self.centroid.reshape(-1) + self.scale * z).reshape(self.centroid.shape)
         return PlanResult(trajectory=x, velocities=v, accelerations=a, weights=w, objective=float(z @ H @ z),
