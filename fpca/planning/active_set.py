@@ -9,7 +9,7 @@ most of its time in call overhead (measured ~60 us a step, against a few us comp
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -41,8 +41,6 @@ class InequalityRows:
     HiG: FloatArray  # (H^-1 G')' = G H^-1, rows contiguous for the compiled kernel
     HiA: FloatArray  # (H^-1 A')' = A H^-1, likewise
     n_identity: int  # the first rows of G are identity rows (the score box): their products are lookups
-    last: dict[str, NDArray[np.int64] | FloatArray] = field(default_factory=dict)  # the previous request's
-    # active rows and their sides: a warm start for the next request of this structure
 
     @classmethod
     def build(cls, H: FloatArray, A: FloatArray, G: FloatArray, *, offset: FloatArray, kinds: IntArray,
@@ -69,23 +67,15 @@ def dual_active_set(active: InequalityRows, b: FloatArray, lo: FloatArray, hi: F
                     ) -> tuple[FloatArray, int] | None:
     """Goldfarb-Idnani dual active-set method on cached matrices; None if it does not converge.
 
-    Starts at the optimum with the previous request's active rows as equalities (after dropping every row
-    whose multiplier comes out negative: a dual-feasible start; the equality-only optimum the first time),
-    then adds the most violated inequality row at a time, taking the largest step that keeps every
-    multiplier >= 0 and dropping the row whose multiplier reaches zero first (Goldfarb & Idnani 1983). It
-    ends at the QP's optimum when no row is violated; the last working set is solved once more so the
-    equalities hold to round-off. Rows are written as ``s_j g_j z >= s_j bound_j`` (s = +1 lower, -1 upper).
+    Starts at the equality-only optimum (dual feasible) and adds the most violated inequality row at a time,
+    taking the largest step that keeps every multiplier >= 0 and dropping the row whose multiplier reaches
+    zero first (Goldfarb & Idnani 1983). It ends at the QP's optimum when no row is violated; the last working
+    set is solved once more so the equalities hold to round-off. Rows are written as ``s_j g_j z >= s_j bound_j`` (s = +1 lower, -1 upper).
     """
-    warm_rows = active.last.get("rows", np.zeros(0, dtype=np.int64))
-    warm_signs = active.last.get("signs", np.zeros(0))
-    ok, z, steps, rows, signs = _dual_active_set(
-        active.G, active.HiG, active.HiA, active.S_e, active.AHG, active.row_scale, np.ascontiguousarray(b),
-        lo, hi, np.asarray(warm_rows, dtype=np.int64), np.asarray(warm_signs, dtype=np.float64),
-        MAX_ACTIVE_SET_ITERATIONS, LIMIT_TOL, DEPENDENT, active.n_identity)
-    if not ok:
-        return None
-    active.last["rows"], active.last["signs"] = rows, signs
-    return z, int(steps)
+    ok, z, steps = _dual_active_set(active.G, active.HiG, active.HiA, active.S_e, active.AHG, active.row_scale,
+                                    np.ascontiguousarray(b), lo, hi, MAX_ACTIVE_SET_ITERATIONS, LIMIT_TOL, DEPENDENT,
+                                    active.n_identity)
+    return (z, int(steps)) if ok else None
 
 
 def feasible(g: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
@@ -221,10 +211,9 @@ def _bounds_of(rows: NDArray[np.int64], signs: FloatArray, k: int, lo: FloatArra
 
 @numba.njit(cache=True)
 def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: FloatArray, AHG: FloatArray,
-                     row_scale: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray,
-                     warm_rows: NDArray[np.int64], warm_signs: FloatArray, max_steps: int, tol: float,
-                     dependent: float, n_identity: int) -> tuple[bool, FloatArray, int, NDArray[np.int64], FloatArray]:
-    """See :func:`dual_active_set`; returns (converged, z, steps, active rows, their signs)."""  # pragma: no cover
+                     row_scale: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray, max_steps: int, tol: float,
+                     dependent: float, n_identity: int) -> tuple[bool, FloatArray, int]:  # pragma: no cover - compiled
+    """See :func:`dual_active_set`; returns (converged, z, steps)."""
     n, m_i, m_e = G.shape[1], G.shape[0], b.size
     cap = m_e + min(m_i, n) + 1
     N = np.zeros((cap, cap))
@@ -237,30 +226,10 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
     signs = np.empty(cap)
     u = np.zeros(cap)
     k = 0
-    fail = (False, np.zeros(n), 0, rows[:0].copy(), signs[:0].copy())
-    for i in range(warm_rows.size):  # warm start, then drop rows until every multiplier is >= 0
-        if k + m_e + 1 >= cap:
-            break
-        col = _column(warm_rows[i], warm_signs[i], AHG, G, HiG, rows, signs, k, m_e, n_identity)
-        _add(N, Qt, col, warm_rows[i], warm_signs[i], G, HiG, m_e + k, n_identity)
-        rows[k], signs[k] = warm_rows[i], warm_signs[i]
-        k += 1
-    while True:
-        if not _factor(N, L, m_e + k):
-            if k == 0:
-                return fail
-            k = 0  # dependent warm rows: start from the equality-only optimum
-            continue
-        lam = _solve(L, m_e + k, _bounds_of(rows, signs, k, lo, hi, b))
-        if k == 0 or lam[m_e:m_e + k].min() >= 0.0:
-            u[:k] = lam[m_e:m_e + k]
-            z = _combine(Qt, m_e + k, lam)
-            break
-        j = int(np.argmin(lam[m_e:m_e + k]))
-        _drop(N, Qt, rows, signs, u, j, m_e, k)
-        k -= 1
-    for j in range(k):
-        in_ws[rows[j]] = True
+    fail = (False, np.zeros(n), 0)
+    if not _factor(N, L, m_e):
+        return fail
+    z = _combine(Qt, m_e, _solve(L, m_e, b))
     steps = 0
     while steps < max_steps:
         g = np.empty(m_i)
@@ -274,7 +243,7 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
                 p, worst = i, e
         if p < 0:
             lam = _solve(L, m_e + k, _bounds_of(rows, signs, k, lo, hi, b))
-            return True, _combine(Qt, m_e + k, lam), steps, rows[:k].copy(), signs[:k].copy()
+            return True, _combine(Qt, m_e + k, lam), steps
         s_p = 1.0 if g[p] < lo[p] else -1.0
         bound_p = lo[p] if s_p > 0 else hi[p]
         u_p = 0.0
