@@ -70,7 +70,8 @@ def dual_active_set(active: InequalityRows, b: FloatArray, lo: FloatArray, hi: F
     Starts at the equality-only optimum (dual feasible) and adds the most violated inequality row at a time,
     taking the largest step that keeps every multiplier >= 0 and dropping the row whose multiplier reaches
     zero first (Goldfarb & Idnani 1983). It ends at the QP's optimum when no row is violated; the last working
-    set is solved once more so the equalities hold to round-off. Rows are written as ``s_j g_j z >= s_j bound_j`` (s = +1 lower, -1 upper).
+    set is solved once more so the equalities hold to round-off. Rows are written as
+    ``s_j g_j z >= s_j bound_j`` (s = +1 at a lower bound, -1 at an upper one).
     """
     ok, z, steps = _dual_active_set(active.G, active.HiG, active.HiA, active.S_e, active.AHG, active.row_scale,
                                     np.ascontiguousarray(b), lo, hi, MAX_ACTIVE_SET_ITERATIONS, LIMIT_TOL, DEPENDENT,
