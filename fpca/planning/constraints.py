@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -183,8 +183,7 @@ class PlanResult:
     """
 
     trajectory: FloatArray
-    velocities: FloatArray
-    accelerations: FloatArray
+    derivative: Callable[[int], FloatArray] = field(repr=False)  # r -> r-th time derivative, per second^r
     weights: FloatArray
     objective: float
     method: str
@@ -197,6 +196,16 @@ class PlanResult:
     limit_frames: tuple[int, ...]
     frame_rate: float
     dof_names: tuple[str, ...] = field(default=())
+
+    @cached_property
+    def velocities(self) -> FloatArray:
+        """(n_frames, n_dof) rad/s, the analytic spline derivative (computed on first use)."""
+        return self.derivative(1)
+
+    @cached_property
+    def accelerations(self) -> FloatArray:
+        """(n_frames, n_dof) rad/s^2 (computed on first use)."""
+        return self.derivative(2)
 
     @cached_property
     def residuals(self) -> tuple[ConstraintResidual, ...]:

@@ -504,11 +504,13 @@ class Planner:
                 H: FloatArray, method: str, status: str, iterations: int, limit_frames: tuple[int, ...],
                 elapsed: float) -> PlanResult:
         shape = grid.x0[0].shape
-        x, v, a = (grid.x0[r] + (grid.J[r].reshape(-1, self.n_var) @ z).reshape(shape) for r in range(3))
-        v, a = v / T, a / T**2
+
+        def derivative(r: int) -> FloatArray:
+            return np.asarray((grid.x0[r] + (grid.J[r].reshape(-1, self.n_var) @ z).reshape(shape)) / T**r)
+
         achieved = structure.A @ z + structure.offset if structure.A.shape[0] else np.zeros(0)
         w = (self.centroid.reshape(-1) + self.scale * z).reshape(self.centroid.shape)
-        return PlanResult(trajectory=x, velocities=v, accelerations=a, weights=w, objective=float(z @ H @ z),
+        return PlanResult(trajectory=derivative(0), derivative=derivative, weights=w, objective=float(z @ H @ z),
                           method=method, status=status, iterations=iterations, solve_time_s=elapsed,
                           residual_labels=structure.named, residual_targets=values, residual_achieved=achieved,
                           limit_frames=limit_frames, frame_rate=(grid.n_frames - 1) / T,
