@@ -15,6 +15,8 @@ COPY fpca ./fpca
 COPY service ./service
 COPY clients ./clients
 RUN pip install --upgrade pip && pip install '.[peers]'
+# Compile the planner's numba kernel now (cached in the image) instead of on the first plan.
+RUN python -c "from fpca.planning.active_set import compile_kernel; compile_kernel()"
 
 # Without mounted data, `fpca demo` downloads the public datasets (checksummed) into this cache.
 ENV XDG_CACHE_HOME=/cache

@@ -293,3 +293,12 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
             if not _factor(N, L, m_e + k):
                 return fail
     return fail
+
+
+def compile_kernel() -> None:
+    """Compile (or load from numba's on-disk cache) the active-set kernel on a tiny problem, e.g. while
+    building an image, so the first real plan does not pay the ~10 s compilation."""
+    H = np.eye(2)
+    rows = InequalityRows.build(H, np.ones((1, 2)), np.eye(2), offset=np.zeros(2), kinds=np.zeros(2, dtype=np.intp),
+                                joints=np.zeros(2, dtype=np.intp), frames=np.arange(2), names=("a", "b"))
+    dual_active_set(rows, np.array([1.0]), np.array([-np.inf, -np.inf]), np.array([0.25, np.inf]), 2)
