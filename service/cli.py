@@ -292,7 +292,8 @@ def render_evaluation(report: Any, train: Any, test: Any, out: Path | None) -> s
              "at all three; each test trial's own length and frame rate.",
              "SSE: joint angles (rad^2); hand RMSE through FK of the trial's own skeleton; max resid: largest miss "
              "of the six constraints (rad or rad/s); peak t: hand-speed peak as a fraction of the movement; "
-             "straight: first-PC share of the hand path.", "", "All classes:", report.table(), ""]
+             "straight: first-PC share of the hand path; jerk: integral of squared joint jerk (rad^2/s^5).", "",
+             "All classes:", report.table(), ""]
     lines.append("Per class: median SSE relative to quintic's / median hand RMSE (cm):")
     width = max(10, *(len(c) for c in test.classes))
     lines.append(f"  {'class':{width}s} " + " ".join(f"{m:>13s}" for m in report.methods))

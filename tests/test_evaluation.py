@@ -47,6 +47,8 @@ def test_planners_meet_the_task_and_beat_the_polynomials(split) -> None:  # type
     # Quintic is rest-to-rest per segment; the planners keep the early human velocity peak.
     assert s["optimal"]["median_peak_time"] < s["quintic"]["median_peak_time"]
     assert all(np.isfinite(t.hand_rmse_cm["map"]) for t in report.trials)
+    # Minimum jerk is the quintic's defining property; linear segments kink at the via point.
+    assert s["quintic"]["median_jerk"] < s["optimal"]["median_jerk"] < s["linear"]["median_jerk"]
 
 
 def test_evaluate_json_has_the_documented_layout(data_root: Path, tmp_path: Path,

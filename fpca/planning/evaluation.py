@@ -24,7 +24,15 @@ from fpca.kernels import MotionKernels
 from fpca.motion import MotionSet, Trial
 from fpca.planning.baselines import baseline
 from fpca.planning.constraints import Constraint, PlanRequest, position, velocity
-from fpca.planning.metrics import finite_velocity, hand_rmse, path_straightness, sse, velocity_profile
+from fpca.planning.metrics import (
+    finite_velocity,
+    hand_rmse,
+    jerk_cost,
+    max_hand_height_frame,
+    path_straightness,
+    sse,
+    velocity_profile,
+)
 from fpca.planning.planner import Planner
 from fpca.planning.promp_peer import ProMPPeer, promp_available
 from fpca.preprocess.normalise import length_normalise
@@ -75,13 +83,15 @@ class TrialEvaluation:
     max_residual: dict[str, float]
     peak_time: dict[str, float]  # hand-speed peak as a fraction of the movement ("real" included)
     straightness: dict[str, float]  # first-PC variance share of the hand path ("real" included)
+    jerk: dict[str, float]  # integral of squared joint jerk, rad^2/s^5 ("real" included)
     failures: dict[str, str] = field(default_factory=dict)
     trajectories: dict[str, FloatArray] = field(default_factory=dict, repr=False)  # per method (n_frames, n_dof)
 
     def to_dict(self) -> dict[str, object]:
         return {"name": self.name, "class": self.label, "n_frames": self.n_frames, "via_frame": self.via_frame,
                 "sse": self.sse, "hand_rmse_cm": self.hand_rmse_cm, "max_residual": self.max_residual,
-                "peak_time_fraction": self.peak_time, "straightness": self.straightness, "failures": self.failures}
+                "peak_time_fraction": self.peak_time, "straightness": self.straightness, "jerk": self.jerk,
+                "failures": self.failures}
 
 
 @dataclass(frozen=True, eq=False)
@@ -98,7 +108,8 @@ class EvaluationReport:
         for m in (*self.methods, "real"):
             if m == "real":
                 out[m] = {"median_peak_time": _median([t.peak_time.get(m, np.nan) for t in trials]),
-                          "median_straightness": _median([t.straightness.get(m, np.nan) for t in trials])}
+                          "median_straightness": _median([t.straightness.get(m, np.nan) for t in trials]),
+                          "median_jerk": _median([t.jerk.get(m, np.nan) for t in trials])}
                 continue
             s = [t.sse[m] for t in trials if m in t.sse]
             out[m] = {"median_sse": _median(s), "mean_sse": float(np.mean(s)) if s else float("nan"),
@@ -107,6 +118,7 @@ class EvaluationReport:
                       "max_residual": max((t.max_residual[m] for t in trials if m in t.max_residual), default=np.nan),
                       "median_peak_time": _median([t.peak_time.get(m, np.nan) for t in trials]),
                       "median_straightness": _median([t.straightness.get(m, np.nan) for t in trials]),
+                      "median_jerk": _median([t.jerk.get(m, np.nan) for t in trials]),
                       "failed": float(sum(m in t.failures for t in trials))}
         return out
 
@@ -119,18 +131,19 @@ class EvaluationReport:
         """Plain-text table of the summary."""
         s = self.summary(label)
         head = (f"{'method':9s} {'median SSE':>11s} {'vs quintic':>10s} {'mean SSE':>9s} {'hand RMSE':>10s} "
-                f"{'max resid':>10s} {'peak t':>7s} {'straight':>8s}")
+                f"{'max resid':>10s} {'peak t':>7s} {'straight':>8s} {'jerk':>9s}")
         lines = [head, "-" * len(head)]
         for m in self.methods:
             r = s[m]
             hand = f"{r['median_hand_rmse_cm']:8.2f}cm" if np.isfinite(r["median_hand_rmse_cm"]) else f"{'-':>10s}"
             straight = f"{r['median_straightness']:8.3f}" if np.isfinite(r["median_straightness"]) else f"{'-':>8s}"
             lines.append(f"{m:9s} {r['median_sse']:11.4f} {r['sse_vs_quintic']:10.3f} {r['mean_sse']:9.4f} "
-                         f"{hand} {r['max_residual']:10.2e} {r['median_peak_time']:7.2f} {straight}")
+                         f"{hand} {r['max_residual']:10.2e} {r['median_peak_time']:7.2f} {straight} "
+                         f"{r['median_jerk']:9.3g}")
         real = s["real"]
         straight = f"{real['median_straightness']:8.3f}" if np.isfinite(real["median_straightness"]) else f"{'-':>8s}"
         blank = " " * 55
-        lines.append(f"{'real':9s} {blank} {real['median_peak_time']:7.2f} {straight}")
+        lines.append(f"{'real':9s} {blank} {real['median_peak_time']:7.2f} {straight} {real['median_jerk']:9.3g}")
         return "\n".join(lines)
 
 
@@ -161,7 +174,7 @@ def reach_task(trial: Trial) -> ReachTask:
     if hand is not None:
         motion = trial.meta["bvh"]
         assert isinstance(motion, BvhMotion)
-        via = int(np.argmax(hand[:, vertical_axis(motion)]))
+        via = max_hand_height_frame(hand, vertical_axis(motion))
     else:
         via = int(np.argmax(np.linalg.norm(x - x[0], axis=1)))
     via = min(max(via, 1), n - 2)
@@ -233,6 +246,7 @@ def evaluate_trial(trial: Trial, models: _ClassModels, config: EvaluationConfig)
     plans, failures = _plans(trial, task, models, config)
     real_hand = hand_positions(trial)
     sse_d, hand_d, res_d, peak_d, straight_d = {}, {}, {}, {}, {}
+    jerk_d = {"real": jerk_cost(trial.data, trial.frame_rate)}
     if real_hand is not None:
         peak_d["real"] = velocity_profile(real_hand, trial.frame_rate).peak_time_fraction
         straight_d["real"] = path_straightness(real_hand)
@@ -241,6 +255,7 @@ def evaluate_trial(trial: Trial, models: _ClassModels, config: EvaluationConfig)
     for method, (traj, residual) in plans.items():
         sse_d[method] = sse(traj, trial.data).total
         res_d[method] = residual
+        jerk_d[method] = jerk_cost(traj, trial.frame_rate)
         hand = hand_positions(trial, traj) if real_hand is not None else None
         if hand is not None and real_hand is not None:
             hand_d[method] = hand_rmse(hand, real_hand)
@@ -249,7 +264,7 @@ def evaluate_trial(trial: Trial, models: _ClassModels, config: EvaluationConfig)
         else:
             peak_d[method] = velocity_profile(traj, trial.frame_rate).peak_time_fraction
     return TrialEvaluation(trial.name, trial.label, trial.n_frames, task.frames[1], sse_d, hand_d, res_d, peak_d,
-                           straight_d, failures, {m: traj for m, (traj, _) in plans.items()})
+                           straight_d, jerk_d, failures, {m: traj for m, (traj, _) in plans.items()})
 
 
 def evaluate(train: MotionSet, test: MotionSet, config: EvaluationConfig | None = None,
