@@ -11,8 +11,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
+from fpca.arrays import FloatArray
 from fpca.classify import (
     KMeansHierarchy,
     ProtocolResult,
@@ -27,7 +27,6 @@ from fpca.motion import MotionSet
 from fpca.postures import VarianceRow, variance_table
 from fpca.preprocess import OutlierReport, align_by_class, detect_outliers, length_normalise, remove, segment
 
-FloatArray = NDArray[np.float64]
 Progress = Callable[[str], None]
 
 

@@ -40,5 +40,9 @@ class InputError(FpcaError, ValueError):
         return f"{': '.join([', '.join(where), self.reason]) if where else self.reason}"
 
 
-class DataNotFoundError(FpcaError, FileNotFoundError):
-    """A dataset or recording could not be located; the message says where we looked."""
+class DataNotFoundError(InputError, FileNotFoundError):
+    """A recording, dataset file or data folder is missing; the message says where we looked.
+
+    The one error for every missing input file: an :class:`InputError` (``source``, ``line``, ``field``
+    formatted the same way) and a :class:`FileNotFoundError`, so ``except OSError`` catches it too.
+    """

@@ -6,14 +6,12 @@ from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
-from numpy.typing import NDArray
 
+from fpca.arrays import FloatArray  # re-exported: `from fpca.motion import FloatArray` still works
 from fpca.errors import InputError
 
 KNOWN_UNITS = frozenset({"rad", "deg", "unit", "m", "cm", "mm", "N"})
 MIN_FRAMES = 4
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True, eq=False)

@@ -11,12 +11,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
 from fpca.motion import MotionSet, Trial
-
-FloatArray = NDArray[np.float64]
 
 
 class PrincipalPostures:

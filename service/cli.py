@@ -52,7 +52,7 @@ def load_recordings(path: Path, progress: bool = False) -> Any:
     """Every ``.bvh``/``.bvh.gz``/``.csv`` under a folder (or one file); the label is the parent folder name,
     or the style of a Bandai-style name (``dataset-2_{motion}_{style}_{id}``)."""
     from fpca.io.arm import read_arm_trial
-    from fpca.io.glove import read_glove_csv
+    from fpca.io.glove_csv import read_glove_csv
     from fpca.motion import MotionSet
 
     if not path.exists():

@@ -38,9 +38,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from fpca.analysis import AnalysisReport
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
 from fpca.kernels import ClassKernels
-from fpca.motion import FloatArray, MotionSet, Trial
+from fpca.motion import MotionSet, Trial
 from fpca.planning.constraints import ConstraintResidual, PlanResult
 from fpca.planning.evaluation import TrialEvaluation, hand_positions, reach_task
 from fpca.preprocess import length_normalise

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import dataclasses
 import gzip
+import os
 import shutil
+import stat
 import zipfile
 from pathlib import Path
 
@@ -29,6 +31,11 @@ A_FEW_BANDAI = 5
 @pytest.fixture(scope="module")
 def registry() -> dict[str, DatasetRecord]:
     return load_registry()
+
+
+def leftovers(root: Path) -> list[Path]:
+    """Temporary files of interrupted or rejected writes (hidden, next to their targets)."""
+    return [p for p in root.rglob(".*") if p.is_file()]
 
 
 def bandai_records(registry: dict[str, DatasetRecord], n: int) -> list[FileRecord]:
@@ -123,14 +130,19 @@ def test_fetch_downloads_verifies_and_skips_what_is_there(data_root: Path, tmp_p
     ]
     reg = local_registry(registry, "west-cyberglove", files)
     said: list[str] = []
-    root = fetch("west-cyberglove", cache=tmp_path / "cache", registry=reg, log=said.append)
+    umask = os.umask(0o022)
+    try:
+        root = fetch("west-cyberglove", cache=tmp_path / "cache", registry=reg, log=said.append)
+    finally:
+        os.umask(umask)
     assert root == tmp_path / "cache"
+    assert all(stat.S_IMODE((root / f.path).stat().st_mode) == 0o644 for f in files)  # others may read the data
     assert verify(root, datasets=["west-cyberglove"], paths=SMALL_WEST, registry=reg) == []
     assert any("2 of 2 files" in line for line in said) and any(files[0].url in line for line in said)
     said.clear()
     fetch("west-cyberglove", cache=root, registry=reg, log=said.append)
     assert any("0 of 2 files" in line for line in said)
-    assert not list(root.rglob("*.part"))
+    assert not leftovers(root)
 
 
 def test_fetch_gzips_plain_bvh_and_checks_the_content(data_root: Path, tmp_path: Path, registry) -> None:
@@ -153,7 +165,7 @@ def test_fetch_rejects_a_corrupted_download_and_writes_nothing(
     reg = local_registry(registry, "west-cyberglove", [wrong])
     with pytest.raises(ChecksumError, match="expected"):
         fetch("west-cyberglove", cache=tmp_path, registry=reg, progress=False)
-    assert not (tmp_path / record.path).exists() and not list(tmp_path.rglob("*.part"))
+    assert not (tmp_path / record.path).exists() and not leftovers(tmp_path)
 
 
 def test_fetch_offline_says_so(tmp_path: Path, registry) -> None:

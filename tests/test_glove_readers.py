@@ -10,14 +10,10 @@ import scipy.io
 
 from fpca.datasets.west import load_west, load_west_by_subject
 from fpca.errors import InputError
-from fpca.io.glove import (
-    WEST_DOF_NAMES,
-    WEST_OBJECTS,
-    GloveCalibration,
-    read_glove_csv,
-    read_west_cell,
-    resample_uniform,
-)
+from fpca.io.calibration import GloveCalibration
+from fpca.io.glove_csv import read_glove_csv
+from fpca.io.resample import resample_uniform
+from fpca.io.west_mat import WEST_DOF_NAMES, WEST_OBJECTS, read_west_cell
 from fpca.motion import Trial
 
 

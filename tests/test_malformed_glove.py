@@ -7,7 +7,9 @@ from pathlib import Path
 import pytest
 
 from fpca.errors import DataNotFoundError, InputError
-from fpca.io.glove import GloveCalibration, read_glove_csv, read_west_cell
+from fpca.io.calibration import GloveCalibration
+from fpca.io.glove_csv import read_glove_csv
+from fpca.io.west_mat import read_west_cell
 
 MALFORMED = Path(__file__).parent / "malformed"
 
@@ -37,12 +39,12 @@ def test_header_only_csv() -> None:
 
 def test_ragged_csv_names_the_line() -> None:
     err = csv_error("glove_ragged.csv")
-    assert "ragged row" in str(err) and "line 3" in str(err) and "2 values" in str(err) and err.line == 3
+    assert "ragged row" in str(err) and "line 3" in str(err) and "2 cells" in str(err) and err.line == 3
 
 
 def test_non_numeric_cell_names_line_and_column() -> None:
     err = csv_error("glove_non_numeric.csv")
-    assert "non-numeric value 'abc'" in str(err) and "line 4" in str(err) and "column 2" in str(err)
+    assert "non-numeric cell 'abc'" in str(err) and "line 4" in str(err) and "column 2" in str(err)
     assert err.field == "thumb_mp"
 
 
@@ -58,7 +60,7 @@ def test_nan_value_names_line_and_column() -> None:
 
 def test_time_that_does_not_increase() -> None:
     err = csv_error("glove_time_not_increasing.csv")
-    assert "time does not increase" in str(err) and err.line == 4 and err.field == "time"
+    assert "time does not strictly increase" in str(err) and err.line == 4 and err.field == "time"
 
 
 def test_zero_range_sensor_in_calibration() -> None:

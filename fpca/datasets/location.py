@@ -30,6 +30,7 @@ from pathlib import Path
 from typing import IO, Protocol
 
 from fpca.errors import DataNotFoundError, FpcaError, InputError
+from fpca.io.atomic import atomic_writer
 
 MANIFEST_PATH = Path(__file__).with_name("manifest.json")
 DATASETS = ("bandai-namco-2", "west-cyberglove", "fda")
@@ -180,6 +181,8 @@ def _load_registry_cached(manifest: str) -> tuple[tuple[str, DatasetRecord], ...
                     ),
                 )
             )
+    except FileNotFoundError:
+        raise DataNotFoundError("dataset manifest file not found", source=manifest) from None
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise InputError(f"unreadable dataset manifest ({exc})", source=manifest) from exc
     return tuple(records)
@@ -385,26 +388,17 @@ def _download_verified(record: FileRecord, root: Path, say: Callable[[str], None
 def _store_verified(stream: _Readable, record: FileRecord, root: Path, origin: str) -> None:
     """Copy ``stream`` to ``root / record.path`` if its checksum matches; atomic (temp file + rename)."""
     target = root / record.path
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".part")
-    tmp = Path(tmp_name)
-    try:
-        with os.fdopen(fd, "wb") as raw_out:
-            if record.compression == "gzip":
-                with gzip.GzipFile(fileobj=raw_out, mode="wb", mtime=0) as packed:
-                    size, digest = _hash_stream(stream, sink=packed)
-            else:
-                size, digest = _hash_stream(stream, sink=raw_out)
-            raw_out.flush()
-            os.fsync(raw_out.fileno())
-        if digest != record.upstream_sha256:
+    with atomic_writer(target) as raw_out:
+        if record.compression == "gzip":
+            with gzip.GzipFile(fileobj=raw_out, mode="wb", mtime=0) as packed:
+                size, digest = _hash_stream(stream, sink=packed)
+        else:
+            size, digest = _hash_stream(stream, sink=raw_out)
+        if digest != record.upstream_sha256:  # raising inside the block leaves the target untouched
             raise ChecksumError(
                 f"{origin}: sha256 {digest} ({size} bytes), expected {record.upstream_sha256}; "
                 f"not written to {target}"
             )
-        os.replace(tmp, target)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def _fetch_from_archive(url: str, todo: Sequence[FileRecord], root: Path, say: Callable[[str], None]) -> None:
@@ -424,11 +418,11 @@ def _fetch_from_archive(url: str, todo: Sequence[FileRecord], root: Path, say: C
                     # match by base name too: the folder prefix inside the archive is not documented
                     name = member if member in members else by_name.get(Path(member).name)
                     if name is None:
-                        raise DataNotFoundError(f"{url}: the archive has no member {member!r}")
+                        raise DataNotFoundError(f"the archive has no member {member!r}", source=url)
                     with zf.open(name) as stream:
                         _store_verified(stream, record, root, origin=f"{url}!{name}")
         except zipfile.BadZipFile as exc:
-            raise DataNotFoundError(f"{url}: not a zip archive ({exc})") from exc
+            raise DataNotFoundError(f"not a zip archive ({exc})", source=url) from exc
 
 
 # --------------------------------------------------------------------------------------------------
@@ -440,6 +434,8 @@ def describe_file(
 ) -> FileRecord:
     """The manifest record of one local file (checksums of the file and, if gzip, of its content)."""
     path = root / relative
+    if not path.is_file():
+        raise DataNotFoundError("file not found", source=path)
     with path.open("rb") as f:
         size, digest = _hash_stream(f)
     if not relative.endswith(".gz"):

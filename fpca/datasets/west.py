@@ -12,10 +12,10 @@ from pathlib import Path
 from typing import Literal, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
 
+from fpca.arrays import FloatArray
 from fpca.errors import DataNotFoundError, InputError
-from fpca.io.glove import WEST_DOF_NAMES, WEST_SUBJECTS, load_mat_variable, read_west_cell
+from fpca.io.west_mat import WEST_DOF_NAMES, WEST_SUBJECTS, load_mat_variable, read_west_cell
 from fpca.motion import MotionSet
 
 WEST_FOLDER = "west-cyberglove"
@@ -35,9 +35,9 @@ class WestReference(NamedTuple):
         Variance accounted for by each synergy, per subject (columns sum to 1).
     """
 
-    X: NDArray[np.float64]
-    V: NDArray[np.float64]
-    VAF: NDArray[np.float64]
+    X: FloatArray
+    V: FloatArray
+    VAF: FloatArray
 
 
 def west_dir(root: str | Path | None = None) -> Path:
@@ -76,7 +76,7 @@ def load_west(
     -------
     MotionSet
         Trials of shape (n_frames, 23), rad, in subject, object, repetition order; ``meta`` holds
-        ``subject``, ``object``, ``repetition`` (1-based). See :func:`fpca.io.glove.read_west_cell`.
+        ``subject``, ``object``, ``repetition`` (1-based). See :func:`fpca.io.west_mat.read_west_cell`.
     """
     folder = west_dir(root)
     if variant == "preprocessed":
@@ -100,7 +100,7 @@ def load_west_by_subject(root: str | Path | None = None) -> WestReference:
     return WestReference(X, V, VAF)
 
 
-def _reference_array(path: Path, shape: tuple[int | None, ...]) -> NDArray[np.float64]:
+def _reference_array(path: Path, shape: tuple[int | None, ...]) -> FloatArray:
     value = load_mat_variable(path, fallback=lambda v: v.dtype != object)
     ok = (
         value.dtype != object

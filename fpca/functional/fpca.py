@@ -15,13 +15,12 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
 from fpca.functional.bspline import BSplineBasis
 from fpca.functional.smoothing import FunctionalData, smoother_for
-
-FloatArray = NDArray[np.float64]
 
 
 class FunctionalPCA:

@@ -25,14 +25,13 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
 from fpca.io.bvh import BvhMotion, read_bvh
 from fpca.motion import Trial
 
-FloatArray = NDArray[np.float64]
 TAIT_BRYAN_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 
 

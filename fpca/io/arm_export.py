@@ -23,14 +23,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
 from fpca.io.arm import ArmJoints, resolve_arm
 from fpca.io.bvh import POSITION_CHANNELS, ROTATION_CHANNELS, BvhMotion, Joint, Skeleton, write_bvh
-
-FloatArray = NDArray[np.float64]
 
 BENT_ELBOW = np.radians(10.0)  # frames bent less than this say little about the hinge axis
 MIN_AXIS_SINE = 1e-3  # a hinge axis within 0.06 deg of the upper arm defines no bending plane

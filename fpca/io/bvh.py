@@ -17,12 +17,10 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation
 
-from fpca.errors import InputError
-
-FloatArray = NDArray[np.float64]
+from fpca.arrays import FloatArray
+from fpca.errors import DataNotFoundError, InputError
 
 POSITION_CHANNELS = ("Xposition", "Yposition", "Zposition")
 ROTATION_CHANNELS = ("Xrotation", "Yrotation", "Zrotation")
@@ -192,6 +190,8 @@ def read_bvh(path: str | Path) -> BvhMotion:
 
     Raises
     ------
+    DataNotFoundError
+        The file does not exist (an :class:`~fpca.errors.InputError` too).
     InputError
         Naming the file and line for a malformed hierarchy, a missing MOTION section, a bad channel count,
         a truncated or non-numeric frame.
@@ -201,7 +201,7 @@ def read_bvh(path: str | Path) -> BvhMotion:
         raw = path.read_bytes()
         text = (gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw).decode("utf-8-sig")
     except FileNotFoundError:
-        raise InputError("file not found", source=path) from None
+        raise DataNotFoundError("file not found", source=path) from None
     except (OSError, EOFError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read as BVH text ({exc})", source=path) from None
     return parse_bvh(text, source=str(path))

@@ -19,8 +19,9 @@ from dtaidistance import dtw, dtw_ndim
 from numpy.typing import NDArray
 from scipy.signal import savgol_filter
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
-from fpca.motion import FloatArray, MotionSet, Trial
+from fpca.motion import MotionSet, Trial
 
 IntArray = NDArray[np.intp]
 

@@ -15,8 +15,9 @@ from typing import Literal, overload
 import numpy as np
 from scipy.interpolate import PchipInterpolator, make_interp_spline
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
-from fpca.motion import FloatArray, MotionSet, Trial
+from fpca.motion import MotionSet, Trial
 
 ResampleMethod = Literal["cubic", "pchip"]
 

@@ -19,8 +19,9 @@ from numpy.typing import NDArray
 from scipy.stats import chi2
 from sklearn.covariance import MinCovDet
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
-from fpca.motion import FloatArray, MotionSet
+from fpca.motion import MotionSet
 
 MAD_TO_SD = 1.4826  # scales a MAD to the standard deviation of a normal distribution
 NULL_RUNS_MCD = 30  # simulated clean classes per (n, p) for the small-sample calibration (~20 ms each)

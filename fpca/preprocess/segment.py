@@ -17,8 +17,9 @@ from typing import Any, overload
 import numpy as np
 from scipy.signal import savgol_filter
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
-from fpca.motion import FloatArray, MotionSet, Trial
+from fpca.motion import MotionSet, Trial
 
 FrameRange = tuple[int, int]
 Ranges = Mapping[str, FrameRange] | Sequence[FrameRange | None]

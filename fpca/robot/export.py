@@ -21,13 +21,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-from fpca.errors import InputError
+from fpca.arrays import FloatArray
+from fpca.errors import DataNotFoundError, InputError
 from fpca.io.atomic import atomic_write_text
 from fpca.robot.nao import NAO_RIGHT, NaoArm, as_joint_array, check_limits
 
-FloatArray = NDArray[np.float64]
 FORMATS = ("json", "csv")
 
 
@@ -116,15 +116,17 @@ def read_trajectory(path: str | Path) -> tuple[FloatArray, FloatArray, tuple[str
 
     Raises
     ------
+    DataNotFoundError
+        The file does not exist (an :class:`~fpca.errors.InputError` too).
     InputError
-        For a missing or unreadable file, malformed JSON / CSV, missing keys, ragged rows, non-numeric or
+        For an unreadable file, malformed JSON / CSV, missing keys, ragged rows, non-numeric or
         non-finite values, or times that do not increase.
     """
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise InputError("file not found", source=path) from None
+        raise DataNotFoundError("file not found", source=path) from None
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"cannot read as text ({exc})", source=path) from None
     if not text.strip():

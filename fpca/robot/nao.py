@@ -46,11 +46,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
 
-FloatArray = NDArray[np.float64]
 Vector3 = tuple[float, float, float]
 
 NAO_JOINT_NAMES = ("RShoulderPitch", "RShoulderRoll", "RElbowYaw", "RElbowRoll")

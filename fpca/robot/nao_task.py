@@ -36,8 +36,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
 from fpca.io.arm import ArmJoints
 from fpca.io.bvh import BvhMotion
@@ -57,7 +57,6 @@ from fpca.robot.nao import (
 )
 from fpca.robot.retarget import Retargeting, retarget
 
-FloatArray = NDArray[np.float64]
 MAX_JUMP_DEG = 30.0
 MIN_CLASS_TRIALS = 3
 LIMIT_MARGIN = 1e-6  # rad kept clear of each documented joint limit when planning

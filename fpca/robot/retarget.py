@@ -48,12 +48,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
 from fpca.io.arm import ArmJoints, resolve_arm, vertical_axis
 from fpca.io.bvh import BvhMotion, forward_kinematics
 from fpca.robot.nao import NAO_RIGHT, LimitViolation, NaoArm, check_limits
 
-FloatArray = NDArray[np.float64]
 _SIDE_SWAPS = (("_R", "_L"), ("Right", "Left"), ("right", "left"), ("_r", "_l"), ("R", "L"))
 
 
