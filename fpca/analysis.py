@@ -25,7 +25,7 @@ from fpca.kernel_set import KernelSet
 from fpca.kernels import MotionKernels
 from fpca.motion import MotionSet
 from fpca.postures import VarianceRow, variance_table
-from fpca.preprocess import OutlierReport, align_by_class, detect_outliers, length_normalise, remove, segment
+from fpca.preprocess import OutlierReport, Preprocessor, align_by_class, detect_outliers, remove
 
 Progress = Callable[[str], None]
 
@@ -108,10 +108,8 @@ class AnalysisReport:
 
 def preprocess(motion_set: MotionSet, config: AnalysisConfig) -> MotionSet:
     """Segment the movement phase (optional) and length-normalise to a common number of frames."""
-    trials = segment(motion_set, onset_fraction=config.onset_fraction, offset_fraction=config.onset_fraction,
-                     padding=1) if config.segment else motion_set
-    n_frames = config.n_frames or int(np.median([t.n_frames for t in trials]))
-    return length_normalise(trials, n_frames)
+    return Preprocessor(segment=config.segment, onset_fraction=config.onset_fraction,
+                        n_frames=config.n_frames).fit_transform(motion_set)
 
 
 def kernel_featurizer(motion_set: MotionSet, config: AnalysisConfig) -> Callable[

@@ -9,7 +9,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
-def read_only(a: ArrayLike, dtype: type | None = None) -> NDArray:  # type: ignore[type-arg]
+def read_only(a: ArrayLike, dtype: type | None = None) -> NDArray:  # type: ignore[type-arg,unused-ignore]
     """A private, read-only copy of ``a``: what frozen dataclasses store, so their values cannot change.
 
     Examples

@@ -46,3 +46,7 @@ class DataNotFoundError(InputError, FileNotFoundError):
     The one error for every missing input file: an :class:`InputError` (``source``, ``line``, ``field``
     formatted the same way) and a :class:`FileNotFoundError`, so ``except OSError`` catches it too.
     """
+
+
+class NotFittedError(FpcaError, ValueError, AttributeError):
+    """An estimator was used before ``fit`` (the same bases as scikit-learn's, which ``check_is_fitted`` raises)."""

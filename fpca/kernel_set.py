@@ -1,8 +1,12 @@
 """KernelSet: the learned motion kernels as an immutable, hashed, storable value.
 
 A kernel set holds every class's :class:`~fpca.kernels.ClassKernels` (and the pooled ones). It is
-serialised to one ``.npz`` of arrays plus a JSON header; its ``digest`` (SHA-256 of that content) names
-the version, so two kernel sets with the same digest are the same kernels.
+serialised to one ``.npz`` of arrays plus a JSON header. Its ``digest`` (SHA-256) covers everything that
+changes a plan or a classification (every array, the class labels, DOF names and units, the basis, the
+smoothing parameters, durations, the classifier with its outlier thresholds) and nothing else (not the
+provenance in ``info``, not trial names), so the same kernels have the same digest wherever they were learned.
+
+The file format carries a version (``fpca-kernel-set/2``); files of version 1 still load.
 """
 
 from __future__ import annotations
@@ -10,117 +14,188 @@ from __future__ import annotations
 import hashlib
 import io
 import json
+import zipfile
+import zlib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
+from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 
-from fpca.errors import InputError
+from fpca.arrays import FloatArray, read_only
+from fpca.errors import DataNotFoundError, InputError
 from fpca.functional import BSplineBasis
 from fpca.io.atomic import atomic_write_bytes, atomic_write_text
 from fpca.kernels import POOLED, ClassKernels, MotionKernels, PostureKernel
 
-FORMAT = "fpca-kernel-set/1"
+FORMAT = "fpca-kernel-set/2"
+READABLE_FORMATS = ("fpca-kernel-set/1", FORMAT)
 FILE_NAME = "kernel_set.npz"
 SUMMARY_NAME = "kernel_set.json"
 
 
+def _frozen_json(value: Any) -> Any:
+    """A deep, immutable copy of JSON-like data (mappings become read-only, lists tuples)."""
+    if isinstance(value, Mapping):
+        return MappingProxyType({str(k): _frozen_json(v) for k, v in value.items()})
+    if isinstance(value, list | tuple):
+        return tuple(_frozen_json(v) for v in value)
+    return value
+
+
+def _plain_json(value: Any) -> Any:
+    """The JSON-able (mutable) form of :func:`_frozen_json` data."""
+    if isinstance(value, Mapping):
+        return {k: _plain_json(v) for k, v in value.items()}
+    if isinstance(value, tuple | list):
+        return [_plain_json(v) for v in value]
+    return value
+
+
 @dataclass(frozen=True, eq=False)
 class KernelSet:
-    """Kernels per class plus pooled, and what they were learned from.
+    """Kernels per class plus pooled, and what they were learned from. Immutable: read-only arrays and
+    mappings; the digest is computed once.
 
     Attributes
     ----------
-    classes : dict label -> ClassKernels (``"*"`` is the pooled set)
+    classes : read-only mapping label -> ClassKernels (``"*"`` is the pooled set)
     posture_variance_ratio : array, shape (n_dof,), joint-space variance share of every principal posture
-    info : free-form JSON-able description (source, motion, parameters)
+    info : read-only JSON-like description (source, motion, parameters, provenance); not in the digest
+    classifier : read-only JSON-like description of the nearest-centroid classifier on the pooled scores
+        (feature layout, scale, centroids and outlier thresholds per class; see :mod:`fpca.kernel_build`)
     """
 
-    classes: dict[str, ClassKernels]
-    posture_variance_ratio: np.ndarray
-    info: dict[str, object] = field(default_factory=dict)
+    classes: Mapping[str, ClassKernels]
+    posture_variance_ratio: FloatArray
+    info: Mapping[str, Any] = field(default_factory=dict)
+    classifier: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "classes", MappingProxyType(dict(self.classes)))
+        object.__setattr__(self, "posture_variance_ratio", read_only(self.posture_variance_ratio, np.float64))
+        object.__setattr__(self, "info", _frozen_json(dict(self.info)))
+        object.__setattr__(self, "classifier", _frozen_json(dict(self.classifier)))
 
     @classmethod
-    def from_estimator(cls, kernels: MotionKernels, info: dict[str, object] | None = None) -> KernelSet:
+    def from_estimator(cls, kernels: MotionKernels, info: Mapping[str, object] | None = None,
+                       classifier: Mapping[str, Any] | None = None) -> KernelSet:
         kernels._check_fitted()
         classes = {POOLED: kernels.pooled_, **kernels.classes_}
         params = {"n_postures": kernels.pooled_.n_postures, "n_harmonics": kernels.n_harmonics,
                   "n_basis": kernels.basis_.n_basis, "order": kernels.basis_.order, "n_frames": kernels.n_frames_,
                   "lam": [float(x) for x in kernels.lams_]}
         ratio = np.asarray(kernels.postures_.all_variance_ratio_, dtype=np.float64)
-        return cls(classes, ratio, {"parameters": params, **(info or {})})
+        return cls(classes, ratio, {"parameters": params, **(info or {})}, classifier or {})
+
+    def with_info(self, **info: object) -> KernelSet:
+        """The same kernels (same digest) with more description."""
+        return KernelSet(self.classes, self.posture_variance_ratio, {**_plain_json(self.info), **info},
+                         self.classifier)
 
     @property
     def labels(self) -> tuple[str, ...]:
         """Class labels (without the pooled entry)."""
         return tuple(k for k in self.classes if k != POOLED)
 
+    @property
+    def dof_names(self) -> tuple[str, ...]:
+        return next(iter(self.classes.values())).dof_names
+
+    @property
+    def units(self) -> tuple[str, ...]:
+        return next(iter(self.classes.values())).units
+
     def __getitem__(self, label: str) -> ClassKernels:
         if label not in self.classes:
-            raise InputError(f"unknown motion class {label!r}; known: {sorted(self.labels)}", field="label")
+            raise InputError(f"unknown motion class {label!r}; known: {sorted(self.labels)}", field="class")
         return self.classes[label]
 
     # ---------------------------------------------------------------- serialisation
+    def _class_headers(self) -> list[dict[str, Any]]:
+        """What the digest covers besides the arrays, per class (no trial names)."""
+        return [{"label": label, "prefix": f"c{i}_", "n_postures": ck.n_postures,
+                 "lams": [pk.lam for pk in ck.posture_kernels],
+                 "basis": {"n_basis": ck.basis.n_basis, "domain": list(ck.basis.domain), "order": ck.basis.order},
+                 "duration": ck.duration, "dof_names": list(ck.dof_names), "units": list(ck.units)}
+                for i, (label, ck) in enumerate(self.classes.items())]
+
     def _arrays(self) -> dict[str, np.ndarray]:
         arrays: dict[str, np.ndarray] = {"posture_variance_ratio": self.posture_variance_ratio}
-        header: dict[str, object] = {"format": FORMAT, "info": self.info, "classes": []}
-        for i, (label, ck) in enumerate(self.classes.items()):
+        for i, ck in enumerate(self.classes.values()):
             p = f"c{i}_"
             arrays.update({p + "mean_posture": ck.mean_posture, p + "postures": ck.postures, p + "scores": ck.scores})
-            for k, pk in enumerate(ck.kernels):
+            for k, pk in enumerate(ck.posture_kernels):
                 arrays.update({f"{p}k{k}_mean": pk.mean, f"{p}k{k}_harmonics": pk.harmonics,
                                f"{p}k{k}_eigenvalues": pk.eigenvalues, f"{p}k{k}_evr": pk.explained_variance_ratio})
-            header["classes"].append({  # type: ignore[attr-defined]
-                "label": label, "prefix": p, "n_postures": ck.n_postures, "lams": [pk.lam for pk in ck.kernels],
-                "basis": {"n_basis": ck.basis.n_basis, "domain": list(ck.basis.domain), "order": ck.basis.order},
-                "trial_names": list(ck.trial_names), "duration": ck.duration, "dof_names": list(ck.dof_names),
-                "units": list(ck.units)})
-        arrays["header"] = np.frombuffer(json.dumps(header, sort_keys=True).encode(), dtype=np.uint8)
         return dict(sorted(arrays.items()))
 
+    def _canonical_header(self) -> dict[str, Any]:
+        return {"classes": self._class_headers(), "classifier": _plain_json(self.classifier)}
+
     def to_bytes(self) -> bytes:
+        header = {"format": FORMAT, **self._canonical_header(), "info": _plain_json(self.info),
+                  "trial_names": {label: list(ck.trial_names) for label, ck in self.classes.items()}}
+        arrays = {**self._arrays(), "header": np.frombuffer(json.dumps(header, sort_keys=True).encode(),
+                                                            dtype=np.uint8)}
         buf = io.BytesIO()
-        np.savez(buf, **self._arrays())  # type: ignore[arg-type]
+        np.savez(buf, **arrays)  # type: ignore[arg-type]
         return buf.getvalue()
 
     @classmethod
     def from_bytes(cls, data: bytes, source: str = "<bytes>") -> KernelSet:
+        """Read a kernel set; InputError (naming ``source``) for anything that is not a whole kernel set."""
         try:
-            npz = np.load(io.BytesIO(data), allow_pickle=False)
-            header = json.loads(bytes(npz["header"]).decode())
-        except (ValueError, KeyError, OSError, json.JSONDecodeError) as exc:
-            raise InputError(f"not a kernel set file ({exc})", source=source) from None
-        if header.get("format") != FORMAT:
-            raise InputError(f"unsupported kernel set format {header.get('format')!r}; expected {FORMAT}",
-                             source=source, field="format")
+            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+                arrays = {name: npz[name] for name in npz.files}
+            header = json.loads(bytes(arrays.pop("header")).decode())
+        except (ValueError, KeyError, OSError, EOFError, json.JSONDecodeError, zipfile.BadZipFile,
+                zlib.error) as exc:
+            raise InputError(f"not a kernel set file, or a truncated one ({type(exc).__name__}: {exc})",
+                             source=source) from None
+        if not isinstance(header, dict) or header.get("format") not in READABLE_FORMATS:
+            found = header.get("format") if isinstance(header, dict) else None
+            raise InputError(f"unsupported kernel set format {found!r}; this version reads "
+                             f"{', '.join(READABLE_FORMATS)}", source=source, field="format")
+        try:
+            return cls._from_parts(arrays, header)
+        except (KeyError, IndexError, TypeError, ValueError) as exc:
+            raise InputError(f"kernel set is incomplete or inconsistent: {type(exc).__name__} {exc}",
+                             source=source) from None
+
+    @classmethod
+    def _from_parts(cls, arrays: Mapping[str, np.ndarray], header: Mapping[str, Any]) -> KernelSet:
+        names = header.get("trial_names", {})
         classes: dict[str, ClassKernels] = {}
-        try:
-            for c in header["classes"]:
-                p, b = c["prefix"], c["basis"]
-                kernels = tuple(
-                    PostureKernel(npz[f"{p}k{k}_mean"], npz[f"{p}k{k}_harmonics"], npz[f"{p}k{k}_eigenvalues"],
-                                  npz[f"{p}k{k}_evr"], float(c["lams"][k])) for k in range(c["n_postures"]))
-                classes[c["label"]] = ClassKernels(
-                    label=c["label"], basis=BSplineBasis(n_basis=b["n_basis"], domain=tuple(b["domain"]),
-                                                         order=b["order"]),
-                    mean_posture=npz[p + "mean_posture"], postures=npz[p + "postures"], kernels=kernels,
-                    scores=npz[p + "scores"], trial_names=tuple(c["trial_names"]), duration=float(c["duration"]),
-                    dof_names=tuple(c["dof_names"]), units=tuple(c["units"]))
-        except KeyError as exc:
-            raise InputError(f"kernel set is incomplete: missing {exc}", source=source) from None
-        return cls(classes, npz["posture_variance_ratio"], header.get("info", {}))
+        for c in header["classes"]:
+            p, b = c["prefix"], c["basis"]
+            kernels = tuple(
+                PostureKernel(arrays[f"{p}k{k}_mean"], arrays[f"{p}k{k}_harmonics"], arrays[f"{p}k{k}_eigenvalues"],
+                              arrays[f"{p}k{k}_evr"], float(c["lams"][k])) for k in range(c["n_postures"]))
+            classes[c["label"]] = ClassKernels(
+                label=c["label"], basis=BSplineBasis(n_basis=b["n_basis"], domain=tuple(b["domain"]),
+                                                     order=b["order"]),
+                mean_posture=arrays[p + "mean_posture"], postures=arrays[p + "postures"], posture_kernels=kernels,
+                scores=arrays[p + "scores"], trial_names=tuple(c.get("trial_names", names.get(c["label"], ()))),
+                duration=float(c["duration"]), dof_names=tuple(c["dof_names"]), units=tuple(c["units"]))
+        return cls(classes, arrays["posture_variance_ratio"], header.get("info", {}), header.get("classifier", {}))
 
-    @property
+    @cached_property
     def digest(self) -> str:
-        """SHA-256 of the content (array names, dtypes, shapes and values): the version id of these kernels.
+        """SHA-256 of what the kernels compute with: every array (name, dtype, shape, values) and the
+        canonical JSON of labels, basis, smoothing parameters, durations, DOF layout and the classifier.
 
-        Computed over the arrays rather than the ``.npz`` bytes, whose zip entries carry timestamps.
+        Computed over the content rather than the ``.npz`` bytes, whose zip entries carry timestamps.
         """
         h = hashlib.sha256()
         for name, arr in self._arrays().items():
             a = np.ascontiguousarray(arr)
             h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
             h.update(a.tobytes())
+        h.update(json.dumps(self._canonical_header(), sort_keys=True, separators=(",", ":")).encode())
         return h.hexdigest()
 
     def save(self, directory: str | Path) -> Path:
@@ -138,17 +213,18 @@ class KernelSet:
         if path.is_dir():
             path = path / FILE_NAME
         if not path.exists():
-            raise InputError("no kernel set here (run `fpca analyze --out DIR` first)", source=path)
+            raise DataNotFoundError(f"{path}: no kernel set here (run `fpca analyze --out DIR` first)")
         return cls.from_bytes(path.read_bytes(), source=str(path))
 
     def summary(self) -> dict[str, object]:
         """JSON-able description: classes, trial counts, eigenvalue shares, digest."""
         return {
-            "format": FORMAT, "digest": self.digest, "info": self.info,
+            "format": FORMAT, "digest": self.digest, "info": _plain_json(self.info),
+            "dof_names": list(self.dof_names), "units": list(self.units),
             "posture_variance_ratio": [float(x) for x in self.posture_variance_ratio],
             "classes": {label: {"n_trials": len(ck.trial_names), "n_postures": ck.n_postures,
                                 "n_harmonics": ck.n_harmonics, "duration_s": ck.duration,
                                 "explained_variance_ratio": [[float(x) for x in pk.explained_variance_ratio]
-                                                             for pk in ck.kernels]}
+                                                             for pk in ck.posture_kernels]}
                         for label, ck in self.classes.items()},
         }

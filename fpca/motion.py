@@ -171,3 +171,16 @@ class MotionSet:
         if len(lengths) != 1:
             raise InputError(f"trials have different lengths {sorted(lengths)}; length-normalise first")
         return np.stack([t.data for t in self.trials])
+
+
+def as_motion_set(X: MotionSet | Trial | Iterable[Trial]) -> MotionSet:
+    """A motion set from itself, one trial or trials (scikit-learn's cross-validation indexes a MotionSet
+    into a list of trials)."""
+    if isinstance(X, MotionSet):
+        return X
+    if isinstance(X, Trial):
+        return MotionSet([X])
+    trials = list(X)
+    if not all(isinstance(t, Trial) for t in trials):
+        raise InputError("X must be a MotionSet or a sequence of Trial objects", field="X")
+    return MotionSet(trials)

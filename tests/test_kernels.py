@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fpca.datasets.bandai import BANDAI_STYLES, load_bandai
-from fpca.errors import InputError
+from fpca.errors import DataNotFoundError, InputError
 from fpca.kernel_set import KernelSet
 from fpca.kernels import MotionKernels
 from fpca.motion import MotionSet
@@ -60,7 +60,7 @@ def test_transform_of_training_trials_gives_their_scores(raises: MotionSet, kern
 def test_harmonics_are_orthonormal_and_scores_centred(kernels: MotionKernels) -> None:
     gram = kernels.basis_.gram
     for ck in (kernels.pooled_, kernels.classes_["active"]):
-        for pk in ck.kernels:
+        for pk in ck.posture_kernels:
             np.testing.assert_allclose(pk.harmonics @ gram @ pk.harmonics.T, np.eye(pk.n_harmonics), atol=1e-10)
         np.testing.assert_allclose(ck.centroid, 0.0, atol=1e-9)
 
@@ -105,8 +105,46 @@ def test_broken_kernel_files_give_our_error(tmp_path: Path) -> None:
     bad.write_bytes(b"not a zip")
     with pytest.raises(InputError, match="not a kernel set file"):
         KernelSet.load(tmp_path)
-    with pytest.raises(InputError, match="no kernel set here"):
+    with pytest.raises(DataNotFoundError, match="no kernel set here"):
         KernelSet.load(tmp_path / "missing")
+
+
+def test_a_truncated_kernel_set_is_our_error_naming_the_file(kernels: MotionKernels, tmp_path: Path) -> None:
+    data = KernelSet.from_estimator(kernels).to_bytes()
+    for cut in (len(data) // 2, len(data) - 30, 100):
+        (tmp_path / "kernel_set.npz").write_bytes(data[:cut])
+        with pytest.raises(InputError, match="kernel_set.npz.*truncated"):
+            KernelSet.load(tmp_path)
+
+
+def test_digest_ignores_provenance_and_trial_names_but_not_the_kernels(kernels: MotionKernels) -> None:
+    ks = KernelSet.from_estimator(kernels, info={"built_at": "2026-12-15T10:00:00Z"})
+    later = KernelSet.from_estimator(kernels, info={"built_at": "2027-01-01T00:00:00Z", "dataset": "x"})
+    assert ks.digest == later.digest == ks.with_info(note="hello").digest
+    back = KernelSet.from_bytes(ks.to_bytes())
+    assert back.digest == ks.digest and back.info["built_at"] == "2026-12-15T10:00:00Z"
+    assert back["normal"].trial_names == ks["normal"].trial_names
+    thresholds = KernelSet(ks.classes, ks.posture_variance_ratio, ks.info, {"thresholds": {"normal": 3.0}})
+    assert thresholds.digest != ks.digest
+    assert KernelSet.from_bytes(thresholds.to_bytes()).classifier["thresholds"]["normal"] == 3.0
+
+
+def test_kernel_sets_and_class_kernels_are_immutable(kernels: MotionKernels) -> None:
+    ks = KernelSet.from_estimator(kernels, info={"motion": "raise"})
+    ck = ks["normal"]
+    for array in (ck.scores, ck.postures, ck.mean_posture, ck.centroid, ck.score_min, ck.posture_kernels[0].harmonics,
+                  ck.posture_kernels[0].mean, ks.posture_variance_ratio, kernels.grid_):
+        assert not array.flags.writeable
+        with pytest.raises(ValueError, match="read-only"):
+            array[...] = 0.0
+    with pytest.raises(TypeError):
+        ks.classes["normal"] = ck  # type: ignore[index]
+    with pytest.raises(TypeError):
+        ks.info["motion"] = "wave"  # type: ignore[index]
+    with pytest.raises(TypeError):
+        kernels.classes_["x"] = ck  # type: ignore[index]
+    with pytest.raises(AttributeError):
+        ck.label = "other"  # type: ignore[misc]
 
 
 def test_fit_rejects_mixed_layouts_and_tiny_sets(raises: MotionSet, kernels: MotionKernels) -> None:

@@ -7,11 +7,10 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
-from numpy.typing import NDArray
 
+from fpca.arrays import FloatArray, read_only
 from fpca.errors import InputError
 
-FloatArray = NDArray[np.float64]
 KINDS = ("position", "velocity", "acceleration")
 OBJECTIVES = ("velocity", "map", "mix")
 
@@ -24,9 +23,17 @@ class PlanError(InputError):
         super().__init__(message, field=field)
 
 
-@dataclass(frozen=True)
+def _array_key(a: FloatArray | None) -> tuple[object, ...] | None:
+    """A hashable, NaN-aware value of an array (NaN == NaN here, as "free joint" equals "free joint")."""
+    if a is None:
+        return None
+    return (a.shape, np.where(np.isnan(a), np.inf, a).tobytes(), np.isnan(a).tobytes())
+
+
+@dataclass(frozen=True, eq=False)
 class Constraint:
-    """An equality constraint in joint space at one instant.
+    """An equality constraint in joint space at one instant; an immutable value (read-only ``values``,
+    equality and hash by value, NaN equal to NaN).
 
     Attributes
     ----------
@@ -35,6 +42,16 @@ class Constraint:
     frame : output frame index, or
     time : normalised time in [0, 1] (exactly one of ``frame`` / ``time``)
     name : how errors and residuals refer to it (default "<kind>@<frame or time>")
+
+    Examples
+    --------
+    >>> start = position([0.1, -0.2, float("nan"), 0.5], frame=0, name="start")
+    >>> start == position([0.1, -0.2, float("nan"), 0.5], frame=0, name="start")  # NaN: the joint is free
+    True
+    >>> start.values.flags.writeable
+    False
+    >>> PlanRequest(2, (start,)).objective, PlanRequest(2, (start,)) == PlanRequest(2, (start,))
+    ('map', True)
     """
 
     kind: str
@@ -44,7 +61,7 @@ class Constraint:
     name: str = ""
 
     def __post_init__(self) -> None:
-        values = np.array(self.values, dtype=np.float64).reshape(-1)
+        values = read_only(np.asarray(self.values, dtype=np.float64).reshape(-1))
         object.__setattr__(self, "values", values)
         where = self.label
         if self.kind not in KINDS:
@@ -55,6 +72,15 @@ class Constraint:
             raise InputError(f"constraint {where}: normalised time {self.time} is outside [0, 1]", field="time")
         if np.isinf(values).any():
             raise InputError(f"constraint {where}: values must be finite (NaN leaves a joint free)", field="values")
+
+    def _key(self) -> tuple[object, ...]:
+        return (self.kind, _array_key(self.values), self.frame, self.time, self.name)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, Constraint) and self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
     @property
     def label(self) -> str:
@@ -90,9 +116,10 @@ def acceleration(values: Sequence[float] | FloatArray, frame: int, name: str = "
     return Constraint("acceleration", np.asarray(values, dtype=np.float64), frame=frame, name=name)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class PlanRequest:
-    """One planning problem for a class's kernels.
+    """One planning problem for a class's kernels; an immutable value (read-only limit arrays, equality
+    and hash by value).
 
     Attributes
     ----------
@@ -103,9 +130,11 @@ class PlanRequest:
     constraints : equality constraints
     joint_limits : array (n_dof, 2) rad, or None; met on every output frame
     velocity_limits : array (n_dof,) rad/s, or None; |velocity| bound on every output frame
-    score_bounds : keep the weights inside the class's score region (min/max of its trials)
-    objective : "velocity" (match the centroid's velocity shape), "map" (most likely scores under the
-        class's Gaussian score prior) or "mix" (``weights`` = (velocity weight, prior weight))
+    score_bounds : keep the weights inside the class's score region (min/max of its trials); off by default,
+        as in the held-out evaluation (a few dozen trials' box rarely holds what new constraints need)
+    objective : "map" (the default: most likely scores under the class's Gaussian score prior, which won
+        the held-out evaluation), "velocity" (the thesis's: match the centroid's velocity shape) or "mix"
+        (``weights`` = (velocity weight, prior weight))
     limit_stride : joint limits are first imposed on every ``limit_stride``-th frame, then on the frames
         found violated, until every frame is met
     """
@@ -116,13 +145,18 @@ class PlanRequest:
     duration: float | None = None
     joint_limits: FloatArray | None = None
     velocity_limits: FloatArray | None = None
-    score_bounds: bool = True
-    objective: str = "velocity"
+    score_bounds: bool = False
+    objective: str = "map"
     weights: tuple[float, float] = (1.0, 1.0)
     limit_stride: int = 5
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "constraints", tuple(self.constraints))
+        for name in ("joint_limits", "velocity_limits"):
+            value = getattr(self, name)
+            if value is not None:
+                object.__setattr__(self, name, read_only(value, np.float64))
+        object.__setattr__(self, "weights", tuple(float(w) for w in self.weights))
         if isinstance(self.n_frames, bool) or not isinstance(self.n_frames, int | np.integer) or self.n_frames < 2:
             raise InputError(f"n_frames must be an integer >= 2, got {self.n_frames!r}", field="n_frames")
         if self.objective not in OBJECTIVES:
@@ -137,6 +171,16 @@ class PlanRequest:
             raise InputError(f"weights must be non-negative and not both zero, got {self.weights}", field="weights")
         if self.limit_stride < 1:
             raise InputError("limit_stride must be >= 1", field="limit_stride")
+
+    def _key(self) -> tuple[object, ...]:
+        return (self.n_frames, self.constraints, self.frame_rate, self.duration, _array_key(self.joint_limits),
+                _array_key(self.velocity_limits), self.score_bounds, self.objective, self.weights, self.limit_stride)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, PlanRequest) and self._key() == other._key()
+
+    def __hash__(self) -> int:
+        return hash(self._key())
 
     def duration_s(self, class_duration: float) -> float:
         if self.duration is not None:

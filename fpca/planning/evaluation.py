@@ -20,7 +20,7 @@ from fpca.errors import InputError
 from fpca.io.arm import ArmJoints, vertical_axis
 from fpca.io.arm_export import motion_with_arm_dof
 from fpca.io.bvh import BvhMotion, forward_kinematics
-from fpca.kernels import MotionKernels
+from fpca.kernel_build import BuildConfig, class_planning_kernels
 from fpca.motion import MotionSet, Trial
 from fpca.planning.baselines import baseline
 from fpca.planning.constraints import Constraint, PlanRequest, position, velocity
@@ -35,7 +35,6 @@ from fpca.planning.metrics import (
 )
 from fpca.planning.planner import Planner
 from fpca.planning.promp_peer import ProMPPeer, promp_available
-from fpca.preprocess.normalise import length_normalise
 
 FloatArray = NDArray[np.float64]
 PLANNER_METHODS = {"optimal": "velocity", "map": "map", "mix": "mix"}  # mix: velocity shape + prior, 1:1
@@ -200,10 +199,8 @@ def _class_models(train: MotionSet, label: str, config: EvaluationConfig) -> _Cl
     if len(trials) < 3:
         raise InputError(f"class {label!r} has {len(trials)} training trial(s); need at least 3", field="train")
     n_frames = config.n_frames or int(np.median([t.n_frames for t in trials]))
-    # every principal posture: the constraints are in joint space, so the kernels must span all of it
-    kernels = MotionKernels(n_postures=trials.n_dof, n_harmonics=config.n_harmonics, n_basis=config.n_basis,
-                            n_frames=n_frames).fit(length_normalise(trials, n_frames))
-    planner = Planner(kernels.classes_[label], shrinkage=config.shrinkage, local_variance=config.local_variance)
+    kernels = class_planning_kernels(train, label, BuildConfig(config.n_harmonics, config.n_basis), n_frames)
+    planner = Planner(kernels, shrinkage=config.shrinkage, local_variance=config.local_variance)
     promp = ProMPPeer([t.data for t in trials], config.promp_weights, n_frames) \
         if config.peers and promp_available() else None
     return _ClassModels(planner, promp)

@@ -8,11 +8,13 @@ from fpca.preprocess.align import AlignmentResult, align_by_class, align_to_refe
 from fpca.preprocess.normalise import length_normalise, resample
 from fpca.preprocess.outliers import FlaggedTrial, OutlierReport, detect_outliers, remove
 from fpca.preprocess.segment import Segment, detect_movement, posture_speed, principal_posture, segment
+from fpca.preprocess.transformer import Preprocessor
 
 __all__ = [
     "AlignmentResult",
     "FlaggedTrial",
     "OutlierReport",
+    "Preprocessor",
     "Segment",
     "align_by_class",
     "align_to_reference",

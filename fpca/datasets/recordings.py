@@ -1,0 +1,69 @@
+"""A folder (or list) of recordings as one motion set: BVH arm trials, glove CSV files, CyberGlove ``.mat``.
+
+Labels: the style of a Bandai-style name (``dataset-2_{motion}_{style}_{id}``), else the parent folder's name
+(``all`` for files directly in the folder given). A West-style ``.mat`` cell file (preprocessed,
+``X_R2G_SUBJECTbyOBJECT.mat``) gives one trial per repetition, labelled by object.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
+
+from fpca.errors import DataNotFoundError, InputError
+from fpca.motion import MotionSet, Trial
+
+RECORDING_SUFFIXES = (".bvh", ".bvh.gz", ".csv", ".mat")
+
+
+def is_recording_name(name: str) -> bool:
+    return name.lower().endswith(RECORDING_SUFFIXES)
+
+
+def label_for(file: Path, root: Path) -> str:
+    """The motion class of a recording (see the module docstring)."""
+    parts = file.name.split("_")
+    if len(parts) >= 4 and file.name.startswith("dataset-"):
+        return parts[-2]
+    return file.parent.name if file.parent != root or root.is_file() else "all"
+
+
+def recording_files(path: Path) -> list[Path]:
+    """Every recording under a folder (sorted), or the one file given."""
+    if not path.exists():
+        raise DataNotFoundError(f"{path}: no such file or folder")
+    files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if is_recording_name(p.name))
+    if not files:
+        raise InputError("no .bvh, .bvh.gz, .csv or .mat recordings found", source=path)
+    return files
+
+
+def read_recording(file: Path, label: str) -> list[Trial]:
+    """The trials of one file (one, except for a CyberGlove cell file)."""
+    from fpca.io.arm import read_arm_trial
+    from fpca.io.glove_csv import read_glove_csv
+    from fpca.io.west_mat import read_west_cell
+
+    name = file.name.lower()
+    if name.endswith(".csv"):
+        return [read_glove_csv(file, label=label)]
+    if name.endswith(".mat"):
+        return list(read_west_cell(file))
+    return [read_arm_trial(str(file), label=label)]
+
+
+def load_recordings(path: str | Path, progress: Callable[[Iterable[Path]], Iterable[Path]] | None = None,
+                    root: Path | None = None) -> MotionSet:
+    """Every recording under ``path`` as one MotionSet (all must share a DOF layout)."""
+    path = Path(path)
+    files = recording_files(path)
+    return load_files(files, root or path, progress)
+
+
+def load_files(files: Sequence[Path], root: Path,
+               progress: Callable[[Iterable[Path]], Iterable[Path]] | None = None) -> MotionSet:
+    iterator: Iterable[Path] = progress(files) if progress else files
+    trials: list[Trial] = []
+    for f in iterator:
+        trials.extend(read_recording(f, label_for(f, root)))
+    return MotionSet(trials)
