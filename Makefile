@@ -1,17 +1,21 @@
-# Quick start: `make demo` (the main job on the embedded defaults) and `make test`.
+# Quick start: `make serve` (the main job: the service on the embedded defaults) and `make test`.
+# `make demo` is the offline tour (analysis, held-out evaluation, BVH and NAO exports into out/demo/).
 # Both create .venv on first use and install the project with its dev extras into it.
 PYTHON ?= python3
 VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test lint bench clean
+.PHONY: serve demo test lint bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
+
+serve: $(STAMP)
+	$(BIN)/fpca serve
 
 demo: $(STAMP)
 	$(BIN)/fpca demo

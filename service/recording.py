@@ -30,7 +30,8 @@ Plans (:func:`record_plans`; timelines ``frame`` and ``t``, seconds from the fir
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -421,3 +422,20 @@ def _loadings_table(kernels: ClassKernels, ratios: FloatArray) -> str:
 def _monospace(text: str) -> str:
     """A plain-text table as a Markdown code block, so its columns stay aligned."""
     return f"```\n{text}\n```"
+
+
+def plan_recording_bytes(result: PlanResult, plan_id: str) -> bytes:
+    """One plan's recording (:func:`record_plans`) as the bytes of a finished ``.rrd`` file."""
+    return _recording_bytes(lambda path: record_plans({"plan": result}, plan_id=plan_id, path=path))
+
+
+def analysis_recording_bytes(report: AnalysisReport, motion_set_after_preprocess: MotionSet | None = None) -> bytes:
+    """A build's analysis recording (:func:`record_analysis`) as ``.rrd`` bytes."""
+    return _recording_bytes(lambda path: record_analysis(report, motion_set_after_preprocess, path=path))
+
+
+def _recording_bytes(write: Callable[[Path], object]) -> bytes:
+    with tempfile.TemporaryDirectory(prefix="fpca-rrd-") as tmp:
+        path = Path(tmp) / "recording.rrd"
+        write(path)
+        return path.read_bytes()

@@ -1,0 +1,56 @@
+"""One error body everywhere: handlers' ServiceErrors, request validation, unknown routes, and the last resort."""
+
+from __future__ import annotations
+
+import logging
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import Response
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from service.handlers import ServiceError, field_path
+from service.schemas import ErrorBody
+
+log = logging.getLogger("fpca.service")
+ERROR_RESPONSES: dict[int | str, dict[str, object]] = {
+    status: {"model": ErrorBody, "description": description} for status, description in (
+        (400, "malformed JSON"), (401, "token missing"), (403, "token wrong"), (404, "not found"),
+        (409, "conflict"), (413, "too large"),
+        (422, "invalid request, including requests valid by the schema that the kernel set cannot take (wrong "
+              "number of values for its DOF, infeasible constraints)"))}
+CODES = {400: "malformed_json", 401: "unauthorized", 403: "forbidden", 404: "not_found", 405: "method_not_allowed",
+         409: "conflict", 413: "too_large", 415: "unsupported_media_type", 422: "invalid_request",
+         503: "unavailable"}
+
+
+def error_response(status: int, code: str, message: str, field: str | None = None,
+                   constraint: str | None = None, headers: dict[str, str] | None = None) -> Response:
+    body = ErrorBody(code=code, message=message, field=field, constraint=constraint)
+    return Response(body.model_dump_json(exclude_none=True), status_code=status, media_type="application/json",
+                    headers=headers)
+
+
+def install(app: FastAPI) -> None:
+    @app.exception_handler(ServiceError)
+    async def _service_error(_: Request, exc: ServiceError) -> Response:
+        headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
+        return Response(exc.json_bytes(), status_code=exc.status, media_type="application/json", headers=headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(_: Request, exc: RequestValidationError) -> Response:
+        first = exc.errors()[0]
+        if first.get("type") == "json_invalid":
+            return error_response(400, "malformed_json", f"the body is not valid JSON: {first.get('msg')}")
+        path = field_path(tuple(first.get("loc", ())))
+        return error_response(422, "invalid_request", f"{path}: {first.get('msg')}", field=path)
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(_: Request, exc: StarletteHTTPException) -> Response:
+        code = CODES.get(exc.status_code, "error")
+        return error_response(exc.status_code, code, str(exc.detail), headers=getattr(exc, "headers", None))
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception) -> Response:
+        log.exception("unexpected error on %s %s", request.method, request.url.path)
+        return error_response(500, "internal", f"unexpected {type(exc).__name__}; the service log has the details")

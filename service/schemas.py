@@ -1,0 +1,286 @@
+"""The wire: pydantic models of every request and reply, shared by HTTP (the OpenAPI), Zenoh payloads, the
+CLI's ``--request`` files and what ``clients/`` returns.
+
+Strict where lax parsing would accept nonsense: numbers are numbers (``false`` or ``"1"`` is a 422),
+booleans are booleans (``"false"`` is a 422), unknown fields are errors. Every problem is reported with
+the path of the offending field (``constraints[2].values[1]``).
+
+A plan request document::
+
+    {"class": "normal", "n_frames": 120, "frame_rate": 30, "objective": "map",
+     "joint_limits": [[lo, hi], ...] | "nao", "velocity_limits": [...], "units": "rad",
+     "constraints": [{"kind": "position", "frame": 0, "values": [..], "name": "start"},
+                     {"kind": "velocity", "time": 0.5, "values": [0, null, 0, 0]}]}
+
+Angles in rad (``"units": "deg"`` switches values and limits to degrees); ``null`` leaves a joint free.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
+
+API_PREFIX = "/v1"
+NAME_PATTERN = r"^[A-Za-z0-9._-]{1,100}$"
+NAME_RE = re.compile(NAME_PATTERN)
+
+Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
+Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
+Count = Annotated[int, Field(strict=True, ge=0)]
+Name = Annotated[str, StringConstraints(pattern=NAME_PATTERN)]
+Objective = Literal["map", "velocity", "mix"]
+Kind = Literal["position", "velocity", "acceleration"]
+JobState = Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"]
+
+
+class WireModel(BaseModel):
+    """Strict, closed models: unknown fields are errors, no coercion between types."""
+
+    model_config = ConfigDict(extra="forbid", strict=True, populate_by_name=True)
+
+
+# ------------------------------------------------------------------------------------------ errors
+
+
+class ErrorBody(WireModel):
+    """Every error, on every transport. Over Zenoh the body also carries the HTTP ``status`` it would have had."""
+
+    code: str = Field(description="machine-readable slug: invalid_request, malformed_json, not_found, too_large, "
+                                  "unauthorized, forbidden, conflict, infeasible, unavailable, internal")
+    message: str = Field(description="what is wrong, for a person")
+    field: str | None = Field(default=None, description="path of the offending field, e.g. constraints[2].values")
+    constraint: str | None = Field(default=None, description="the constraint or limit that cannot be met")
+    status: int | None = Field(default=None, description="HTTP status (Zenoh error replies only)")
+
+
+# ------------------------------------------------------------------------------------------ plan
+
+
+class ConstraintIn(WireModel):
+    """An equality constraint in joint space at one instant: a frame index or a normalised time in [0, 1]."""
+
+    kind: Kind = "position"
+    frame: Annotated[int, Field(strict=True, ge=0)] | None = None
+    time: Annotated[float, Field(strict=True, ge=0, le=1, allow_inf_nan=False)] | None = None
+    values: list[Number | None] = Field(description="one value per DOF (rad, rad/s, rad/s^2 or deg...); "
+                                                    "null leaves that joint free", min_length=1, max_length=64)
+    name: Annotated[str, Field(max_length=200)] = ""
+
+    @model_validator(mode="after")
+    def _one_instant(self) -> ConstraintIn:
+        if (self.frame is None) == (self.time is None):
+            raise ValueError("give exactly one of frame or time")
+        return self
+
+
+class PlanRequestIn(WireModel):
+    """A plan request: the task's constraints, limits and the objective, for one motion class."""
+
+    label: Name | None = Field(default=None, alias="class", description="motion class (default: the only one)")
+    n_frames: Annotated[int, Field(strict=True, ge=2, le=100_000)]
+    frame_rate: Positive | None = Field(default=None, description="Hz; or give duration")
+    duration: Positive | None = Field(default=None, description="seconds from first to last frame")
+    objective: Objective = Field(default="map", description="map (default: the held-out winner), velocity "
+                                                            "(the thesis's velocity shape) or mix")
+    weights: tuple[NonNegative, NonNegative] = (1.0, 1.0)
+    score_bounds: bool = False
+    joint_limits: list[tuple[Number, Number]] | Literal["nao"] | None = None
+    velocity_limits: list[Positive] | None = None
+    units: Literal["rad", "deg"] = "rad"
+    constraints: list[ConstraintIn] = Field(default_factory=list, max_length=1000)
+    limit_stride: Annotated[int, Field(strict=True, ge=1, le=1000)] = 5
+    record: bool = Field(default=False, description="also write a Rerun recording of this plan")
+
+    @model_validator(mode="after")
+    def _rate_or_duration(self) -> PlanRequestIn:
+        if self.frame_rate is not None and self.duration is not None:
+            raise ValueError("give frame_rate or duration, not both")
+        return self
+
+
+class KernelSetRef(WireModel):
+    name: str
+    version: int
+    digest: str
+
+
+class ResidualOut(WireModel):
+    constraint: str
+    kind: str
+    frame: float
+    joint: str
+    target: float
+    achieved: float
+
+
+class PlanResultOut(WireModel):
+    """A planned trajectory. Arrays are (n_frames x n_dof), in rad, rad/s and rad/s^2."""
+
+    trajectory: list[list[float]]
+    velocities: list[list[float]]
+    accelerations: list[list[float]]
+    times: list[float]
+    dof_names: list[str]
+    residuals: list[ResidualOut]
+    max_residual: float
+    objective: str = Field(description="the objective planned with (map, velocity, mix)")
+    objective_value: float = Field(description="its value at the solution")
+    method: str
+    status: str
+    solve_time_s: float
+    frame_rate: float
+    label: str = Field(alias="class")
+    kernel_set: KernelSetRef
+    recording: str | None = None
+
+
+# ------------------------------------------------------------------------------------------ classify
+
+
+class ClassifyRequestIn(WireModel):
+    """One trial's frames (n_frames x n_dof, in the kernel set's DOF order and ``units``)."""
+
+    frames: list[list[Number]] = Field(min_length=4, max_length=100_000)
+    units: Literal["rad", "deg"] = "rad"
+
+
+class ClassifyResultOut(WireModel):
+    label: str = Field(alias="class", description="the nearest class")
+    distances: dict[str, float] = Field(description="standardised distance to every class's centroid")
+    scores: list[list[float]] = Field(description="pooled fPC scores, n_postures x n_harmonics")
+    outlier: bool = Field(description="farther from its class than the class's outlier threshold")
+    kernel_set: KernelSetRef
+
+
+# ------------------------------------------------------------------------------------------ kernel sets
+
+
+class ClassSummary(WireModel):
+    label: str = Field(alias="class")
+    n_trials: int
+    n_postures: int
+    n_harmonics: int
+    duration_s: float
+
+
+class KernelSetVersionOut(WireModel):
+    name: str
+    version: int
+    digest: str
+    created_at: str
+    classes: list[ClassSummary]
+    dof_names: list[str]
+    units: list[str]
+    provenance: dict[str, Any]
+    report: dict[str, Any] | None = None
+    artifacts: list[str] = Field(default_factory=list, description="attached artifacts, e.g. analysis.rrd")
+
+
+class KernelSetSummary(WireModel):
+    name: str
+    latest: KernelSetRef
+    n_versions: int
+    created_at: str
+
+
+class KernelSetList(WireModel):
+    kernel_sets: list[KernelSetSummary]
+
+
+class VersionList(WireModel):
+    name: str
+    versions: list[KernelSetRef]
+
+
+# ------------------------------------------------------------------------------------------ builds and jobs
+
+
+class BuildOptions(WireModel):
+    """Analysis options. Defaults: those that won the held-out evaluation (every principal posture,
+    29 harmonics capped by each class's trial count, per-class kernels at the class's median length)."""
+
+    n_harmonics: Annotated[int, Field(strict=True, ge=1, le=200)] = 29
+    n_basis: Annotated[int, Field(strict=True, ge=4, le=200)] = 30
+    motion: Name = Field(default="raise-up-right-hand", description="Bandai motion of a server-side folder")
+    styles: list[Name] | None = Field(default=None, description="only these classes")
+    report: bool = Field(default=True, description="also compute the analysis report and its recording")
+    seed: Annotated[int, Field(strict=True, ge=0)] = 0
+
+
+class BuildRequestIn(WireModel):
+    dataset: Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9._-]{1,100}(/[A-Za-z0-9._-]{1,100})?$")] = Field(
+        description="an uploaded dataset id, or a server-side dataset under the data root: "
+                    "`bandai-namco-2/raise-up-right-hand`, `west`")
+    options: BuildOptions = Field(default_factory=BuildOptions)
+
+
+class JobRef(WireModel):
+    id: str
+    url: str
+
+
+class JobAccepted(WireModel):
+    job: JobRef
+
+
+class JobOut(WireModel):
+    id: str
+    kind: str
+    state: JobState
+    stage: str
+    progress: float = Field(description="0..1")
+    created_at: str
+    updated_at: str
+    name: str | None = Field(default=None, description="the kernel set being built")
+    result: KernelSetRef | None = None
+    error: ErrorBody | None = None
+    stages: dict[str, float] = Field(default_factory=dict, description="seconds per finished stage")
+
+
+# ------------------------------------------------------------------------------------------ datasets
+
+
+class DatasetFile(WireModel):
+    name: str
+    size: int
+    sha256: str
+
+
+class DatasetOut(WireModel):
+    id: str
+    created_at: str
+    files: list[DatasetFile]
+    n_files: int
+    digest: str = Field(description="SHA-256 over the files' names and digests")
+
+
+class DatasetList(WireModel):
+    datasets: list[DatasetOut]
+
+
+# ------------------------------------------------------------------------------------------ health
+
+
+class Health(WireModel):
+    status: Literal["ok"]
+    version: str
+    node: str
+
+
+class Ready(WireModel):
+    ready: bool
+    store: bool
+    zenoh: bool
+    role: str
+    detail: str = ""
+
+
+def parse_ref(ref: str) -> tuple[str, int | None]:
+    """``name@version`` or ``name`` (latest) -> (name, version or None)."""
+    name, _, version = ref.partition("@")
+    if not NAME_RE.match(name) or (version and not (version.isdigit() or version == "latest")):
+        raise ValueError(f"not a kernel set reference: {ref!r} (write name or name@version)")
+    return name, int(version) if version and version != "latest" else None

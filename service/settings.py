@@ -1,0 +1,78 @@
+"""Service settings from the environment (prefix ``FPCA_``), with the embedded defaults.
+
+``FPCA_HOME`` the store (default ``$XDG_DATA_HOME/fpca`` or ``~/.local/share/fpca``), ``FPCA_DATA`` the
+recordings root for server-side datasets (as the CLI reads it), ``FPCA_HOST`` / ``FPCA_PORT`` the HTTP bind
+(127.0.0.1:8000), ``FPCA_ZENOH_MODE`` (peer | client | router), ``FPCA_ZENOH_LISTEN`` / ``FPCA_ZENOH_CONNECT``
+(comma-separated endpoints; ``none`` disables Zenoh), ``FPCA_TOKEN`` (bearer token that mutating calls then
+require; required to bind a non-loopback address), ``FPCA_ROLE`` (primary | mirror), upload limits.
+"""
+
+from __future__ import annotations
+
+import ipaddress
+import os
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, field_validator, model_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+DEFAULT_ZENOH_LISTEN = "tcp/127.0.0.1:7447"
+
+
+def default_home() -> Path:
+    base = os.environ.get("XDG_DATA_HOME") or str(Path.home() / ".local" / "share")
+    return Path(base) / "fpca"
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+class Settings(BaseSettings):
+    """Everything the service is configured by; each field is also an ``FPCA_<NAME>`` variable."""
+
+    model_config = SettingsConfigDict(env_prefix="FPCA_", extra="ignore")
+
+    home: Path = Field(default_factory=default_home, description="data directory of the store")
+    data: Path | None = Field(default=None, description="recordings root (server-side datasets)")
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=0, le=65535)
+    zenoh_mode: Literal["peer", "client", "router"] = "peer"
+    zenoh_listen: str = DEFAULT_ZENOH_LISTEN
+    zenoh_connect: str = ""
+    token: str | None = None
+    role: Literal["primary", "mirror"] = "primary"
+    default_kernel_set: str = "default"
+    default_dataset: str = "bandai-namco-2/raise-up-right-hand"
+    build_default: bool = Field(default=True, description="build the default kernel set on first start")
+    max_upload_bytes: int = Field(default=200 * 1024 * 1024, ge=1, description="total bytes per upload")
+    max_upload_file_bytes: int = Field(default=20 * 1024 * 1024, ge=1)
+    max_upload_files: int = Field(default=2000, ge=1)
+    max_body_bytes: int = Field(default=4 * 1024 * 1024, ge=1, description="JSON request bodies")
+    node_id: str = ""
+
+    @field_validator("token")
+    @classmethod
+    def _empty_token_is_none(cls, v: str | None) -> str | None:
+        return v or None
+
+    @model_validator(mode="after")
+    def _token_off_loopback(self) -> Settings:
+        if not is_loopback(self.host) and not self.token:
+            raise ValueError(f"binding {self.host} (not loopback) requires FPCA_TOKEN: mutating calls would be "
+                             "open to the network")
+        return self
+
+    @property
+    def zenoh_enabled(self) -> bool:
+        return self.zenoh_listen.strip().lower() != "none"
+
+    def endpoints(self, which: str) -> list[str]:
+        raw = self.zenoh_listen if which == "listen" else self.zenoh_connect
+        return [e.strip() for e in raw.split(",") if e.strip() and e.strip().lower() != "none"]

@@ -1,0 +1,355 @@
+"""The embedded store: SQLite (WAL) metadata plus content-addressed blob files, in one data directory.
+
+Layout of ``home``::
+
+    store.sqlite3           kernel-set versions, artifacts, datasets, jobs (WAL mode)
+    blobs/<aa>/<sha256>     content-addressed files: kernel sets, uploaded recordings, recordings (.rrd)
+    tmp/                    blobs being written (removed at start: a crash leaves nothing half-visible)
+
+Versions are immutable: a kernel-set version (name, number) is created once, in one transaction, after its
+blob is written, fsynced and renamed into place; numbers per name count up and are never reused. A blob is
+named by the SHA-256 of its bytes and verified when read; a kernel set's *digest* (of its canonical
+content, see :class:`fpca.kernel_set.KernelSet`) is recorded beside its blob's file hash.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sqlite3
+import threading
+import time
+import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+SCHEMA = """
+CREATE TABLE IF NOT EXISTS blobs (
+    sha256 TEXT PRIMARY KEY, size INTEGER NOT NULL, kind TEXT NOT NULL, created_at TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS names (name TEXT PRIMARY KEY, next_version INTEGER NOT NULL);
+CREATE TABLE IF NOT EXISTS versions (
+    name TEXT NOT NULL, version INTEGER NOT NULL, digest TEXT NOT NULL, blob TEXT NOT NULL REFERENCES blobs(sha256),
+    created_at TEXT NOT NULL, provenance TEXT NOT NULL, summary TEXT NOT NULL,
+    PRIMARY KEY (name, version));
+CREATE INDEX IF NOT EXISTS versions_digest ON versions(digest);
+CREATE TABLE IF NOT EXISTS artifacts (
+    name TEXT NOT NULL, version INTEGER NOT NULL, kind TEXT NOT NULL, blob TEXT REFERENCES blobs(sha256),
+    content TEXT, created_at TEXT NOT NULL, PRIMARY KEY (name, version, kind));
+CREATE TABLE IF NOT EXISTS datasets (
+    id TEXT PRIMARY KEY, created_at TEXT NOT NULL, files TEXT NOT NULL, digest TEXT NOT NULL);
+CREATE TABLE IF NOT EXISTS jobs (
+    id TEXT PRIMARY KEY, kind TEXT NOT NULL, name TEXT, state TEXT NOT NULL, stage TEXT NOT NULL,
+    progress REAL NOT NULL, request TEXT NOT NULL, result TEXT, error TEXT, stages TEXT NOT NULL,
+    created_at TEXT NOT NULL, updated_at TEXT NOT NULL);
+"""
+ACTIVE_STATES = ("queued", "running")
+
+
+class StoreError(Exception):
+    """The store cannot do what was asked (a missing blob, a digest that does not verify)."""
+
+
+def now() -> str:
+    """UTC time as ISO 8601 with milliseconds."""
+    t = time.time()
+    return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(t)) + f".{int(t % 1 * 1000):03d}Z"
+
+
+def sha256_hex(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+@dataclass(frozen=True)
+class VersionRow:
+    name: str
+    version: int
+    digest: str
+    blob: str
+    created_at: str
+    provenance: dict[str, Any]
+    summary: dict[str, Any]
+
+
+def _fsync_dir(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class Store:
+    """Metadata in SQLite, bytes in blob files. Safe to share between threads (one connection per thread)."""
+
+    def __init__(self, home: str | Path) -> None:
+        self.home = Path(home)
+        self.blob_dir = self.home / "blobs"
+        self.tmp_dir = self.home / "tmp"
+        for d in (self.home, self.blob_dir, self.tmp_dir):
+            d.mkdir(parents=True, exist_ok=True)
+        self.db_path = self.home / "store.sqlite3"
+        self._local = threading.local()
+        self._write_lock = threading.Lock()
+        with self._connection() as db:
+            db.execute("PRAGMA journal_mode=WAL")
+            db.executescript(SCHEMA)
+        self.clean_tmp()
+
+    # ------------------------------------------------------------------ connections
+    def _db(self) -> sqlite3.Connection:
+        db = getattr(self._local, "db", None)
+        if db is None:
+            db = sqlite3.connect(self.db_path, timeout=30.0, isolation_level=None, check_same_thread=True)
+            db.execute("PRAGMA synchronous=FULL")
+            db.execute("PRAGMA foreign_keys=ON")
+            db.row_factory = sqlite3.Row
+            self._local.db = db
+        return db
+
+    @contextmanager
+    def _connection(self) -> Iterator[sqlite3.Connection]:
+        yield self._db()
+
+    @contextmanager
+    def transaction(self) -> Iterator[sqlite3.Connection]:
+        """One write transaction (serialised within the process; SQLite serialises across processes)."""
+        with self._write_lock:
+            db = self._db()
+            db.execute("BEGIN IMMEDIATE")
+            try:
+                yield db
+            except BaseException:
+                db.execute("ROLLBACK")
+                raise
+            db.execute("COMMIT")
+
+    def close(self) -> None:
+        db = getattr(self._local, "db", None)
+        if db is not None:
+            db.close()
+            self._local.db = None
+
+    def clean_tmp(self) -> int:
+        """Remove blobs a crash left half-written; returns how many."""
+        removed = 0
+        for f in self.tmp_dir.iterdir():
+            f.unlink(missing_ok=True)
+            removed += 1
+        return removed
+
+    # ------------------------------------------------------------------ blobs
+    def blob_path(self, sha: str) -> Path:
+        return self.blob_dir / sha[:2] / sha
+
+    def put_blob(self, data: bytes, kind: str) -> str:
+        """Store bytes under their SHA-256 (written, fsynced, renamed; once per content) -> the hash."""
+        sha = sha256_hex(data)
+        path = self.blob_path(sha)
+        if not path.exists():
+            path.parent.mkdir(exist_ok=True)
+            tmp = self.tmp_dir / f"{sha}.{uuid.uuid4().hex}"
+            with open(tmp, "wb") as f:
+                f.write(data)
+                f.flush()
+                os.fsync(f.fileno())
+            os.chmod(tmp, 0o644)
+            os.replace(tmp, path)
+            _fsync_dir(path.parent)
+        with self.transaction() as db:
+            db.execute("INSERT OR IGNORE INTO blobs(sha256, size, kind, created_at) VALUES (?, ?, ?, ?)",
+                       (sha, len(data), kind, now()))
+        return sha
+
+    def get_blob(self, sha: str) -> bytes:
+        """The bytes of a blob, verified against its name."""
+        path = self.blob_path(sha)
+        try:
+            data = path.read_bytes()
+        except FileNotFoundError:
+            raise StoreError(f"blob {sha[:12]} is missing from {self.blob_dir}") from None
+        if sha256_hex(data) != sha:
+            raise StoreError(f"blob {sha[:12]} is corrupt (its SHA-256 does not match its name)")
+        return data
+
+    # ------------------------------------------------------------------ kernel-set versions
+    def create_version(self, name: str, digest: str, blob: str, provenance: dict[str, Any],
+                       summary: dict[str, Any]) -> VersionRow:
+        """The next version of ``name`` (1, 2, ... never reused), visible from this transaction's commit."""
+        created = now()
+        with self.transaction() as db:
+            row = db.execute("SELECT next_version FROM names WHERE name = ?", (name,)).fetchone()
+            version = int(row["next_version"]) if row else 1
+            db.execute("INSERT INTO names(name, next_version) VALUES (?, ?) ON CONFLICT(name) DO UPDATE SET "
+                       "next_version = excluded.next_version", (name, version + 1))
+            db.execute("INSERT INTO versions(name, version, digest, blob, created_at, provenance, summary) "
+                       "VALUES (?, ?, ?, ?, ?, ?, ?)",
+                       (name, version, digest, blob, created, json.dumps(provenance), json.dumps(summary)))
+        return VersionRow(name, version, digest, blob, created, provenance, summary)
+
+    def version(self, name: str, version: int | None = None) -> VersionRow | None:
+        """A version, or the latest (``version=None``); None when there is none."""
+        with self._connection() as db:
+            if version is None:
+                row = db.execute("SELECT * FROM versions WHERE name = ? ORDER BY version DESC LIMIT 1",
+                                 (name,)).fetchone()
+            else:
+                row = db.execute("SELECT * FROM versions WHERE name = ? AND version = ?", (name, version)).fetchone()
+        return _version_row(row) if row else None
+
+    def versions(self, name: str) -> list[VersionRow]:
+        with self._connection() as db:
+            rows = db.execute("SELECT * FROM versions WHERE name = ? ORDER BY version", (name,)).fetchall()
+        return [_version_row(r) for r in rows]
+
+    def names(self) -> list[str]:
+        with self._connection() as db:
+            return [r["name"] for r in db.execute("SELECT DISTINCT name FROM versions ORDER BY name")]
+
+    def version_by_digest(self, digest: str) -> VersionRow | None:
+        with self._connection() as db:
+            row = db.execute("SELECT * FROM versions WHERE digest = ? ORDER BY name, version LIMIT 1",
+                             (digest,)).fetchone()
+        return _version_row(row) if row else None
+
+    # ------------------------------------------------------------------ artifacts (attach after creation)
+    def attach(self, name: str, version: int, kind: str, *, blob: str | None = None,
+               content: dict[str, Any] | None = None) -> bool:
+        """Attach an immutable artifact (a report, a recording) to a version; False if it already has one."""
+        with self.transaction() as db:
+            cur = db.execute("INSERT OR IGNORE INTO artifacts(name, version, kind, blob, content, created_at) "
+                             "VALUES (?, ?, ?, ?, ?, ?)",
+                             (name, version, kind, blob, None if content is None else json.dumps(content), now()))
+        return cur.rowcount == 1
+
+    def artifacts(self, name: str, version: int) -> dict[str, sqlite3.Row]:
+        with self._connection() as db:
+            rows = db.execute("SELECT * FROM artifacts WHERE name = ? AND version = ?", (name, version)).fetchall()
+        return {r["kind"]: r for r in rows}
+
+    # ------------------------------------------------------------------ datasets
+    def create_dataset(self, files: list[dict[str, Any]]) -> dict[str, Any]:
+        digest = sha256_hex(json.dumps(sorted((f["name"], f["sha256"]) for f in files)).encode())
+        dataset_id = f"ds-{digest[:16]}"
+        created = now()
+        with self.transaction() as db:
+            db.execute("INSERT OR IGNORE INTO datasets(id, created_at, files, digest) VALUES (?, ?, ?, ?)",
+                       (dataset_id, created, json.dumps(files), digest))
+        found = self.dataset(dataset_id)
+        assert found is not None
+        return found
+
+    def dataset(self, dataset_id: str) -> dict[str, Any] | None:
+        with self._connection() as db:
+            row = db.execute("SELECT * FROM datasets WHERE id = ?", (dataset_id,)).fetchone()
+        if row is None:
+            return None
+        return {"id": row["id"], "created_at": row["created_at"], "files": json.loads(row["files"]),
+                "digest": row["digest"]}
+
+    def datasets(self) -> list[dict[str, Any]]:
+        with self._connection() as db:
+            ids = [r["id"] for r in db.execute("SELECT id FROM datasets ORDER BY created_at, id")]
+        return [d for d in (self.dataset(i) for i in ids) if d is not None]
+
+    # ------------------------------------------------------------------ jobs
+    def create_job(self, kind: str, name: str | None, request: dict[str, Any]) -> dict[str, Any]:
+        job_id = uuid.uuid4().hex[:16]
+        created = now()
+        with self.transaction() as db:
+            db.execute("INSERT INTO jobs(id, kind, name, state, stage, progress, request, stages, created_at, "
+                       "updated_at) VALUES (?, ?, ?, 'queued', 'queued', 0, ?, '{}', ?, ?)",
+                       (job_id, kind, name, json.dumps(request), created, created))
+        job = self.job(job_id)
+        assert job is not None
+        return job
+
+    def update_job(self, job_id: str, **fields: Any) -> dict[str, Any] | None:
+        """Set job fields (state, stage, progress, result, error, stages); JSON fields are serialised."""
+        columns, values = [], []
+        for key, value in fields.items():
+            if key not in {"state", "stage", "progress", "result", "error", "stages"}:
+                raise KeyError(key)
+            columns.append(f"{key} = ?")
+            values.append(json.dumps(value) if key in {"result", "error", "stages"} else value)
+        with self.transaction() as db:
+            db.execute(f"UPDATE jobs SET {', '.join(columns)}, updated_at = ? WHERE id = ?",  # noqa: S608
+                       (*values, now(), job_id))
+        return self.job(job_id)
+
+    def job(self, job_id: str) -> dict[str, Any] | None:
+        with self._connection() as db:
+            row = db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        return _job_row(row) if row else None
+
+    def jobs(self, limit: int = 100) -> list[dict[str, Any]]:
+        with self._connection() as db:
+            rows = db.execute("SELECT * FROM jobs ORDER BY created_at DESC LIMIT ?", (limit,)).fetchall()
+        return [_job_row(r) for r in rows]
+
+    def interrupt_active_jobs(self) -> int:
+        """At start: jobs a previous process left queued or running can never finish; mark them."""
+        error = json.dumps({"code": "interrupted", "message": "the service stopped while this job ran; "
+                                                               "submit the build again"})
+        with self.transaction() as db:
+            cur = db.execute("UPDATE jobs SET state = 'interrupted', error = ?, updated_at = ? "
+                             "WHERE state IN ('queued', 'running')", (error, now()))
+        return cur.rowcount
+
+    # ------------------------------------------------------------------ integrity
+    def check(self, verify_digest: Any = None) -> list[str]:
+        """Problems found (empty: the store is whole): SQLite's integrity check, every referenced blob present
+        and matching its hash, every kernel-set digest verified by ``verify_digest(bytes) -> digest``."""
+        problems: list[str] = []
+        with self._connection() as db:
+            result = db.execute("PRAGMA integrity_check").fetchone()[0]
+            if result != "ok":
+                problems.append(f"sqlite integrity_check: {result}")
+            blobs = [r["sha256"] for r in db.execute("SELECT sha256 FROM blobs")]
+            versions = db.execute("SELECT name, version, digest, blob FROM versions").fetchall()
+            referenced = [r["blob"] for r in db.execute("SELECT blob FROM artifacts WHERE blob IS NOT NULL")]
+        for sha in set(blobs) | {v["blob"] for v in versions} | set(referenced):
+            try:
+                self.get_blob(sha)
+            except StoreError as exc:
+                problems.append(str(exc))
+        if verify_digest is not None:
+            for v in versions:
+                try:
+                    digest = verify_digest(self.get_blob(v["blob"]))
+                except Exception as exc:  # noqa: BLE001 - every failure is a finding here
+                    problems.append(f"{v['name']}@{v['version']}: cannot be read ({exc})")
+                    continue
+                if digest != v["digest"]:
+                    problems.append(f"{v['name']}@{v['version']}: digest {digest[:12]} != recorded {v['digest'][:12]}")
+        leftovers = list(self.tmp_dir.iterdir())
+        if leftovers:
+            problems.append(f"{len(leftovers)} half-written blob(s) in {self.tmp_dir}")
+        return problems
+
+
+def check_store(home: str | Path) -> list[str]:
+    """``fpca store check``: the store's problems, verifying every kernel-set version's digest too."""
+    from fpca.kernel_set import KernelSet
+
+    store = Store(home)
+    try:
+        return store.check(verify_digest=lambda data: KernelSet.from_bytes(data).digest)
+    finally:
+        store.close()
+
+
+def _version_row(row: sqlite3.Row) -> VersionRow:
+    return VersionRow(row["name"], int(row["version"]), row["digest"], row["blob"], row["created_at"],
+                      json.loads(row["provenance"]), json.loads(row["summary"]))
+
+
+def _job_row(row: sqlite3.Row) -> dict[str, Any]:
+    return {"id": row["id"], "kind": row["kind"], "name": row["name"], "state": row["state"], "stage": row["stage"],
+            "progress": float(row["progress"]), "request": json.loads(row["request"]),
+            "result": json.loads(row["result"]) if row["result"] else None,
+            "error": json.loads(row["error"]) if row["error"] else None, "stages": json.loads(row["stages"]),
+            "created_at": row["created_at"], "updated_at": row["updated_at"]}
