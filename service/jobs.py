@@ -81,10 +81,9 @@ def _error_body(exc: BaseException) -> dict[str, Any]:
 
 
 def _files_digest(paths: Iterable[Path]) -> str:
-    h = hashlib.sha256()
-    for p in sorted(paths, key=lambda q: q.name):
-        h.update(p.name.encode() + b"\0" + hashlib.sha256(p.read_bytes()).hexdigest().encode() + b"\n")
-    return h.hexdigest()
+    from service.store import files_digest
+
+    return files_digest((p.name, hashlib.sha256(p.read_bytes()).hexdigest()) for p in paths)
 
 
 def run_build(job_id: str, spec: dict[str, Any], send: Send) -> None:
@@ -122,7 +121,9 @@ def run_build(job_id: str, spec: dict[str, Any], send: Send) -> None:
         files = spec["files"]
         ms = load_uploaded(files, lambda sha: Path(next(f["path"] for f in files if f["sha256"] == sha)),
                            options.styles, reading)
-        dataset_digest = hashlib.sha256("".join(sorted(f["name"] + f["sha256"] for f in files)).encode()).hexdigest()
+        from service.store import files_digest
+
+        dataset_digest = files_digest((f["name"], f["sha256"]) for f in files)
     else:
         settings = Settings(data=spec.get("data_root"), host="127.0.0.1", token=None)
         ms = load_server_side(spec["dataset"], settings, options.styles, options.motion, reading)

@@ -21,7 +21,7 @@ import sqlite3
 import threading
 import time
 import uuid
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -61,6 +61,11 @@ def now() -> str:
 
 def sha256_hex(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
+
+
+def files_digest(files: Iterable[tuple[str, str]]) -> str:
+    """A dataset's digest: SHA-256 over its files' (name, SHA-256) pairs, in name order."""
+    return sha256_hex(json.dumps(sorted([name, sha] for name, sha in files)).encode())
 
 
 @dataclass(frozen=True)
@@ -232,7 +237,7 @@ class Store:
 
     # ------------------------------------------------------------------ datasets
     def create_dataset(self, files: list[dict[str, Any]]) -> dict[str, Any]:
-        digest = sha256_hex(json.dumps(sorted((f["name"], f["sha256"]) for f in files)).encode())
+        digest = files_digest((f["name"], f["sha256"]) for f in files)
         dataset_id = f"ds-{digest[:16]}"
         created = now()
         with self.transaction() as db:
