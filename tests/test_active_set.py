@@ -6,7 +6,7 @@ import numpy as np
 import piqp
 import pytest
 
-from fpca.planning.active_set import InequalityRows, dual_active_set
+from fpca.planning.active_set import InequalityRows, _dual_active_set, dual_active_set
 
 
 def _piqp(H: np.ndarray, A: np.ndarray, b: np.ndarray, G: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -44,3 +44,15 @@ def test_dual_active_set_matches_piqp_on_random_qps(seed: int) -> None:
     assert np.all(G @ z >= lo - 1e-9) and np.all(G @ z <= hi + 1e-9)
     np.testing.assert_allclose(z, _piqp(H, A, b, G, lo, hi), atol=1e-6 * max(1.0, np.abs(z).max()))
     assert rows.n_identity == (n if box else 0)
+
+
+def test_inequality_rows_are_read_only_and_the_kernel_runs_without_the_gil() -> None:
+    """One InequalityRows serves concurrent plans: its arrays are frozen copies (the caller's stay writable),
+    and the compiled kernel releases the GIL so those plans solve in parallel."""
+    G, kinds = np.vstack([np.eye(3), np.ones((1, 3))]), np.zeros(4, dtype=np.intp)
+    rows = InequalityRows.build(np.eye(3), np.ones((1, 3)), G, offset=np.zeros(4), kinds=kinds, joints=kinds,
+                                frames=np.arange(4), names=("a", "b", "c", "d"))
+    arrays = [v for v in vars(rows).values() if isinstance(v, np.ndarray)]
+    assert len(arrays) == 12 and not any(a.flags.writeable for a in arrays)
+    assert G.flags.writeable and kinds.flags.writeable
+    assert _dual_active_set.targetoptions["nogil"]

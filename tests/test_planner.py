@@ -243,3 +243,38 @@ def test_active_set_and_piqp_reach_the_same_optimum(planner: Planner, kernels: C
         assert fast.objective <= slow.objective + 1e-7 * max(1.0, slow.objective)
         checked += 1
     assert checked >= 3
+
+
+# ------------------------------------------------------------------------------------------- sharing
+
+
+def test_a_piqp_plan_does_not_depend_on_the_plans_before_it(kernels: ClassKernels,
+                                                           monkeypatch: pytest.MonkeyPatch) -> None:
+    """PIQP re-solves carry state from the previous solve; each plan gets a solver of its own instead, so a
+    plan is the same bits whatever the Planner solved before (and whichever thread asks)."""
+    monkeypatch.setattr("fpca.planning.planner.dual_active_set", lambda *args, **kwargs: None)
+
+    def request(seed: int) -> PlanRequest:  # one structure, other poses
+        _, x, _ = _sampled(kernels, 75, seed)
+        return PlanRequest(75, (position(x[0], 0), position(x[30], 30), position(x[-1], 74)), frame_rate=30.0,
+                           score_bounds=True, objective="map")
+
+    planner = Planner(kernels)
+    for seed in range(6):
+        after = planner.plan(request(seed))
+        alone = Planner(kernels).plan(request(seed))
+        assert alone.method == after.method == "piqp"
+        assert alone.iterations == after.iterations and np.array_equal(alone.trajectory, after.trajectory)
+
+
+def test_cached_matrices_are_read_only(planner: Planner, kernels: ClassKernels) -> None:
+    """Shared between concurrent plans, so nobody may write to them; results are the caller's own arrays."""
+    _, x, _ = _sampled(kernels, 60, seed=0)
+    result = planner.plan(PlanRequest(60, (position(x[0], 0), position(x[-1], 59)), frame_rate=30.0))
+    grid = planner.grid(60)
+    for a in (*grid.J, *grid.x0, grid.H_velocity, *planner.score_box, planner.precision, planner.scale,
+              planner.centroid):
+        assert not a.flags.writeable
+    with pytest.raises(ValueError, match="read-only"):
+        grid.J[0][0, 0, 0] = 1.0
+    assert result.trajectory.flags.writeable and result.weights.flags.writeable

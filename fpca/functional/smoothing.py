@@ -5,13 +5,18 @@ minimise ``||Y - B C'||^2 + lam * trace(C R C')`` with ``R`` the exact Gram matr
 derivatives (Ramsay & Silverman 2005, eq. 5.8): ``C' = (B'B + lam R)^-1 B'Y``. The smoothing
 parameter is given or chosen by generalised cross-validation as in R's ``fda::smooth.basis``:
 ``GCV(lam) = n * SSE / (n - df)^2`` with ``df`` the trace of the hat matrix ``B (B'B + lam R)^-1 B'``.
+
+Thread safety: a :class:`Smoother` and the shared ones :func:`smoother_for` hands out serve concurrent calls.
+Their matrices are read-only; the per-lambda coefficient maps and the shared smoothers sit in locked caches
+(built outside the lock, the first value stored wins), so concurrent callers get the same objects and the same
+numbers as a serial caller.
 """
 
 from __future__ import annotations
 
+import threading
 from collections import OrderedDict
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
 import scipy.linalg
@@ -28,6 +33,7 @@ FloatArray = NDArray[np.float64]
 GCV_DECADES = (-12.0, 6.0)
 GCV_GRID_POINTS = 55
 _MAX_CACHED_LAMBDAS = 16
+_MAX_CACHED_SMOOTHERS = 64
 
 
 @dataclass(frozen=True, eq=False)
@@ -107,9 +113,9 @@ class FunctionalData:
 class Smoother:
     """Penalised least-squares smoother for curves sampled at fixed times, onto one basis.
 
-    The design matrix, ``B'B`` and the penalty are computed once; the coefficient map
+    The design matrix, ``B'B`` and the penalty are computed once (read-only); the coefficient map
     ``(B'B + lam R)^-1 B'`` is computed once per lambda and kept for the last few lambdas, so
-    smoothing new curves at the same times costs one matrix product.
+    smoothing new curves at the same times costs one matrix product. Safe to share between threads.
 
     Parameters
     ----------
@@ -129,9 +135,12 @@ class Smoother:
         self.t.setflags(write=False)
         self.penalty_deriv = penalty_deriv
         self.design = basis.design(times)
+        self.design.setflags(write=False)
         self._btb = self.design.T @ self.design
+        self._btb.setflags(write=False)
         self._penalty = basis.penalty_matrix(penalty_deriv)
         self._maps: OrderedDict[float, tuple[FloatArray, float]] = OrderedDict()
+        self._maps_lock = threading.Lock()
 
     @property
     def n_samples(self) -> int:
@@ -163,18 +172,21 @@ class Smoother:
             ``trace(B S)``, the equivalent degrees of freedom.
         """
         lam = _check_lambda(lam)
-        hit = self._maps.get(lam)
-        if hit is not None:
-            self._maps.move_to_end(lam)
-            return hit
-        factor = self._factor(lam)
+        with self._maps_lock:
+            hit = self._maps.get(lam)
+            if hit is not None:
+                self._maps.move_to_end(lam)
+                return hit
+        factor = self._factor(lam)  # outside the lock: other lambdas need not wait
         s_map = scipy.linalg.cho_solve(factor, self.design.T, check_finite=False)
         s_map.setflags(write=False)
         df = float(np.einsum("ij,ji->", self.design, s_map))
-        self._maps[lam] = (s_map, df)
-        if len(self._maps) > _MAX_CACHED_LAMBDAS:
-            self._maps.popitem(last=False)
-        return s_map, df
+        with self._maps_lock:
+            hit = self._maps.setdefault(lam, (s_map, df))  # a concurrent build of the same lambda: first wins
+            self._maps.move_to_end(lam)
+            if len(self._maps) > _MAX_CACHED_LAMBDAS:
+                self._maps.popitem(last=False)
+        return hit
 
     def smooth(self, Y: ArrayLike, lam: float | None = None) -> FunctionalData:
         """Smooth curves sampled at this smoother's times.
@@ -262,15 +274,30 @@ class Smoother:
         return values
 
 
+_smoothers: OrderedDict[tuple[BSplineBasis, bytes, tuple[int, ...]], Smoother] = OrderedDict()
+_smoothers_lock = threading.Lock()
+
+
 def smoother_for(basis: BSplineBasis, t: ArrayLike) -> Smoother:
-    """A ``Smoother`` for ``basis`` and times ``t``, shared across calls with equal arguments."""
+    """A ``Smoother`` for ``basis`` and times ``t``, shared across calls (and threads) with equal arguments.
+
+    The last 64 (basis, times) pairs are kept. Concurrent first calls may both build one; the first stored is
+    the one every caller gets.
+    """
     times = np.ascontiguousarray(t, dtype=np.float64)
-    return _cached_smoother(basis, times.tobytes(), times.shape)
-
-
-@lru_cache(maxsize=64)
-def _cached_smoother(basis: BSplineBasis, t_bytes: bytes, shape: tuple[int, ...]) -> Smoother:
-    return Smoother(basis, np.frombuffer(t_bytes, dtype=np.float64).reshape(shape))
+    key = (basis, times.tobytes(), times.shape)
+    with _smoothers_lock:
+        hit = _smoothers.get(key)
+        if hit is not None:
+            _smoothers.move_to_end(key)
+            return hit
+    built = Smoother(basis, times)  # outside the lock: building takes milliseconds
+    with _smoothers_lock:
+        hit = _smoothers.setdefault(key, built)
+        _smoothers.move_to_end(key)
+        if len(_smoothers) > _MAX_CACHED_SMOOTHERS:
+            _smoothers.popitem(last=False)
+    return hit
 
 
 def smooth_curves(t: ArrayLike, Y: ArrayLike, basis: BSplineBasis, lam: float | None = None) -> FunctionalData:

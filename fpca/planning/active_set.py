@@ -5,6 +5,11 @@ on the constraint structure (``H^-1 A'``, ``A H^-1 A'``, ``H^-1 G'``) is compute
 (:class:`InequalityRows`); a request then only supplies ``b``, ``lo`` and ``hi``. The iterations are compiled
 with numba: each step is a few small dot products and one small Cholesky solve, so interpreted NumPy spent
 most of its time in call overhead (measured ~60 us a step, against a few us compiled).
+
+Thread safety: an :class:`InequalityRows` is immutable (read-only arrays), so one instance serves concurrent
+plans. The compiled kernel keeps no state between calls: every work array (the working set's factor, its rows
+and multipliers) is allocated per call, and it runs without the GIL (``nogil=True``), so concurrent plans
+solve in parallel.
 """
 
 from __future__ import annotations
@@ -16,6 +21,8 @@ import numpy as np
 import scipy.linalg
 from numpy.typing import NDArray
 
+from fpca.arrays import read_only
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 LIMIT_TOL = 1e-9  # inequality violation tolerated (rad, rad/s or whitened score units)
@@ -25,7 +32,7 @@ DEPENDENT = 1e-12  # a row is taken as dependent on the working set below this s
 
 @dataclass(frozen=True, eq=False)
 class InequalityRows:
-    """Per structure, objective and inequality layout: everything the active-set loop needs."""
+    """Per structure, objective and inequality layout: everything the active-set loop needs (read-only)."""
 
     HiAt: FloatArray  # H^-1 A'
     S_e: FloatArray  # A H^-1 A'
@@ -50,9 +57,18 @@ class InequalityRows:
         HiGt = scipy.linalg.cho_solve(chol, G.T)
         HiAt = scipy.linalg.cho_solve(chol, A.T) if A.shape[0] else np.zeros((H.shape[0], 0))
         scale = np.maximum(np.linalg.norm(HiGt, axis=0) * np.linalg.norm(G, axis=1), 1e-300)
-        return cls(HiAt=HiAt, S_e=A @ HiAt, G=G, HiGt=HiGt, AHG=A @ HiGt, names=names, offset=offset, kinds=kinds,
-                   joints=joints, frames=frames, row_scale=scale, HiG=np.ascontiguousarray(HiGt.T),
-                   HiA=np.ascontiguousarray(HiAt.T), n_identity=_leading_identity_rows(G))
+        return cls(HiAt=_frozen(HiAt), S_e=_frozen(A @ HiAt), G=_frozen(np.array(G, dtype=np.float64, order="C")),
+                   HiGt=_frozen(HiGt), AHG=_frozen(A @ HiGt), names=names, offset=read_only(offset, np.float64),
+                   kinds=read_only(kinds, np.intp), joints=read_only(joints, np.intp),
+                   frames=read_only(frames, np.intp), row_scale=_frozen(scale),
+                   HiG=_frozen(np.ascontiguousarray(HiGt.T)), HiA=_frozen(np.ascontiguousarray(HiAt.T)),
+                   n_identity=_leading_identity_rows(G))
+
+
+def _frozen(a: FloatArray) -> FloatArray:
+    """``a`` (an array built here, owned by no one else) made read-only."""
+    a.setflags(write=False)
+    return a
 
 
 def _leading_identity_rows(G: FloatArray) -> int:
@@ -88,13 +104,13 @@ def feasible(g: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
 # their signs) live in preallocated buffers; ``size = m_e + k``. HiG = G H^-1 and HiA = A H^-1 by rows.
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _row_dot(G: FloatArray, i: int, v: FloatArray, n_identity: int) -> float:  # pragma: no cover - compiled
     """g_i . v (a lookup for the leading identity rows)."""
     return v[i] if i < n_identity else np.dot(G[i], v)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _column(p: int, s_p: float, AHG: FloatArray, G: FloatArray, HiG: FloatArray, rows: NDArray[np.int64],
             signs: FloatArray, k: int, m_e: int, n_identity: int) -> FloatArray:  # pragma: no cover - compiled
     """C H^-1 n_p for n_p = s_p g_p, shape (m_e + k,)."""
@@ -106,7 +122,7 @@ def _column(p: int, s_p: float, AHG: FloatArray, G: FloatArray, HiG: FloatArray,
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _combine(Qt: FloatArray, size: int, coef: FloatArray) -> FloatArray:  # pragma: no cover - compiled
     """Qt[:size]' coef, shape (n,)."""
     out = np.zeros(Qt.shape[1])
@@ -115,7 +131,7 @@ def _combine(Qt: FloatArray, size: int, coef: FloatArray) -> FloatArray:  # prag
     return out
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _factor(N: FloatArray, L: FloatArray, size: int) -> bool:  # pragma: no cover - compiled
     """Cholesky factor of N[:size, :size] into L; False when not (numerically) positive definite."""
     for i in range(size):
@@ -132,7 +148,7 @@ def _factor(N: FloatArray, L: FloatArray, size: int) -> bool:  # pragma: no cove
     return _well_conditioned(L, size)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _well_conditioned(L: FloatArray, size: int) -> bool:  # pragma: no cover - compiled
     if size == 0:
         return True
@@ -143,7 +159,7 @@ def _well_conditioned(L: FloatArray, size: int) -> bool:  # pragma: no cover - c
     return lo >= 1e-7 * hi
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _extend(L: FloatArray, size: int, column: FloatArray, diagonal: float) -> bool:  # pragma: no cover
     """Append a row/column to the factor of N[:size, :size] (the new N entries: column, diagonal)."""
     acc = diagonal
@@ -159,7 +175,7 @@ def _extend(L: FloatArray, size: int, column: FloatArray, diagonal: float) -> bo
     return _well_conditioned(L, size + 1)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _solve(L: FloatArray, size: int, rhs: FloatArray) -> FloatArray:  # pragma: no cover - compiled
     """N^-1 rhs from the factor L of N[:size, :size]."""
     y = np.empty(size)
@@ -177,7 +193,7 @@ def _solve(L: FloatArray, size: int, rhs: FloatArray) -> FloatArray:  # pragma: 
     return x
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _add(N: FloatArray, Qt: FloatArray, column: FloatArray, p: int, s_p: float, G: FloatArray, HiG: FloatArray,
          size: int, n_identity: int) -> None:  # pragma: no cover - compiled
     N[:size, size] = column
@@ -186,7 +202,7 @@ def _add(N: FloatArray, Qt: FloatArray, column: FloatArray, p: int, s_p: float, 
     Qt[size] = s_p * HiG[p]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _drop(N: FloatArray, Qt: FloatArray, rows: NDArray[np.int64], signs: FloatArray, u: FloatArray, j: int,
           m_e: int, k: int) -> None:  # pragma: no cover - compiled
     size, pos = m_e + k, m_e + j
@@ -199,7 +215,7 @@ def _drop(N: FloatArray, Qt: FloatArray, rows: NDArray[np.int64], signs: FloatAr
         rows[i], signs[i], u[i] = rows[i + 1], signs[i + 1], u[i + 1]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _bounds_of(rows: NDArray[np.int64], signs: FloatArray, k: int, lo: FloatArray, hi: FloatArray,
                b: FloatArray) -> FloatArray:  # pragma: no cover - compiled
     m_e = b.size
@@ -210,7 +226,7 @@ def _bounds_of(rows: NDArray[np.int64], signs: FloatArray, k: int, lo: FloatArra
     return rhs
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: FloatArray, AHG: FloatArray,
                      row_scale: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray, max_steps: int, tol: float,
                      dependent: float, n_identity: int) -> tuple[bool, FloatArray, int]:  # pragma: no cover - compiled

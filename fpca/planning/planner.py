@@ -20,15 +20,24 @@ time, on matrices cached per structure (limits on every frame at once), until no
 optimum of this strictly convex QP. Should it not converge, PIQP solves the QP with the limits on a growing
 frame set. Infeasible requests are diagnosed
 (which constraint cannot be met, by how much), not just reported as a solver status.
+
+Thread safety: one Planner serves concurrent :meth:`Planner.plan` calls from many threads, and each result is
+bit-identical to the same request planned alone. Everything cached (grids, structures, Hessians, gains,
+active-set rows) is a pure function of its key, read-only once stored, and held in a locked cache: a value is
+built outside the lock and the first one stored wins, so every caller of a key sees the same object. Nothing
+mutable is shared between calls: the active-set kernel allocates its work arrays per call (and runs without
+the GIL), and the PIQP fallback sets up a fresh solver per solve, because a re-solved PIQP solver carries state
+from its previous solve (measured: differences of 1e-13 to 2e-9, sometimes another iteration count), which
+would make a plan depend on the requests before it.
 """
 
 from __future__ import annotations
 
+import threading
 import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
-from functools import cached_property
 from typing import Any, TypeVar
 
 import numpy as np
@@ -36,6 +45,7 @@ import piqp
 import scipy.linalg
 from numpy.typing import NDArray
 
+from fpca.arrays import read_only
 from fpca.errors import InputError
 from fpca.kernels import ClassKernels
 from fpca.planning.active_set import LIMIT_TOL, InequalityRows, dual_active_set, feasible
@@ -48,27 +58,45 @@ EQ_TOL = 1e-9  # equality residual accepted from the feasibility check (DOF unit
 MAX_LIMIT_ROUNDS = 8
 _CACHE = 64
 _T = TypeVar("_T")
+_MISSING = object()
 
 
 class _LRU:
-    """A small least-recently-used cache of values built on first use."""
+    """A small, thread-safe least-recently-used cache of immutable values built on first use.
+
+    The lock guards the dictionary only: building a value (up to a few milliseconds) runs outside it, so
+    lookups of other keys never wait for a build. Two threads missing the same key both build it; the first
+    value stored wins and both return that one. Builds must be pure functions of the key.
+    """
 
     def __init__(self) -> None:
         self._items: OrderedDict[Hashable, Any] = OrderedDict()
+        self._lock = threading.Lock()
 
     def get_or(self, key: Hashable, build: Callable[[], _T]) -> _T:
-        if key in self._items:
+        with self._lock:
+            value = self._items.get(key, _MISSING)
+            if value is not _MISSING:
+                self._items.move_to_end(key)
+                return value
+        built = build()
+        with self._lock:
+            value = self._items.setdefault(key, built)
             self._items.move_to_end(key)
-            return self._items[key]
-        value = self._items[key] = build()
-        if len(self._items) > _CACHE:
-            self._items.popitem(last=False)
+            if len(self._items) > _CACHE:
+                self._items.popitem(last=False)
         return value
+
+
+def _frozen(a: FloatArray) -> FloatArray:
+    """``a`` (an array built here, owned by no one else) made read-only, before it is cached."""
+    a.setflags(write=False)
+    return a
 
 
 @dataclass(frozen=True, eq=False)
 class _Grid:
-    """Everything that depends on the number of output frames only.
+    """Everything that depends on the number of output frames only (read-only arrays).
 
     ``J[r]`` maps scaled weights z to the r-th derivative (per unit normalised time) of the joint trajectory
     at every frame, shape (n_frames, n_dof, n_var); ``x0[r]`` is the same derivative of the centroid
@@ -84,7 +112,8 @@ class _Grid:
 @dataclass(frozen=True, eq=False)
 class _Structure:
     """The equality rows of one constraint structure (which kinds, instants and joints), for one length
-    and duration: ``A z = values * 1 - offset``. Built once, reused by every request of that structure."""
+    and duration: ``A z = values * 1 - offset``. Built once, reused by every request of that structure (read-only
+    arrays)."""
 
     A: FloatArray  # (m, n_var), already divided by T^r
     offset: FloatArray  # (m,), the centroid's value of each row (divided by T^r)
@@ -117,32 +146,28 @@ class Planner:
         shape = (kernels.n_postures, kernels.n_harmonics)
         self.n_var = kernels.n_postures * kernels.n_harmonics
         self.n_dof = len(kernels.dof_names)
-        self.centroid = np.asarray(kernels.centroid if centroid is None else centroid, dtype=np.float64)
+        self.centroid = read_only(kernels.centroid if centroid is None else centroid, np.float64)
         if self.centroid.shape != shape:
             raise InputError(f"centroid must have shape {shape}", field="centroid")
         cov = score_prior(kernels, shrinkage, local_variance) if covariance is None else np.asarray(covariance, float)
         if cov.shape != (self.n_var, self.n_var) or not np.all(np.diag(cov) > 0):
             raise InputError(f"covariance must be ({self.n_var}, {self.n_var}) with a positive diagonal",
                              field="covariance")
-        self.scale = np.sqrt(np.diag(cov))  # D
+        self.scale = _frozen(np.sqrt(np.diag(cov)))  # D
         correlation = cov / np.outer(self.scale, self.scale)
         precision = np.linalg.inv(correlation)
-        self.precision = (precision + precision.T) / (2 * np.mean(np.diag(precision)))  # R^-1, unit mean diagonal
+        self.precision = _frozen((precision + precision.T) / (2 * np.mean(np.diag(precision))))  # R^-1, unit mean diag.
         self.ridge = ridge
-        self._harmonics = np.stack([k.harmonics for k in kernels.kernels])  # (K, L, n_basis)
-        self._means = np.stack([k.mean for k in kernels.kernels])  # (K, n_basis)
+        self._harmonics = _frozen(np.stack([k.harmonics for k in kernels.kernels]))  # (K, L, n_basis)
+        self._means = _frozen(np.stack([k.mean for k in kernels.kernels]))  # (K, n_basis)
+        c = self.centroid.reshape(-1)
+        #: The class's score region on the scaled weights z: (lower, upper), each shape (n_var,).
+        self.score_box = (_frozen((kernels.score_min.reshape(-1) - c) / self.scale),
+                          _frozen((kernels.score_max.reshape(-1) - c) / self.scale))
         self._grids = _LRU()
         self._structures = _LRU()
         self._hessians = _LRU()
         self._active_sets = _LRU()
-        self._solvers: OrderedDict[tuple[object, ...], piqp.DenseSolver] = OrderedDict()
-
-    @cached_property
-    def score_box(self) -> tuple[FloatArray, FloatArray]:
-        """The class's score region on the scaled weights z, each shape (n_var,)."""
-        c = self.centroid.reshape(-1)
-        return ((self.kernels.score_min.reshape(-1) - c) / self.scale,
-                (self.kernels.score_max.reshape(-1) - c) / self.scale)
 
     # ------------------------------------------------------------------ precomputation
     def grid(self, n_frames: int) -> _Grid:
@@ -155,7 +180,9 @@ class Planner:
         dJ = np.diff(J[0], axis=0).reshape(-1, self.n_var)
         H = dJ.T @ dJ
         H /= np.trace(H) / self.n_var
-        return _Grid(n_frames, (J[0], J[1], J[2]), (x0[0], x0[1], x0[2]), H)
+        J = tuple(_frozen(a) for a in J)
+        x0 = tuple(_frozen(a) for a in x0)
+        return _Grid(n_frames, (J[0], J[1], J[2]), (x0[0], x0[1], x0[2]), _frozen(H))
 
     def _maps_at(self, tau: FloatArray, deriv: int) -> tuple[FloatArray, FloatArray]:
         """(J (n_t, n_dof, n_var), x0 (n_t, n_dof)) of the ``deriv``-th derivative at normalised times."""
@@ -177,9 +204,9 @@ class Planner:
             return self.precision
         H = grid.H_velocity + self.ridge * np.eye(self.n_var)
         if request.objective == "velocity":
-            return H
+            return _frozen(H)
         wv, wp = request.weights
-        return np.asarray(wv * H + wp * self.precision)
+        return _frozen(np.asarray(wv * H + wp * self.precision))
 
     # ------------------------------------------------------------------ planning
     def plan(self, request: PlanRequest) -> PlanResult:
@@ -255,7 +282,9 @@ class Planner:
             joints = tuple(np.flatnonzero(~free).tolist())
             values.extend(con.values[list(joints)].tolist())
             key_parts.append((deriv, tau, joints, con.label, con.kind))
-        key = (request.n_frames, round(T, 12), tuple(key_parts))
+        # The exact duration, not a rounded one: a structure must be a pure function of its key (a rounded key
+        # would hand a request the rows built for a slightly different duration of whichever request came first).
+        key = (request.n_frames, T, tuple(key_parts))
         structure = self._structures.get_or(key, lambda: self._build_structure(grid, key_parts, T, key))
         return structure, np.array(values)
 
@@ -277,8 +306,8 @@ class Planner:
                 if on_frame:
                     pinned.append((deriv, int(round(frame)), d))
         named = tuple((label, kind, frame, self.kernels.dof_names[d]) for label, kind, frame, d in labels)
-        return _Structure(np.array(A).reshape(len(A), self.n_var), np.array(offset), tuple(labels), tuple(pinned),
-                          key, named)
+        return _Structure(_frozen(np.array(A).reshape(len(A), self.n_var)), _frozen(np.array(offset)), tuple(labels),
+                          tuple(pinned), key, named)
 
     def _check_against_limits(self, structure: _Structure, values: FloatArray, limits: FloatArray | None) -> None:
         if limits is None:
@@ -305,7 +334,7 @@ class Planner:
         consistent redundant rows are fine and inconsistent ones show up as a residual)."""
         def build() -> FloatArray:
             HiAt = scipy.linalg.cho_solve(scipy.linalg.cho_factor(H), structure.A.T)
-            return np.asarray(HiAt @ np.linalg.pinv(structure.A @ HiAt, rcond=1e-10, hermitian=True))
+            return _frozen(np.asarray(HiAt @ np.linalg.pinv(structure.A @ HiAt, rcond=1e-10, hermitian=True)))
 
         return self._structures.get_or(("gain", structure.key, request.objective, request.weights), build)
 
@@ -418,7 +447,7 @@ class Planner:
         iterations = 0
         for _ in range(MAX_LIMIT_ROUNDS):
             G, h_l, h_u, names = self._ineq_rows_at(grid, request, T, limits, frames)
-            z, status, iters = self._piqp(H, structure, b, G, h_l, h_u, request, frames)
+            z, status, iters = self._piqp(H, structure, b, G, h_l, h_u, request)
             iterations += iters
             if status != "solved":
                 self._raise_infeasible(structure, b, G, h_l, h_u, names, request, status)
@@ -431,32 +460,22 @@ class Planner:
                         f"(frames {violated[:10].tolist()})", constraint="joint_limits")
 
     def _piqp(self, H: FloatArray, structure: _Structure, b: FloatArray, G: FloatArray, h_l: FloatArray,
-              h_u: FloatArray, request: PlanRequest, frames: IntArray) -> tuple[FloatArray, str, int]:
-        key = (structure.key, request.objective, request.weights, request.score_bounds, G.shape,
-               tuple(frames.tolist()), request.velocity_limits is not None)
-        solver = self._solvers.get(key)
+              h_u: FloatArray, request: PlanRequest) -> tuple[FloatArray, str, int]:
+        """One PIQP solve on a solver of its own: set up per call, never shared or re-solved (see the module
+        docstring: a re-solved solver's answer depends on its previous solve)."""
         has_eq, has_g = structure.A.shape[0] > 0, G.shape[0] > 0
         box = self.score_box if request.score_bounds else (None, None)
-        if solver is None:
-            solver = piqp.DenseSolver()
-            solver.settings.verbose = False
-            solver.settings.eps_abs = 1e-10
-            solver.settings.eps_rel = 1e-10
-            solver.settings.max_iter = 200
-            solver.setup(P=np.asfortranarray(H), c=np.zeros(self.n_var), A=_f(structure.A) if has_eq else None,
-                         b=b if has_eq else None, G=_f(G) if has_g else None, h_l=h_l if has_g else None,
-                         h_u=h_u if has_g else None, x_l=box[0], x_u=box[1])
-            self._solvers[key] = solver
-            if len(self._solvers) > _CACHE:
-                self._solvers.popitem(last=False)
-        else:
-            solver.update(b=b if has_eq else None, h_l=h_l if has_g else None, h_u=h_u if has_g else None)
+        solver = piqp.DenseSolver()
+        solver.settings.verbose = False
+        solver.settings.eps_abs = 1e-10
+        solver.settings.eps_rel = 1e-10
+        solver.settings.max_iter = 200
+        solver.setup(P=np.asfortranarray(H), c=np.zeros(self.n_var), A=_f(structure.A) if has_eq else None,
+                     b=b if has_eq else None, G=_f(G) if has_g else None, h_l=h_l if has_g else None,
+                     h_u=h_u if has_g else None, x_l=box[0], x_u=box[1])
         status = solver.solve()
-        info = solver.result.info
-        if status != piqp.PIQP_SOLVED:
-            self._solvers.pop(key, None)  # a failed solver is not reused (PIQP updates fail silently)
         name = "solved" if status == piqp.PIQP_SOLVED else str(status).rsplit(".", 1)[-1]
-        return np.array(solver.result.x, copy=True), name, int(info.iter)
+        return np.array(solver.result.x, copy=True), name, int(solver.result.info.iter)
 
     def _polish(self, z: FloatArray, structure: _Structure, b: FloatArray) -> FloatArray:
         """Remove the interior-point method's last ~1e-10 of equality residual (minimal-norm correction)."""
