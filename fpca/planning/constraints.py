@@ -83,6 +83,14 @@ class Constraint:
         return hash(self._key())
 
     @property
+    def display_name(self) -> str:
+        """How results name it: the bare name (``start``), or ``position at frame 0`` when unnamed."""
+        if self.name:
+            return self.name
+        at = f"frame {self.frame}" if self.frame is not None else f"t={self.time}"
+        return f"{self.kind} at {at}"
+
+    @property
     def label(self) -> str:
         if self.name:
             return repr(self.name)

@@ -281,7 +281,7 @@ class Planner:
                 seen[(deriv, tau)] = (con.label, con.values)
             joints = tuple(np.flatnonzero(~free).tolist())
             values.extend(con.values[list(joints)].tolist())
-            key_parts.append((deriv, tau, joints, con.label, con.kind))
+            key_parts.append((deriv, tau, joints, con.display_name, con.kind))
         # The exact duration, not a rounded one: a structure must be a pure function of its key (a rounded key
         # would hand a request the rows built for a slightly different duration of whichever request came first).
         key = (request.n_frames, T, tuple(key_parts))
