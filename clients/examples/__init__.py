@@ -1,0 +1,1 @@
+"""Programs to copy: how a robot or a tool uses the service."""
