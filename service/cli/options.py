@@ -1,0 +1,49 @@
+"""What every command module shares: checks of option values, made at the boundary with the flag's name.
+
+Each command module turns argparse's Namespace into a frozen dataclass of typed options right away; these
+helpers raise the one-line errors (``--frame-rate must be > 0, got 0``) while doing so.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from typing import TypeVar
+
+from fpca.errors import InputError
+
+_N = TypeVar("_N", int, float)
+
+
+def flag_error(flag: str, message: str) -> InputError:
+    """An error about a command-line option, worded ``--flag: what is wrong``."""
+    return InputError(f"{flag}: {message}")
+
+
+def positive(value: _N, flag: str) -> _N:
+    """``value`` if it is a finite number > 0, else an error naming ``flag``."""
+    if not (math.isfinite(value) and value > 0):
+        raise InputError(f"{flag} must be > 0, got {value:g}")
+    return value
+
+
+def positive_or_none(value: _N | None, flag: str) -> _N | None:
+    return None if value is None else positive(value, flag)
+
+
+def non_negative(value: _N, flag: str) -> _N:
+    if not (math.isfinite(value) and value >= 0):
+        raise InputError(f"{flag} must be >= 0, got {value:g}")
+    return value
+
+
+def fraction(value: float | None, flag: str) -> float | None:
+    """A fraction strictly between 0 and 1 (or None)."""
+    if value is not None and not 0.0 < value < 1.0:
+        raise InputError(f"{flag} must be between 0 and 1 (exclusive), got {value:g}")
+    return value
+
+
+def show_progress(requested: bool, machine_output: bool) -> bool:
+    """Progress on stderr: when asked for, or by default on a terminal unless the output is JSON."""
+    return requested or (not machine_output and sys.stderr.isatty())

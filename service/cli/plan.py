@@ -1,0 +1,299 @@
+"""``fpca plan``: a humanlike trajectory from a kernel set, for a request file or a task given by flags.
+
+Both ways build the wire model (:class:`service.schemas.PlanRequestIn`, the request document the HTTP API
+and Zenoh take too) and turn it into the library's request with the handlers' own checks, so the CLI
+accepts exactly what the service accepts. Errors name where the problem is: the request file and the
+field path (``req.json: constraints[2].values: ...``), or the flag (``--start: 3 values for 4 joints``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from fpca.errors import FpcaError, InputError
+from service.cli.options import flag_error, positive_or_none
+
+if TYPE_CHECKING:
+    from fpca.kernel_set import KernelSet
+    from fpca.planning import PlanRequest
+    from service.handlers import ServiceError
+    from service.schemas import PlanRequestIn
+
+Pose = tuple[float | None, ...]  # None leaves a joint free
+POSE_FLAGS = ("--start", "--end", "--via")
+# A value that argparse would take for an option: "-0.02,..." (and "-nan", "-inf", ".5" after a minus).
+_NEGATIVE_VALUE = re.compile(r"-(\d|\.\d|nan|inf)", re.IGNORECASE)
+# The flag behind each top-level field of the request the flags build.
+FIELD_FLAGS = {"class": "--class", "label": "--class", "n_frames": "--n-frames", "frame_rate": "--frame-rate",
+               "objective": "--objective", "score_bounds": "--score-bounds", "joint_limits": "--joint-limits",
+               "units": "--degrees"}
+
+
+@dataclass(frozen=True)
+class Via:
+    frame: int
+    pose: Pose
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """``fpca plan``'s options: a request file, or the task as flags (poses in rad, or deg with ``degrees``)."""
+
+    kernels: Path
+    label: str | None = None
+    request: Path | None = None
+    n_frames: int | None = None
+    frame_rate: float | None = None
+    start: Pose | None = None
+    end: Pose | None = None
+    via: tuple[Via, ...] = ()
+    zero_velocity: bool = False
+    degrees: bool = False
+    objective: str = "map"
+    score_bounds: bool = False
+    joint_limits: str | None = None  # "nao" or a JSON file of [lower, upper] pairs
+    out: Path | None = None
+    reference: Path | None = None
+    json: bool = False
+
+    @classmethod
+    def from_args(cls, ns: argparse.Namespace) -> PlanOptions:
+        task_flags = {"--n-frames": ns.n_frames is not None, "--frame-rate": ns.frame_rate is not None,
+                      "--start": ns.start is not None, "--end": ns.end is not None, "--via": bool(ns.via),
+                      "--zero-velocity": ns.zero_velocity, "--degrees": ns.degrees,
+                      "--objective": ns.objective is not None, "--score-bounds": ns.score_bounds is not None,
+                      "--joint-limits": ns.joint_limits is not None}
+        given = [flag for flag, present in task_flags.items() if present]
+        if ns.request and given:
+            raise InputError(f"give --request FILE or the task as flags, not both (got {', '.join(given)}; "
+                             "the request file sets those)")
+        return cls(kernels=Path(ns.kernels), label=ns.label, request=Path(ns.request) if ns.request else None,
+                   n_frames=positive_or_none(ns.n_frames, "--n-frames"),
+                   frame_rate=positive_or_none(ns.frame_rate, "--frame-rate"),
+                   start=None if ns.start is None else parse_pose(ns.start, "--start"),
+                   end=None if ns.end is None else parse_pose(ns.end, "--end"),
+                   via=tuple(parse_via(v) for v in ns.via or ()), zero_velocity=ns.zero_velocity,
+                   degrees=ns.degrees, objective=ns.objective or "map", score_bounds=bool(ns.score_bounds),
+                   joint_limits=ns.joint_limits, out=Path(ns.out) if ns.out else None,
+                   reference=Path(ns.reference) if ns.reference else None, json=ns.json)
+
+
+def parse_pose(text: str, flag: str) -> Pose:
+    """``v1,v2,...``; ``nan`` (or nothing) leaves a joint free."""
+    values: list[float | None] = []
+    for part in text.split(","):
+        word = part.strip()
+        if word.lower() in {"nan", ""}:
+            values.append(None)
+            continue
+        try:
+            value = float(word)
+        except ValueError:
+            raise flag_error(flag, f"not a number: {word!r} in {text!r} (comma-separated, 'nan' = free)") from None
+        if not math.isfinite(value):
+            raise flag_error(flag, f"not a finite number: {word!r} in {text!r}")
+        values.append(value)
+    return tuple(values)
+
+
+def parse_via(text: str) -> Via:
+    frame, _, values = text.partition(":")
+    if not frame.strip().isdigit():
+        raise flag_error("--via", f"{text!r}: expected FRAME:v1,v2,...")
+    return Via(int(frame), parse_pose(values, "--via"))
+
+
+def attach_pose_values(argv: Sequence[str]) -> list[str]:
+    """``--end -0.02,-1.3`` as ``--end=-0.02,-1.3``: argparse would take a value starting with ``-`` for an
+    option and reject the flag as missing its value."""
+    out: list[str] = []
+    args = list(argv)
+    i = 0
+    while i < len(args):
+        token = args[i]
+        if token == "--":
+            return out + args[i:]
+        if token in POSE_FLAGS and i + 1 < len(args) and _NEGATIVE_VALUE.match(args[i + 1]):
+            out.append(f"{token}={args[i + 1]}")
+            i += 2
+            continue
+        out.append(token)
+        i += 1
+    return out
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    pl = sub.add_parser("plan", help="plan a humanlike trajectory from a kernel set")
+    pl.add_argument("kernels", help="kernel set folder (from fpca analyze --out) or kernel_set.npz")
+    pl.add_argument("--class", dest="label", metavar="CLASS",
+                    help="motion class (default: the request's, or the only one)")
+    pl.add_argument("--request", help="plan request JSON (the format: service/schemas.py, PlanRequestIn)")
+    pl.add_argument("--n-frames", type=int)
+    pl.add_argument("--frame-rate", type=float, help="Hz (default: the class's median duration)")
+    pl.add_argument("--start", help="start pose v1,v2,... (rad; 'nan' leaves a joint free)")
+    pl.add_argument("--via", action="append", help="FRAME:v1,v2,... (repeatable)")
+    pl.add_argument("--end", help="end pose")
+    pl.add_argument("--zero-velocity", action="store_true", help="zero velocity at every constrained frame")
+    pl.add_argument("--degrees", action="store_true", help="poses and limits in degrees")
+    pl.add_argument("--objective", choices=["map", "velocity", "mix"], help="default map (the held-out winner)")
+    pl.add_argument("--score-bounds", action=argparse.BooleanOptionalAction,
+                    help="keep the plan inside the class's score region (default: off)")
+    pl.add_argument("--joint-limits", help="JSON file of [lower, upper] pairs, or 'nao'")
+    pl.add_argument("--out", help="output .json, .csv or .bvh (with --reference)")
+    pl.add_argument("--reference", help="BVH whose skeleton a .bvh output uses")
+    pl.add_argument("--json", action="store_true")
+    pl.set_defaults(run=lambda ns: run(PlanOptions.from_args(ns)))
+
+
+def run(opts: PlanOptions) -> int:
+    from fpca.kernel_set import KernelSet
+    from fpca.planning import Planner
+    from service.plan_io import write_result
+
+    ks = KernelSet.load(opts.kernels)
+    if opts.request is not None:
+        label, request = request_from_file(opts.request, ks, opts.label)
+    else:
+        label, request = request_from_flags(opts, ks)
+    result = Planner(ks[label]).plan(request)
+    if opts.out is not None:
+        write_result(result, opts.out, opts.reference)
+    if opts.json or opts.out is None:
+        print(json.dumps(result.to_dict()))
+    else:
+        print(f"planned {result.n_frames} frames for {label!r} ({result.method}, {result.solve_time_s * 1e3:.2f} ms, "
+              f"max residual {result.max_residual:.2e}) -> {opts.out}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------ request file
+
+
+def read_request(path: Path) -> PlanRequestIn:
+    """The wire request of a JSON file; InputError naming the file (and the line, or the field path)."""
+    from service.handlers import ServiceError, parse
+    from service.schemas import PlanRequestIn
+
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError("file not found", source=path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read it ({exc})", source=path) from None
+    try:
+        json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(f"not valid JSON: {exc.msg}", source=path, line=exc.lineno) from None
+    try:
+        request: PlanRequestIn = parse(PlanRequestIn, text)
+    except ServiceError as exc:
+        raise _in_file(exc, path) from None
+    return request
+
+
+def request_from_file(path: Path, ks: KernelSet, label: str | None = None) -> tuple[str, PlanRequest]:
+    """(class, library request) of a request file checked against ``ks``; ``label`` (``--class``) overrides
+    the file's class."""
+    from service.handlers import ServiceError, class_label, wire_plan_request
+
+    request = read_request(path)
+    try:
+        label = class_label(ks, request.label) if label is None else _known_class(ks, label)
+        plan_request = wire_plan_request(request, ks)
+    except ServiceError as exc:
+        raise _in_file(exc, path) from None
+    return label, plan_request
+
+
+def _in_file(exc: ServiceError, path: Path) -> InputError:
+    """``<file>: <field path>: <message>``."""
+    field, message = exc.body.field, exc.body.message
+    if field and not message.startswith(f"{field}: "):
+        message = f"{field}: {message}"
+    return InputError(message, source=path)
+
+
+# ------------------------------------------------------------------------------------------ flags
+
+
+def request_document(opts: PlanOptions, n_dof: int) -> tuple[dict[str, Any], list[str]]:
+    """The request document of the flags, and the flag behind each of its constraints."""
+    if opts.n_frames is None or opts.start is None or opts.end is None:
+        raise InputError("give --request FILE.json, or --n-frames, --start and --end (and optional --via)")
+    constraints: list[dict[str, Any]] = [
+        {"kind": "position", "frame": 0, "values": list(opts.start), "name": "start"},
+        {"kind": "position", "frame": opts.n_frames - 1, "values": list(opts.end), "name": "end"},
+        *({"kind": "position", "frame": v.frame, "values": list(v.pose), "name": f"via {i + 1}"}
+          for i, v in enumerate(opts.via))]
+    flags = ["--start", "--end", *(["--via"] * len(opts.via))]
+    if opts.zero_velocity:
+        constraints += [{"kind": "velocity", "frame": c["frame"], "values": [0.0] * n_dof,
+                         "name": f"{c['name']} velocity"} for c in list(constraints)]
+        flags += ["--zero-velocity"] * (len(constraints) - len(flags))
+    doc: dict[str, Any] = {"n_frames": opts.n_frames, "constraints": constraints, "objective": opts.objective,
+                           "score_bounds": opts.score_bounds, "units": "deg" if opts.degrees else "rad"}
+    if opts.label is not None:
+        doc["class"] = opts.label
+    if opts.frame_rate is not None:
+        doc["frame_rate"] = opts.frame_rate
+    if opts.joint_limits is not None:
+        doc["joint_limits"] = "nao" if opts.joint_limits == "nao" else _read_json(Path(opts.joint_limits))
+    return doc, flags
+
+
+def request_from_flags(opts: PlanOptions, ks: KernelSet) -> tuple[str, PlanRequest]:
+    """(class, library request) of the task given by flags; errors name the flag."""
+    from service.handlers import ServiceError, class_label, parse, wire_plan_request
+    from service.schemas import PlanRequestIn
+
+    doc, flags = request_document(opts, len(ks.dof_names))
+    try:
+        request: PlanRequestIn = parse(PlanRequestIn, json.dumps(doc))
+        label = class_label(ks, None) if request.label is None else _known_class(ks, request.label)
+        plan_request = wire_plan_request(request, ks)
+    except ServiceError as exc:
+        raise _as_flag(exc, flags) from None
+    return label, plan_request
+
+
+def _as_flag(exc: ServiceError, constraint_flags: Sequence[str]) -> InputError:
+    """The error of a request built from flags, worded for the flag (``constraints[0].values`` -> ``--start``)."""
+    field, message = exc.body.field, exc.body.message
+    if not field:
+        return InputError(message)
+    rest = message.removeprefix(f"{field}: ")
+    found = re.match(r"constraints\[(\d+)\]", field)
+    if found:
+        return flag_error(constraint_flags[int(found[1])], rest)
+    head = re.match(r"[A-Za-z_]+", field)
+    flag = FIELD_FLAGS.get(head[0]) if head else None
+    if head is None or flag is None:
+        return InputError(message)
+    suffix = field[len(head[0]):]
+    return flag_error(f"{flag} {suffix}" if suffix else flag, rest)
+
+
+def _known_class(ks: KernelSet, label: str) -> str:
+    """``label`` (given by ``--class``) if ``ks`` has that class; else the kernel set's error, naming the known ones."""
+    try:
+        ks[label]
+    except FpcaError as exc:
+        raise flag_error("--class", exc.reason if isinstance(exc, InputError) else str(exc)) from None
+    return label
+
+
+def _read_json(path: Path) -> Any:
+    """A JSON file's content; InputError naming the file (and line) when it is missing or malformed."""
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError("file not found", source=path) from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"not valid JSON: {exc.msg}", source=path, line=exc.lineno) from None

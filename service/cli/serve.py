@@ -1,0 +1,55 @@
+"""``fpca serve``: the HTTP API and the Zenoh node over the embedded store (see :mod:`service.serve`)."""
+
+from __future__ import annotations
+
+import argparse
+from dataclasses import dataclass
+from typing import Any
+
+from fpca.errors import InputError
+
+
+@dataclass(frozen=True)
+class ServeOptions:
+    """Overrides of the settings (``FPCA_*``); None keeps the environment's value or the default."""
+
+    host: str | None = None
+    port: int | None = None
+    data_dir: str | None = None
+    zenoh_mode: str | None = None
+    zenoh_listen: str | None = None
+    zenoh_connect: str | None = None
+
+    @classmethod
+    def from_args(cls, ns: argparse.Namespace) -> ServeOptions:
+        return cls(host=ns.host, port=ns.port, data_dir=ns.data_dir, zenoh_mode=ns.zenoh_mode,
+                   zenoh_listen=ns.zenoh_listen, zenoh_connect=ns.zenoh_connect)
+
+
+def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    sv = sub.add_parser("serve", help="run the service: HTTP API + Zenoh node over the embedded store")
+    sv.add_argument("--host", help="bind address (default 127.0.0.1; FPCA_HOST)")
+    sv.add_argument("--port", type=int, help="HTTP port (default 8000; FPCA_PORT)")
+    sv.add_argument("--data-dir", help="the store's directory (FPCA_HOME)")
+    sv.add_argument("--zenoh-mode", choices=["peer", "client", "router"], help="FPCA_ZENOH_MODE")
+    sv.add_argument("--zenoh-listen", metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447, or none (FPCA_ZENOH_LISTEN)")
+    sv.add_argument("--zenoh-connect", metavar="ENDPOINT", help="e.g. tcp/router:7447 (FPCA_ZENOH_CONNECT)")
+    sv.set_defaults(run=lambda ns: run(ServeOptions.from_args(ns)))
+
+
+def run(opts: ServeOptions) -> int:
+    from pydantic import ValidationError
+
+    from service.serve import serve
+    from service.settings import Settings
+
+    overrides: dict[str, Any] = {k: v for k, v in {"host": opts.host, "port": opts.port, "home": opts.data_dir,
+                                    "zenoh_listen": opts.zenoh_listen, "zenoh_connect": opts.zenoh_connect,
+                                    "zenoh_mode": opts.zenoh_mode}.items() if v is not None}
+    try:
+        settings = Settings(**overrides)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise InputError(str(first["msg"]).removeprefix("Value error, "),
+                         field=".".join(str(x) for x in first["loc"]) or "settings") from None
+    return serve(settings)
