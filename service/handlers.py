@@ -32,6 +32,7 @@ from service.schemas import (
     DatasetList,
     DatasetOut,
     ErrorBody,
+    JobList,
     JobOut,
     KernelSetList,
     KernelSetRef,
@@ -331,6 +332,9 @@ class Service:
         if found is None:
             raise not_found(f"no job {job_id!r}", field="job")
         return job_out(found)
+
+    def list_jobs(self, limit: int = 100) -> JobList:
+        return JobList(jobs=[job_out(j) for j in self.store.jobs(limit)])
 
     def submit_build(self, name: str, body: bytes | dict[str, Any] | BuildRequestIn) -> JobOut:
         """Queue a build of a new version of ``name``; the job's URL tells its progress."""

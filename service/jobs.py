@@ -2,12 +2,15 @@
 
 Reading a few hundred recordings and the analysis are CPU-bound (seconds): in the server they would hold the
 GIL while plans are served. A :class:`JobManager` keeps one warm worker process (spawned, not forked: the
-server has live threads and sockets) and feeds it one build at a time; the worker reports stage and progress
-over a pipe, and sends the kernel set as soon as it is learned, so the version becomes visible (plannable)
-before the slower report and recording, which attach to it afterwards.
+server has live threads and sockets) per kind of job and feeds it one job at a time; the worker reports stage
+and progress over a pipe.
 
-States: queued -> running -> succeeded | failed | cancelled; jobs a stopped service left queued or running
-read ``interrupted`` after the restart. Cancelling a running job kills the worker (a fresh one is started).
+Two kinds of job, each with its own worker so that a build never waits behind a report: a ``build`` reads the
+dataset and learns the kernel set, and ends when the server has stored it as the new version; it then queues a
+``report`` job (the pooled analysis: variance tables, recognition, outliers, and its Rerun recording) that
+attaches to that version when done. States: queued -> running -> succeeded | failed | cancelled; jobs a
+stopped service left queued or running read ``interrupted`` after the restart. Cancelling a running job kills
+its worker (a fresh one is started).
 The worker dies with the server (``PR_SET_PDEATHSIG``), and nothing it did becomes visible unless the server
 committed it: a version is one transaction after its blob is fsynced and renamed.
 """
@@ -30,6 +33,7 @@ from typing import Any
 from service.schemas import BuildOptions, BuildRequestIn, JobOut
 
 PROGRESS_INTERVAL_S = 0.1
+ACTIVE = ("queued", "running")
 Send = Callable[[tuple[Any, ...]], None]
 
 
@@ -57,14 +61,13 @@ def worker_main(conn: Connection) -> None:
             message = conn.recv()
         except (EOFError, OSError):
             return
-        if message[0] == "build":
-            _, job_id, spec = message
-            try:
-                run_build(job_id, spec, conn.send)
-            except BrokenPipeError:
-                return
-            except Exception as exc:  # noqa: BLE001 - reported to the job, never lost
-                conn.send(("failed", job_id, _error_body(exc)))
+        kind, job_id, spec = message
+        try:
+            (run_build if kind == "build" else run_report)(job_id, spec, conn.send)
+        except BrokenPipeError:
+            return
+        except Exception as exc:  # noqa: BLE001 - reported to the job, never lost
+            conn.send(("failed", job_id, _error_body(exc)))
 
 
 def _error_body(exc: BaseException) -> dict[str, Any]:
@@ -86,15 +89,8 @@ def _files_digest(paths: Iterable[Path]) -> str:
     return files_digest((p.name, hashlib.sha256(p.read_bytes()).hexdigest()) for p in paths)
 
 
-def run_build(job_id: str, spec: dict[str, Any], send: Send) -> None:
-    """Read the dataset, learn the kernel set (sent at once), then the report and its recording."""
-    import fpca
-    from fpca.analysis import AnalysisConfig, analyze, preprocess
-    from fpca.kernel_build import BuildConfig, build_kernel_set
-    from service.datasets import load_server_side, load_uploaded
-    from service.settings import Settings
-
-    options = BuildOptions.model_validate(spec["options"])
+def _progress_sender(job_id: str, send: Send) -> tuple[Callable[..., None], Callable[[str], None], dict[str, float]]:
+    """(progress(stage, fraction, force=False), lap(stage), stages): throttled progress and stage times."""
     stages: dict[str, float] = {}
     clock = [time.perf_counter()]
     last = [0.0]
@@ -103,54 +99,77 @@ def run_build(job_id: str, spec: dict[str, Any], send: Send) -> None:
         now = time.perf_counter()
         if force or now - last[0] >= PROGRESS_INTERVAL_S:
             last[0] = now
-            send(("progress", job_id, stage, round(fraction, 4), stages))
+            send(("progress", job_id, stage, round(fraction, 4), dict(stages)))
 
     def lap(stage: str) -> None:
         now = time.perf_counter()
         stages[stage] = round(now - clock[0], 4)
         clock[0] = now
 
+    return progress, lap, stages
+
+
+def _read_dataset(spec: dict[str, Any], options: BuildOptions,
+                  progress: Callable[..., None], share: float) -> tuple[Any, str]:
+    """(MotionSet, dataset digest) of an uploaded or server-side dataset, telling progress per file."""
+    from service.datasets import load_server_side, load_uploaded
+    from service.settings import Settings
+    from service.store import files_digest
+
     def reading(items: Iterable[Any]) -> Iterable[Any]:
         items = list(items)
         for i, item in enumerate(items):
-            progress("reading", 0.45 * i / max(1, len(items)))
+            progress("reading", share * i / max(1, len(items)))
             yield item
 
     progress("reading", 0.0, force=True)
     if spec.get("files") is not None:
         files = spec["files"]
-        ms = load_uploaded(files, lambda sha: Path(next(f["path"] for f in files if f["sha256"] == sha)),
-                           options.styles, reading)
-        from service.store import files_digest
+        paths = {f["sha256"]: Path(f["path"]) for f in files}
+        ms = load_uploaded(files, lambda sha: paths[sha], options.styles, reading)
+        return ms, files_digest((f["name"], f["sha256"]) for f in files)
+    settings = Settings(data=spec.get("data_root"), host="127.0.0.1", token=None)
+    ms = load_server_side(spec["dataset"], settings, options.styles, options.motion, reading)
+    return ms, _files_digest(Path(t.source) for t in ms)
 
-        dataset_digest = files_digest((f["name"], f["sha256"]) for f in files)
-    else:
-        settings = Settings(data=spec.get("data_root"), host="127.0.0.1", token=None)
-        ms = load_server_side(spec["dataset"], settings, options.styles, options.motion, reading)
-        dataset_digest = _files_digest(Path(t.source) for t in ms)
+
+def run_build(job_id: str, spec: dict[str, Any], send: Send) -> None:
+    """Read the dataset and learn the kernel set; the server stores it as the new version."""
+    import fpca
+    from fpca.kernel_build import BuildConfig, build_kernel_set
+
+    options = BuildOptions.model_validate(spec["options"])
+    progress, lap, stages = _progress_sender(job_id, send)
+    ms, dataset_digest = _read_dataset(spec, options, progress, 0.6)
     lap("reading")
     config = BuildConfig(n_harmonics=options.n_harmonics, n_basis=options.n_basis)
+    kernel_set = build_kernel_set(ms, config, lambda stage, f: progress(stage, 0.6 + 0.35 * f))
+    lap("kernels")
     provenance = {"dataset": spec["dataset"], "dataset_digest": dataset_digest, "options": options.model_dump(),
                   "package_version": fpca.__version__, "n_trials": len(ms), "classes": list(ms.classes),
                   "analysis": {"kernels": "per class, every principal posture, the class's median length, "
-                                          "harmonics capped by the class's trial count", **config.__dict__}}
-    kernel_set = build_kernel_set(ms, config, lambda stage, f: progress(stage, 0.45 + 0.3 * f))
-    lap("kernels")
-    provenance["built_at"] = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
-    provenance["stage_times_s"] = dict(stages)
+                                          "harmonics capped by the class's trial count", **config.__dict__},
+                  "built_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "stage_times_s": dict(stages)}
     send(("kernels", job_id, kernel_set.to_bytes(), provenance, dict(stages)))
-    if not options.report:
-        send(("done", job_id, dict(stages)))
-        return
-    progress("report", 0.8, force=True)
-    analysis_config = AnalysisConfig(n_harmonics=10, seed=options.seed)
-    report = analyze(ms, analysis_config)
-    lap("report")
-    send(("report", job_id, report.to_dict(), dict(stages)))
-    progress("recording", 0.95, force=True)
+    send(("done", job_id, dict(stages)))
+
+
+def run_report(job_id: str, spec: dict[str, Any], send: Send) -> None:
+    """The analysis report (variance tables, recognition, outliers) and its Rerun recording of a version."""
+    from fpca.analysis import AnalysisConfig, analyze, preprocess
     from service.recording import analysis_recording_bytes
 
-    recording = analysis_recording_bytes(report, preprocess(ms, analysis_config))
+    options = BuildOptions.model_validate(spec["options"])
+    progress, lap, stages = _progress_sender(job_id, send)
+    ms, _ = _read_dataset(spec, options, progress, 0.1)
+    lap("reading")
+    progress("analysis", 0.1, force=True)
+    config = AnalysisConfig(n_harmonics=10, seed=options.seed)
+    report = analyze(ms, config)
+    lap("analysis")
+    send(("report", job_id, report.to_dict(), dict(stages)))
+    progress("recording", 0.9, force=True)
+    recording = analysis_recording_bytes(report, preprocess(ms, config))
     lap("recording")
     send(("recording", job_id, recording, dict(stages)))
     send(("done", job_id, dict(stages)))
@@ -159,65 +178,102 @@ def run_build(job_id: str, spec: dict[str, Any], send: Send) -> None:
 # ------------------------------------------------------------------------------------------ the manager
 
 
+class _Lane:
+    """One worker process and its queue: builds and reports each have one, so a build never waits for a
+    report. The reader thread turns the worker's messages into ``handle(message)`` calls."""
+
+    def __init__(self, name: str, ctx: Any, handle: Callable[[tuple[Any, ...]], None],
+                 lost: Callable[[str], None]) -> None:
+        self.name, self._ctx, self._handle, self._lost = name, ctx, handle, lost
+        self.queue: deque[str] = deque()
+        self.running: str | None = None
+        self.process: Any = None
+        self.conn: Connection | None = None
+        self.closed = False
+
+    def spawn(self) -> None:
+        parent, child = self._ctx.Pipe(duplex=True)
+        process = self._ctx.Process(target=worker_main, args=(child,), name=f"fpca-{self.name}-worker", daemon=True)
+        process.start()
+        child.close()
+        self.process, self.conn = process, parent
+        threading.Thread(target=self._pump, args=(parent, process), name=f"fpca-{self.name}", daemon=True).start()
+
+    def _pump(self, conn: Connection, process: Any) -> None:
+        while True:
+            try:
+                message = conn.recv()
+            except (EOFError, OSError):
+                break
+            self._handle(message)
+        if self.closed or self.process is not process:
+            return
+        lost, self.running = self.running, None
+        if lost is not None:
+            self._lost(lost)
+        self.spawn()
+
+    def kill(self) -> None:
+        """Stop the worker (a cancelled job); the reader thread starts a fresh one."""
+        if self.process is not None:
+            self.process.kill()
+
+    def close(self) -> None:
+        self.closed = True
+        if self.conn is not None:
+            self.conn.close()
+        if self.process is not None:
+            self.process.kill()
+            self.process.join(5)
+
+
 class JobManager:
-    """Queues builds, runs them in the worker, and turns its messages into store writes and events."""
+    """Queues builds and reports, runs them in their workers, and turns the workers' messages into store
+    writes and events. A build job ends once its version is stored; its report is a job of its own."""
 
     def __init__(self, service: Any) -> None:
         self.service = service
         self.store = service.store
-        self._ctx = mp.get_context("spawn")
+        ctx = mp.get_context("spawn")
         self._lock = threading.RLock()
-        self._queue: deque[str] = deque()
+        self._lanes = {kind: _Lane(kind, ctx, self._on_message, self._on_lost) for kind in ("build", "report")}
         self._specs: dict[str, dict[str, Any]] = {}
-        self._running: str | None = None
-        self._process: Any = None
-        self._conn: Connection | None = None
-        self._reader: threading.Thread | None = None
-        self._closed = False
         service.jobs = self
 
     # ------------------------------------------------------------------ lifecycle
     def start(self) -> int:
-        """Mark what a previous process left running as interrupted; start the worker. Returns that count."""
+        """Mark what a previous process left running as interrupted; start the workers. Returns that count."""
         interrupted = int(self.store.interrupt_active_jobs())
-        self._spawn()
+        for lane in self._lanes.values():
+            lane.spawn()
         return interrupted
-
-    def _spawn(self) -> None:
-        parent, child = self._ctx.Pipe(duplex=True)
-        process = self._ctx.Process(target=worker_main, args=(child,), name="fpca-build-worker", daemon=True)
-        process.start()
-        child.close()
-        self._process, self._conn = process, parent
-        self._reader = threading.Thread(target=self._pump, args=(parent, process), name="fpca-jobs", daemon=True)
-        self._reader.start()
 
     def close(self) -> None:
         with self._lock:
-            self._closed = True
-            for job_id in list(self._queue):
-                self._finish(job_id, "interrupted", error={"code": "interrupted",
-                                                          "message": "the service stopped before this job ran"})
-            self._queue.clear()
-            process, conn = self._process, self._conn
-            self._process = self._conn = None
-        if conn is not None:
-            conn.close()
-        if process is not None:
-            process.kill()
-            process.join(5)
+            for lane in self._lanes.values():
+                lane.closed = True
+                for job_id in list(lane.queue):
+                    self._finish(job_id, "interrupted", error={"code": "interrupted",
+                                                              "message": "the service stopped before this job ran"})
+                lane.queue.clear()
+        for lane in self._lanes.values():
+            lane.close()
 
     # ------------------------------------------------------------------ submit / cancel
     def submit(self, name: str, request: BuildRequestIn, spec: dict[str, Any]) -> JobOut:
+        """Queue a build of ``name`` from the dataset ``spec`` describes."""
+        return self._submit("build", name, request.model_dump(),
+                            {**spec, "name": name, "options": request.options.model_dump(), "dataset": request.dataset})
+
+    def _submit(self, kind: str, name: str, request: dict[str, Any], spec: dict[str, Any]) -> JobOut:
         from service.handlers import job_out
 
-        job = self.store.create_job("build", name, request.model_dump())
+        job = self.store.create_job(kind, name, request)
         with self._lock:
-            self._specs[job["id"]] = {**spec, "name": name, "options": request.options.model_dump(),
-                                      "dataset": request.dataset}
-            self._queue.append(job["id"])
+            self._specs[job["id"]] = spec
+            self._lanes[kind].queue.append(job["id"])
         self._publish(job["id"])
-        self._next()
+        self._next(kind)
         return job_out(job)
 
     def cancel(self, job_id: str) -> JobOut:
@@ -227,97 +283,94 @@ class JobManager:
             job = self.store.job(job_id)
             if job is None:
                 raise ServiceError(404, "not_found", f"no job {job_id!r}", field="job")
-            if job["state"] not in ("queued", "running"):
+            if job["state"] not in ACTIVE:
                 raise ServiceError(409, "conflict", f"job {job_id} already ended ({job['state']})", field="job")
-            if job_id in self._queue:
-                self._queue.remove(job_id)
-            elif self._running == job_id:
-                self._running = None
-                if self._process is not None:
-                    self._process.kill()  # the reader thread sees the pipe close and starts a new worker
+            lane = self._lanes[job["kind"]]
+            if job_id in lane.queue:
+                lane.queue.remove(job_id)
+            elif lane.running == job_id:
+                lane.running = None
+                lane.kill()
             self._finish(job_id, "cancelled", error={"code": "cancelled", "message": "cancelled on request"})
             found = self.store.job(job_id)
-        self._next()
+        self._next(job["kind"])
         return job_out(found)
 
-    def _next(self) -> None:
+    def _next(self, kind: str) -> None:
+        lane = self._lanes[kind]
         with self._lock:
-            if self._closed or self._running is not None or not self._queue or self._conn is None:
+            if lane.closed or lane.running is not None or not lane.queue or lane.conn is None:
                 return
-            job_id = self._queue.popleft()
-            self._running = job_id
+            job_id = lane.queue.popleft()
+            lane.running = job_id
             self.store.update_job(job_id, state="running", stage="starting", progress=0.0)
-            spec = self._specs[job_id]
-            conn = self._conn
+            spec, conn = self._specs[job_id], lane.conn
         self._publish(job_id)
-        conn.send(("build", job_id, spec))
+        conn.send((kind, job_id, spec))
 
     # ------------------------------------------------------------------ worker messages
-    def _pump(self, conn: Connection, process: Any) -> None:
-        while True:
-            try:
-                message = conn.recv()
-            except (EOFError, OSError):
-                break
-            try:
-                self._handle(message)
-            except Exception as exc:  # noqa: BLE001 - a failed write fails the job, not the reader
-                self._fail(message[1], {"code": "internal", "message": f"storing the build failed: {exc}"})
-        with self._lock:
-            if self._closed or self._process is not process:
-                return
-            lost = self._running
-            self._running = None
-        if lost is not None:
-            self._fail(lost, {"code": "internal", "message": "the build worker died (out of memory or killed)"})
-        with self._lock:
-            if not self._closed:
-                self._spawn()
-        self._next()
+    def _lane_of(self, job_id: str) -> _Lane | None:
+        return next((lane for lane in self._lanes.values() if lane.running == job_id), None)
+
+    def _on_message(self, message: tuple[Any, ...]) -> None:
+        job_id = message[1]
+        if self._lane_of(job_id) is None:
+            return  # a cancelled job's late messages
+        try:
+            self._handle(message)
+        except Exception as exc:  # noqa: BLE001 - a failed write fails the job, not the reader
+            self._fail(job_id, {"code": "internal", "message": f"storing the result failed: {exc}"})
+
+    def _on_lost(self, job_id: str) -> None:
+        self._fail(job_id, {"code": "internal", "message": "the worker died (out of memory or killed)"})
 
     def _handle(self, message: tuple[Any, ...]) -> None:
         kind, job_id = message[0], message[1]
-        if self._running != job_id:
-            return  # a cancelled job's late messages
         if kind == "progress":
             _, _, stage, fraction, stages = message
             self.store.update_job(job_id, stage=stage, progress=fraction, stages=stages)
             self._publish(job_id)
         elif kind == "kernels":
-            _, _, data, provenance, stages = message
-            from fpca.kernel_set import KernelSet
-
-            kernel_set = KernelSet.from_bytes(data, source=f"job {job_id}")
-            name = self._specs[job_id]["name"]
-            row = self.service.create_version(name, kernel_set, provenance)
-            self.store.update_job(job_id, stage="stored", progress=0.8, stages=stages,
-                                  result={"name": row.name, "version": row.version, "digest": row.digest})
-            self._publish(job_id)
+            self._store_version(job_id, *message[2:])
         elif kind in ("report", "recording"):
-            job = self.store.job(job_id)
-            result = job["result"] if job else None
-            if result:
-                if kind == "report":
-                    self.store.attach(result["name"], result["version"], "report", content=message[2])
-                else:
-                    sha = self.store.put_blob(message[2], "recording")
-                    self.store.attach(result["name"], result["version"], "analysis.rrd", blob=sha)
+            spec = self._specs[job_id]
+            if kind == "report":
+                self.store.attach(spec["name"], spec["version"], "report", content=message[2])
+            else:
+                sha = self.store.put_blob(message[2], "recording")
+                self.store.attach(spec["name"], spec["version"], "analysis.rrd", blob=sha)
             self.store.update_job(job_id, stages=message[3])
         elif kind == "done":
             self.store.update_job(job_id, stages=message[2])
             self._finish(job_id, "succeeded")
-            with self._lock:
-                self._running = None
-            self._next()
+            self._release(job_id)
         elif kind == "failed":
             self._fail(job_id, message[2])
 
+    def _store_version(self, job_id: str, data: bytes, provenance: dict[str, Any], stages: dict[str, float]) -> None:
+        from fpca.kernel_set import KernelSet
+
+        kernel_set = KernelSet.from_bytes(data, source=f"job {job_id}")
+        spec = self._specs[job_id]
+        row = self.service.create_version(spec["name"], kernel_set, provenance)
+        ref = {"name": row.name, "version": row.version, "digest": row.digest}
+        self.store.update_job(job_id, stage="stored", progress=0.99, stages=stages, result=ref)
+        self._publish(job_id)
+        if spec["options"].get("report", True):
+            report = self._submit("report", row.name, {"kernel_set": f"{row.name}@{row.version}"},
+                                  {**spec, "version": row.version})
+            self.store.update_job(report.id, result=ref)
+
+    def _release(self, job_id: str) -> None:
+        lane = self._lane_of(job_id)
+        if lane is not None:
+            with self._lock:
+                lane.running = None
+            self._next(lane.name)
+
     def _fail(self, job_id: str, error: dict[str, Any]) -> None:
         self._finish(job_id, "failed", error=error)
-        with self._lock:
-            if self._running == job_id:
-                self._running = None
-        self._next()
+        self._release(job_id)
 
     def _finish(self, job_id: str, state: str, error: dict[str, Any] | None = None) -> None:
         fields: dict[str, Any] = {"state": state}

@@ -240,6 +240,10 @@ class JobOut(WireModel):
     stages: dict[str, float] = Field(default_factory=dict, description="seconds per finished stage")
 
 
+class JobList(WireModel):
+    jobs: list[JobOut] = Field(description="newest first")
+
+
 # ------------------------------------------------------------------------------------------ datasets
 
 

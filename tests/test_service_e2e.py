@@ -98,6 +98,11 @@ def test_upload_build_plan_on_both_transports_rebuild_restart(tmp_path: Path, da
             assert v1["version"] == 1
             shown = http.get("/v1/kernel-sets/raises/versions/1").json()
             assert shown["provenance"]["dataset_digest"] == dataset["digest"]
+            # the report is a job of its own; it attaches to version 1 when done
+            report_job = next(j for j in http.get("/v1/jobs").json()["jobs"] if j["kind"] == "report")
+            assert report_job["result"] == v1
+            assert follow_events(base, f"/v1/jobs/{report_job['id']}")[-1]["state"] == "succeeded"
+            shown = http.get("/v1/kernel-sets/raises/versions/1").json()
             assert shown["report"]["n_trials"] == 24 and "analysis.rrd" in shown["artifacts"]
             npz_1 = http.get("/v1/kernel-sets/raises/versions/1/kernel-set.npz").content
 

@@ -7,18 +7,23 @@ import json
 from collections.abc import AsyncIterator
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, Path, Request
+from fastapi import APIRouter, Depends, Path, Query, Request
 from fastapi.responses import StreamingResponse
 
 from service.api.deps import ServiceDep, require_token
 from service.api.errors import ERROR_RESPONSES
 from service.handlers import Service
-from service.schemas import JobOut
+from service.schemas import JobList, JobOut
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
 JobArg = Annotated[str, Path(pattern=r"^[0-9a-f]{16}$", description="job id")]
 TERMINAL = {"succeeded", "failed", "cancelled", "interrupted"}
 KEEPALIVE_S = 15.0
+
+
+@router.get("", response_model=JobList, summary="recent jobs (builds and reports), newest first")
+def list_jobs(svc: ServiceDep, limit: Annotated[int, Query(ge=1, le=1000)] = 100) -> JobList:
+    return svc.list_jobs(limit)
 
 
 @router.get("/{job_id}", response_model=JobOut, responses={404: ERROR_RESPONSES[404]})

@@ -1,0 +1,48 @@
+"""Schemathesis against the running service: every check, seeded, over 500 generated cases, no failure.
+
+The store is filled before the service starts (a kernel set of two real Bandai styles, built in this process)
+so generated plans and classifications reach the planner; the configuration (tests/schemathesis.toml) says
+which documented answers count as accepting schema-valid data, and why.
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+from service_process import PROJECT_ROOT, start
+
+from fpca.datasets.bandai import load_bandai
+from fpca.kernel_build import build_kernel_set
+from service.handlers import Service
+from service.settings import Settings
+from service.store import Store
+
+TOKEN = "schemathesis-token"
+MIN_CASES = 500
+
+
+def test_schemathesis_finds_no_failure(tmp_path: Path, data_root: Path) -> None:
+    home = tmp_path / "home"
+    store = Store(home)
+    Service(Settings(home=home), store).create_version(
+        "default", build_kernel_set(load_bandai(data_root, styles=["normal", "elderly"])), {"dataset": "test"})
+    store.close()
+    svc = start(home, data_root, {"FPCA_BUILD_DEFAULT": "false", "FPCA_TOKEN": TOKEN})
+    try:
+        run = subprocess.run(
+            [sys.executable, "-m", "schemathesis.cli", "--config-file", str(PROJECT_ROOT / "tests/schemathesis.toml"),
+             "--no-color", "run", f"{svc.base_url}/openapi.json", "--checks", "all", "--max-examples", "30",
+             "--seed", "1", "--workers", "1", "-H", f"Authorization: Bearer {TOKEN}", "--request-timeout", "60"],
+            capture_output=True, text=True, timeout=900, cwd=PROJECT_ROOT)
+    finally:
+        svc.stop()
+    out = run.stdout + run.stderr
+    assert run.returncode == 0, out[-6000:]
+    counted = re.search(r"(\d+) generated, (\d+) passed", out)
+    assert counted is not None, out[-3000:]
+    generated, passed = map(int, counted.groups())
+    assert generated >= MIN_CASES and passed == generated, counted.group(0)
+    assert "Internal Server Error" not in svc.log()
