@@ -184,10 +184,20 @@ def test_standardized_recognition_ignores_feature_scale() -> None:
 
 
 def test_nearest_class_centroid_predicts_the_nearest_mean() -> None:
-    X = np.array([[0.0, 0.0], [0.0, 2.0], [10.0, 0.0], [10.0, 2.0]])
+    X = np.array([[0.0, 0.0], [1.0, 2.0], [10.0, 0.0], [9.0, 2.0]])
     model = NearestClassCentroid().fit(X, ["left", "left", "right", "right"])
-    np.testing.assert_allclose(model.centroids_, [[0.0, 1.0], [10.0, 1.0]])
-    assert model.predict([[4.9, 100.0], [5.1, -100.0]]) == ["left", "right"]
+    np.testing.assert_allclose(model.centroids_, [[0.5, 1.0], [9.5, 1.0]])
+    assert model.predict([[4.9, 100.0], [5.1, -100.0]]).tolist() == ["left", "right"]
+
+
+def test_standardized_nearest_class_centroid_compares_z_scores() -> None:
+    X = np.array([[0.0, 0.0], [1.0, 200.0], [10.0, 0.0], [9.0, 200.0]])
+    model = NearestClassCentroid(standardize=True).fit(X, ["left", "left", "right", "right"])
+    mean, std = X.mean(axis=0), X.std(axis=0)
+    np.testing.assert_allclose(model[-1].centroids_, [(X[:2].mean(axis=0) - mean) / std,
+                                                      (X[2:].mean(axis=0) - mean) / std])
+    # 100 units of feature 1 are half its spread; 4 units of feature 0 nearly a whole one
+    assert model.predict([[1.0, 0.0], [9.0, 200.0]]).tolist() == ["left", "right"]
 
 
 def test_final_pose_baseline_fits_pca_on_train_trials_only() -> None:
@@ -233,6 +243,18 @@ def test_bad_inputs_raise_input_errors_naming_the_field() -> None:
         kfold_recognition(lambda tr, te: (X[:1], X[list(te)]), y)
     with pytest.raises(InputError, match="non-finite"):
         cluster_scores(np.where(np.eye(30, 6) > 0, np.nan, X))
+    with pytest.raises(InputError, match="at least 2 classes") as err:
+        kfold_recognition(X[:5], y[:5])  # one class
+    assert err.value.field == "labels"
+    with pytest.raises(InputError, match="train_fraction") as err:
+        seen_class_recognition(X, y, train_fraction=0.1)  # 3 training trials for 6 classes
+    assert err.value.field == "train_fraction"
+    with pytest.raises(InputError, match="repetitions") as err:
+        seen_class_recognition(X, y, repetitions=0)
+    assert err.value.field == "repetitions"
+    with pytest.raises(InputError, match="n_components") as err:
+        final_pose_features([X[:2]], n_components=7)
+    assert err.value.field == "n_components"
 
 
 # ------------------------------------------------------------------------------------------------

@@ -1,24 +1,24 @@
 """Classification in functional-PC score space: k-means groups (a motion taxonomy) and recognition.
 
 ``kmeans``: k-means for several k and the hierarchy of groups across k; class centroids.
-``recognition``: nearest-class-centroid recognition under the thesis's protocols (seen class, unseen
-class, k-fold cross-validation), with features learned from the training trials of each split.
+``features``: featurizers that learn the features from the training trials of each split only
+(precomputed scores, the final-pose PCA baseline).
+``protocols``: nearest-class-centroid recognition (scikit-learn ``NearestCentroid``) under the thesis's
+protocols: seen class, unseen class, k-fold cross-validation.
+``tables``: the recognition table and confusion matrices as text.
 """
 
+from fpca.classify.features import Featurizer, final_pose_features, precomputed_featurizer
 from fpca.classify.kmeans import KMeansHierarchy, class_centroids, cluster_scores, fit_kmeans
-from fpca.classify.recognition import (
-    Featurizer,
+from fpca.classify.protocols import (
     NearestClassCentroid,
     ProtocolResult,
-    confusion_text,
     evaluate_recognition,
-    final_pose_features,
     kfold_recognition,
-    precomputed_featurizer,
-    recognition_table,
     seen_class_recognition,
     unseen_class_recognition,
 )
+from fpca.classify.tables import confusion_text, recognition_table
 
 __all__ = [
     "Featurizer",

@@ -12,42 +12,12 @@ from collections.abc import Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 from sklearn.cluster import KMeans
+from sklearn.preprocessing import StandardScaler
 
+from fpca.arrays import FloatArray, IntArray, read_only
+from fpca.classify.features import check_features
 from fpca.errors import InputError
-from fpca.motion import FloatArray
-
-IntArray = NDArray[np.int64]
-
-
-def check_features(X: object, name: str = "X") -> FloatArray:
-    """`X` as a finite float matrix of shape (n_trials, n_features), or an InputError naming it."""
-    try:
-        arr = np.array(X, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"features must be numeric: {exc}", field=name) from None
-    if arr.ndim != 2:
-        raise InputError(f"features must be 2-D (n_trials, n_features), got shape {arr.shape}", field=name)
-    if arr.shape[1] == 0:
-        raise InputError("features have no columns (n_features = 0)", field=name)
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        row, col = np.argwhere(bad)[0]
-        raise InputError(f"{int(bad.sum())} non-finite value(s); first at trial {row}, feature {col}", field=name)
-    return arr
-
-
-def standardization(X: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Per-feature mean and scale of `X` (n_trials, n_features) for z-scoring.
-
-    The scale is the population standard deviation; a constant feature gets scale 1 so it stays
-    constant (zero) instead of dividing by zero. Both returned arrays have shape (n_features,).
-    """
-    mean = X.mean(axis=0)
-    scale = X.std(axis=0)
-    scale[scale <= np.finfo(np.float64).eps * np.maximum(1.0, np.abs(mean))] = 1.0
-    return mean, scale
 
 
 def fit_kmeans(X: FloatArray, k: int, *, n_init: int = 10, seed: int = 0) -> KMeans:
@@ -221,7 +191,11 @@ def cluster_scores(
         if not 1 <= k <= n:
             raise InputError(f"k = {k} groups need 1 <= k <= n_trials = {n}", field="ks")
     names = None if class_labels is None else tuple(_check_labels(class_labels, n))
-    mean, scale = standardization(feats) if standardize else (np.zeros(feats.shape[1]), np.ones(feats.shape[1]))
+    if standardize:  # population standard deviation; a constant feature keeps scale 1
+        scaler = StandardScaler().fit(feats)
+        mean, scale = scaler.mean_, scaler.scale_
+    else:
+        mean, scale = np.zeros(feats.shape[1]), np.ones(feats.shape[1])
     z = (feats - mean) / scale
 
     labels: dict[int, IntArray] = {}
@@ -234,13 +208,13 @@ def cluster_scores(
         km = fit_kmeans(z, k, n_init=n_init, seed=seed)
         raw = np.asarray(km.labels_, dtype=np.int64)
         lab = _canonical_labels(raw, k, previous)
-        labels[k] = _frozen(lab)
-        centroids[k] = _frozen(_group_means(feats, lab, k))
+        labels[k] = read_only(lab)
+        centroids[k] = read_only(_group_means(feats, lab, k))
         inertia[k] = float(km.inertia_)
         if previous is not None:
             table = _contingency(previous[0], lab, previous[1], k)
-            contingency[k] = _frozen(table)
-            parents[k] = _frozen(_majority_parents(table))
+            contingency[k] = read_only(table)
+            parents[k] = read_only(_majority_parents(table))
         previous = (lab, k)
     return KMeansHierarchy(
         ks=tuple(k_list),
@@ -251,8 +225,8 @@ def cluster_scores(
         contingency=contingency,
         class_labels=names,
         standardized=standardize,
-        feature_mean=_frozen(mean),
-        feature_scale=_frozen(scale),
+        feature_mean=read_only(mean),
+        feature_scale=read_only(scale),
     )
 
 
@@ -308,8 +282,3 @@ def _check_labels(labels: Sequence[Hashable], n_trials: int) -> list[Hashable]:
         raise InputError(f"{len(y)} labels for {n_trials} trials", field="labels")
     return y
 
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, copy=True)
-    a.setflags(write=False)
-    return a

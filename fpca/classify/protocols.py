@@ -1,14 +1,14 @@
-"""Recognition of motions by the nearest class centroid in score space, and the thesis's protocols.
+"""Recognition of motions by the nearest class centroid in score space, under the thesis's protocols.
 
 Thesis section 3.4 evaluates recognition three ways: seen class (3 of 5 trials per class train,
 2 test: 99.05 +- 1.67 %), unseen class (leave one class out, does it join the group it would have
 joined: 89.16 +- 2.42 %) and 10-fold cross-validation (97.24 +- 0.84 %), with confusion matrices; a
 PCA-of-the-final-pose baseline did worse.
 
-Features must be learned from the training trials of each split only (an FPCA fitted on all trials
-leaks the test trials into the score space). Every protocol therefore takes a `Featurizer`, a callable
-``featurize(train, test) -> (X_train, X_test)``; an array of features computed once is also accepted
-(`precomputed_featurizer`).
+The pieces are scikit-learn's: ``NearestCentroid`` recognises (after ``StandardScaler`` when
+standardized), ``StratifiedShuffleSplit`` and ``StratifiedKFold`` split, ``confusion_matrix`` counts,
+``KMeans`` groups (unseen class). What is ours is the protocol: features learned per split by a
+`Featurizer` (``fpca.classify.features``) and the unseen-class score.
 
 Accuracies are fractions in [0, 1]; the standard deviation over splits is the sample one (ddof = 1;
 0 for a single split).
@@ -16,156 +16,48 @@ Accuracies are fractions in [0, 1]; the standard deviation over splits is the sa
 
 from __future__ import annotations
 
-from collections.abc import Callable, Hashable, Mapping, Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from sklearn.model_selection import StratifiedKFold
+from sklearn.metrics import confusion_matrix
+from sklearn.model_selection import StratifiedKFold, StratifiedShuffleSplit
+from sklearn.neighbors import NearestCentroid
+from sklearn.pipeline import Pipeline, make_pipeline
+from sklearn.preprocessing import StandardScaler
 
-from fpca.classify.kmeans import IntArray, check_features, fit_kmeans, standardization
+from fpca.arrays import FloatArray, IntArray, read_only
+from fpca.classify.features import Featurizer, check_features, precomputed_featurizer
+from fpca.classify.kmeans import fit_kmeans
 from fpca.errors import InputError
-from fpca.motion import FloatArray
-
-Featurizer = Callable[[Sequence[int], Sequence[int]], tuple[FloatArray, FloatArray]]
-"""``featurize(train, test) -> (X_train (n_train, n_features), X_test (n_test, n_features))``.
-
-Learns whatever it needs (principal postures, FPCA, PCA) from the `train` trial indices only and
-returns the features of the train and the test trials in the same space. `test` may be empty.
-"""
 
 SEEN_CLASS = "seen_class"
 UNSEEN_CLASS = "unseen_class"
 KFOLD = "kfold"
 
 
-# ----------------------------------------------------------------------------------------------
-# featurizers
+def NearestClassCentroid(*, standardize: bool = False) -> NearestCentroid | Pipeline:  # the name it had as a class
+    """The recogniser: scikit-learn's ``NearestCentroid`` (Euclidean, uniform priors, no shrinkage).
 
-
-def precomputed_featurizer(X: object) -> Featurizer:
-    """A featurizer over features computed once for all trials: it only selects rows.
-
-    Parameters
-    ----------
-    X : array, shape (n_trials, n_features)
-    """
-    feats = check_features(X)
-    feats.setflags(write=False)
-
-    def featurize(train: Sequence[int], test: Sequence[int]) -> tuple[FloatArray, FloatArray]:
-        return feats[np.asarray(train, dtype=np.int64)], feats[np.asarray(test, dtype=np.int64)]
-
-    return featurize
-
-
-def final_pose_features(trials_data: Sequence[object], n_components: int = 3) -> Featurizer:
-    """Baseline features: PCA scores of every trial's last frame, the PCA fitted on train trials only.
-
-    Thesis section 3.3 clustered the final grasp poses by their first three PCs (over 85 % of the
-    variance); it grouped the grasps worse than the fPC scores.
-
-    Parameters
-    ----------
-    trials_data : sequence of arrays, each shape (n_frames, n_dof)
-        Joint values of every trial (any unit, the same for all trials).
-    n_components : int
-        Number of principal components kept, at most min(n_train, n_dof).
+    A trial is recognised as the class whose mean feature vector is nearest. With `standardize`,
+    every feature is first z-scored with the training trials' mean and population standard
+    deviation (``StandardScaler``; a constant feature keeps scale 1), so scores of different
+    magnitude weigh equally.
 
     Returns
     -------
-    Featurizer giving arrays of shape (n, n_components), in the units of the data.
+    An unfitted ``NearestCentroid``, or a ``Pipeline(StandardScaler, NearestCentroid)``; after
+    ``fit(X, y)`` the centroids are ``centroids_`` of the ``NearestCentroid`` step (in z-scores when
+    standardized) and ``classes_`` the sorted labels.
+
+    Examples
+    --------
+    >>> model = NearestClassCentroid().fit([[0.0], [1.0], [10.0], [11.0]], ["a", "a", "b", "b"])
+    >>> model.predict([[4.0], [7.0]]).tolist()
+    ['a', 'b']
     """
-    poses = _final_poses(trials_data)
-    if not 1 <= n_components <= poses.shape[1]:
-        raise InputError(
-            f"n_components = {n_components} must be between 1 and n_dof = {poses.shape[1]}", field="n_components"
-        )
-
-    def featurize(train: Sequence[int], test: Sequence[int]) -> tuple[FloatArray, FloatArray]:
-        fit_poses = poses[np.asarray(train, dtype=np.int64)]
-        if fit_poses.shape[0] < n_components:
-            raise InputError(
-                f"{fit_poses.shape[0]} training trials cannot give {n_components} principal components",
-                field="n_components",
-            )
-        mean = fit_poses.mean(axis=0)
-        _, _, vt = np.linalg.svd(fit_poses - mean, full_matrices=False)
-        components = vt[:n_components]
-        return (fit_poses - mean) @ components.T, (poses[np.asarray(test, dtype=np.int64)] - mean) @ components.T
-
-    return featurize
-
-
-def _final_poses(trials_data: Sequence[object]) -> FloatArray:
-    poses = []
-    for i, data in enumerate(trials_data):
-        arr = np.asarray(data, dtype=np.float64)
-        if arr.ndim != 2 or arr.shape[0] == 0:
-            raise InputError(f"trial {i} must be 2-D (n_frames, n_dof), got shape {arr.shape}", field="trials_data")
-        poses.append(arr[-1])
-    if not poses:
-        raise InputError("no trials given", field="trials_data")
-    if len({p.shape[0] for p in poses}) != 1:
-        raise InputError(f"trials have different DOF counts {sorted({p.shape[0] for p in poses})}",
-                         field="trials_data")
-    return check_features(np.stack(poses), "trials_data")
-
-
-# ----------------------------------------------------------------------------------------------
-# the classifier
-
-
-class NearestClassCentroid:
-    """Recognise a motion as the class whose mean score vector is nearest (Euclidean).
-
-    Parameters
-    ----------
-    standardize : bool
-        Z-score every feature with the training trials' mean and standard deviation first.
-
-    Attributes (after ``fit``)
-    --------------------------
-    classes_ : tuple of labels, first-seen order
-    centroids_ : array, shape (n_classes, n_features), in the (standardized) space compared
-    mean_, scale_ : array, shape (n_features,), the z-scoring (zeros and ones when not standardized)
-    """
-
-    def __init__(self, standardize: bool = False) -> None:
-        self.standardize = standardize
-
-    def fit(self, X: object, y: Sequence[Hashable]) -> NearestClassCentroid:
-        """Learn the class centroids from `X` (n_trials, n_features) with labels `y` (n_trials,)."""
-        feats = check_features(X)
-        labels = list(y)
-        if len(labels) != feats.shape[0]:
-            raise InputError(f"{len(labels)} labels for {feats.shape[0]} trials", field="y")
-        if self.standardize:
-            self.mean_, self.scale_ = standardization(feats)
-        else:
-            self.mean_, self.scale_ = np.zeros(feats.shape[1]), np.ones(feats.shape[1])
-        z = (feats - self.mean_) / self.scale_
-        self.classes_ = tuple(dict.fromkeys(labels))
-        code = {c: i for i, c in enumerate(self.classes_)}
-        idx = np.array([code[lab] for lab in labels])
-        self.centroids_ = np.stack([z[idx == i].mean(axis=0) for i in range(len(self.classes_))])
-        return self
-
-    def predict_index(self, X: object) -> IntArray:
-        """Index into ``classes_`` of the nearest centroid for each row of `X` (n, n_features)."""
-        feats = check_features(X)
-        if feats.shape[1] != self.centroids_.shape[1]:
-            raise InputError(f"{feats.shape[1]} features given, fitted on {self.centroids_.shape[1]}", field="X")
-        z = (feats - self.mean_) / self.scale_
-        d2 = ((z[:, None, :] - self.centroids_[None, :, :]) ** 2).sum(axis=2)
-        return np.argmin(d2, axis=1).astype(np.int64)
-
-    def predict(self, X: object) -> list[Hashable]:
-        """Predicted class label for each row of `X` (n, n_features)."""
-        return [self.classes_[i] for i in self.predict_index(X)]
-
-
-# ----------------------------------------------------------------------------------------------
-# results
+    recogniser = NearestCentroid()
+    return make_pipeline(StandardScaler(), recogniser) if standardize else recogniser
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,10 +69,10 @@ class ProtocolResult:
     protocol : str
         ``"seen_class"``, ``"unseen_class"`` or ``"kfold"``.
     classes : tuple of labels, length n_classes
-        Row/column order of `confusion`.
+        Row/column order of `confusion`: first-seen order of the labels.
     accuracies : tuple of float
         Per repetition (seen class), per held-out class in class order (unseen class) or per fold.
-    confusion : int array, shape (n_classes, n_classes)
+    confusion : int array, shape (n_classes, n_classes), read-only
         Summed over all splits; rows true class, columns predicted class. For the unseen-class
         protocol the column is the class holding the majority of the training trials of the group the
         trial joined (the diagonal is then empty by construction).
@@ -236,25 +128,37 @@ def seen_class_recognition(
 ) -> ProtocolResult:
     """Train on part of every class's trials, recognise the rest; repeat with fresh random splits.
 
-    Per class of n_c trials, ``n_train = floor(train_fraction * n_c + 0.5)`` (round half up: 5 trials
-    -> 3 train, 2 test as in the thesis), clipped so at least one trial trains and one tests. Classes
-    need at least 2 trials.
+    The splits are scikit-learn's ``StratifiedShuffleSplit(n_splits=repetitions,
+    train_size=train_fraction, random_state=seed)``: ``floor(train_fraction * n_trials)`` trials
+    train, shared out over the classes in proportion to their sizes (5 trials per class at 0.6 -> 3
+    train, 2 test, as in the thesis); a rounding remainder goes to randomly chosen classes. Classes
+    need at least 2 trials; a class may miss from the test trials of a split when it is tiny.
 
     Parameters
     ----------
     features : array (n_trials, n_features) or Featurizer
     labels : sequence of length n_trials
     repetitions : int
-        Number of random splits (a ``numpy.random.default_rng(seed)`` draws them all).
+        Number of random splits.
+    train_fraction : float in (0, 1)
+    seed : int
+        Random state of the splits.
+    standardize : bool
+        Z-score the features with the training trials of each split (see `NearestClassCentroid`).
     """
     featurize, y, classes = _prepare(features, labels)
     if repetitions < 1:
         raise InputError(f"repetitions must be at least 1, got {repetitions}", field="repetitions")
     if not 0.0 < train_fraction < 1.0:
         raise InputError(f"train_fraction must be in (0, 1), got {train_fraction}", field="train_fraction")
+    _require_classes(classes, "the seen-class protocol")
     _require_per_class(y, classes, 2, "the seen-class protocol")
-    rng = np.random.default_rng(seed)
-    splits = [_stratified_split(y, len(classes), train_fraction, rng) for _ in range(repetitions)]
+    cv = StratifiedShuffleSplit(n_splits=repetitions, train_size=train_fraction, random_state=seed)
+    try:
+        splits = [(np.sort(tr), np.sort(te)) for tr, te in cv.split(np.zeros((y.size, 1)), y)]
+    except ValueError as exc:  # fewer train or test trials than classes
+        raise InputError(f"train_fraction = {train_fraction} cannot split {y.size} trials of {len(classes)} "
+                         f"classes: {exc}", field="train_fraction") from None
     return _evaluate_splits(SEEN_CLASS, featurize, y, classes, splits, standardize, note="")
 
 
@@ -274,6 +178,7 @@ def kfold_recognition(
     featurize, y, classes = _prepare(features, labels)
     if n_splits < 2:
         raise InputError(f"n_splits must be at least 2, got {n_splits}", field="n_splits")
+    _require_classes(classes, "cross-validation")
     smallest = int(np.bincount(y, minlength=len(classes)).min())
     if smallest < 2:
         raise InputError(f"cross-validation needs at least 2 trials per class; the smallest has {smallest}",
@@ -317,8 +222,7 @@ def unseen_class_recognition(
     """
     featurize, y, classes = _prepare(features, labels)
     n_classes = len(classes)
-    if n_classes < 2:
-        raise InputError("leaving one class out needs at least 2 classes", field="labels")
+    _require_classes(classes, "leaving one class out")
     k_loo = n_classes - 1 if k is None else k
     k_ref = n_classes if k_all is None else k_all
     all_idx = np.arange(y.size)
@@ -327,7 +231,7 @@ def unseen_class_recognition(
     ref = fit_kmeans(Z_all, k_ref, n_init=n_init, seed=seed)
     ref_labels = np.asarray(ref.labels_, dtype=np.int64)
 
-    confusion = np.zeros((n_classes, n_classes), dtype=np.int64)
+    taken_for = np.empty(y.size, dtype=np.int64)  # the known class each trial is taken for when held out
     scores: list[float] = []
     stand_ins = 0
     for c in range(n_classes):
@@ -344,10 +248,10 @@ def unseen_class_recognition(
         reference, n_stand_in = _reference_groups(Z_all, ref.cluster_centers_, ref_labels, train, test)
         stand_ins += n_stand_in
         right = 0
-        for group, ref_group in zip(joined, reference, strict=True):
+        for trial, group, ref_group in zip(test, joined, reference, strict=True):
             partners = train[ref_labels[train] == ref_group]
             right += int(group == _majority(loo_group[partners], k_loo))
-            confusion[c, _majority(y[train[loo.labels_ == group]], n_classes)] += 1
+            taken_for[trial] = _majority(y[train[loo.labels_ == group]], n_classes)
         scores.append(right / test.size)
     note = f"k = {k_loo} groups without the held-out class, k = {k_ref} on all trials"
     if stand_ins:
@@ -357,7 +261,7 @@ def unseen_class_recognition(
         protocol=UNSEEN_CLASS,
         classes=classes,
         accuracies=tuple(scores),
-        confusion=_frozen(confusion),
+        confusion=read_only(confusion_matrix(y, taken_for, labels=np.arange(n_classes)), np.int64),
         per_class_accuracy=dict(zip(classes, scores, strict=True)),
         n_splits=n_classes,
         note=note,
@@ -381,55 +285,6 @@ def evaluate_recognition(
         unseen_class_recognition(features, labels, k=k, n_init=n_init, seed=seed, standardize=standardize),
         kfold_recognition(features, labels, n_splits=n_splits, seed=seed, standardize=standardize),
     )
-
-
-# ----------------------------------------------------------------------------------------------
-# text rendering
-
-_COLUMNS = ((SEEN_CLASS, "seen class"), (UNSEEN_CLASS, "unseen class"), (KFOLD, "10-fold CV"))
-
-
-def recognition_table(results: Mapping[str, ProtocolResult | Sequence[ProtocolResult]]) -> str:
-    """A table: one row per method/features, columns seen class, unseen class, 10-fold CV (mean +- std %).
-
-    Parameters
-    ----------
-    results : dict name -> ProtocolResult or sequence of them
-        Each result goes into the column of its ``protocol``; a missing protocol shows as "-". A
-        cross-validation with fewer than 10 folds is marked with its fold count.
-    """
-    rows = [["features / method"] + [title for _, title in _COLUMNS]]
-    for name, value in results.items():
-        by_protocol = {r.protocol: r for r in ([value] if isinstance(value, ProtocolResult) else value)}
-        row = [name]
-        for protocol, _ in _COLUMNS:
-            r = by_protocol.get(protocol)
-            cell = "-" if r is None else f"{100 * r.accuracy_mean:.2f} ± {100 * r.accuracy_std:.2f} %"
-            if r is not None and protocol == KFOLD and r.n_splits != 10:
-                cell += f" ({r.n_splits}-fold)"
-            row.append(cell)
-        rows.append(row)
-    widths = [max(len(row[j]) for row in rows) for j in range(len(rows[0]))]
-    lines = ["  ".join(cell.ljust(w) for cell, w in zip(row, widths, strict=True)).rstrip() for row in rows]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
-
-
-def confusion_text(result: ProtocolResult) -> str:
-    """The summed confusion matrix with numbered classes (rows true, columns as in ``confusion``)."""
-    n = len(result.classes)
-    columns = "class the joined group holds" if result.protocol == UNSEEN_CLASS else "predicted class"
-    head = (f"{result.protocol}: rows true class, columns {columns}; summed over {result.n_splits} splits, "
-            f"{int(result.confusion.sum())} predictions")
-    names = [f"{i:>2} {c}" for i, c in enumerate(result.classes)]
-    name_w = max(len(s) for s in names)
-    cell_w = max(3, len(str(int(result.confusion.max(initial=0)))) + 1, len(str(n - 1)) + 1)
-    lines = [head, " " * name_w + "".join(f"{j:>{cell_w}}" for j in range(n)) + "   acc"]
-    for i in range(n):
-        row = "".join(f"{int(v):>{cell_w}}" for v in result.confusion[i])
-        acc = result.per_class_accuracy[result.classes[i]]
-        lines.append(f"{names[i]:<{name_w}}{row}  {100 * acc:5.1f}%")
-    return "\n".join(lines)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -473,20 +328,8 @@ def _features(featurize: Featurizer, train: IntArray, test: IntArray) -> tuple[F
 def _zscored(X_train: FloatArray, X_test: FloatArray, standardize: bool) -> tuple[FloatArray, FloatArray]:
     if not standardize:
         return X_train, X_test
-    mean, scale = standardization(X_train)
-    return (X_train - mean) / scale, (X_test - mean) / scale
-
-
-def _stratified_split(
-    y: IntArray, n_classes: int, train_fraction: float, rng: np.random.Generator
-) -> tuple[IntArray, IntArray]:
-    train, test = [], []
-    for c in range(n_classes):
-        members = rng.permutation(np.flatnonzero(y == c))
-        n_train = min(max(int(np.floor(train_fraction * members.size + 0.5)), 1), members.size - 1)
-        train.append(members[:n_train])
-        test.append(members[n_train:])
-    return np.sort(np.concatenate(train)), np.sort(np.concatenate(test))
+    scaler = StandardScaler().fit(X_train)
+    return scaler.transform(X_train), (scaler.transform(X_test) if X_test.shape[0] else X_test)
 
 
 def _evaluate_splits(
@@ -498,21 +341,20 @@ def _evaluate_splits(
     standardize: bool,
     note: str,
 ) -> ProtocolResult:
-    n_classes = len(classes)
-    confusion = np.zeros((n_classes, n_classes), dtype=np.int64)
+    codes = np.arange(len(classes))
+    confusion = np.zeros((codes.size, codes.size), dtype=np.int64)
     accuracies = []
     for train, test in splits:
         X_train, X_test = _features(featurize, train, test)
-        model = NearestClassCentroid(standardize=standardize).fit(X_train, y[train].tolist())
-        # the model's classes are the codes in first-seen order of the training labels: map back
-        predicted = np.asarray(model.classes_, dtype=np.int64)[model.predict_index(X_test)]
-        np.add.at(confusion, (y[test], predicted), 1)
+        model = NearestClassCentroid(standardize=standardize).fit(X_train, y[train])
+        predicted = model.predict(X_test)
+        confusion += confusion_matrix(y[test], predicted, labels=codes)
         accuracies.append(float(np.mean(predicted == y[test])))
     return ProtocolResult(
         protocol=protocol,
         classes=classes,
         accuracies=tuple(accuracies),
-        confusion=_frozen(confusion),
+        confusion=read_only(confusion),
         per_class_accuracy=_per_class_accuracy(confusion, classes),
         n_splits=len(splits),
         note=note,
@@ -541,15 +383,14 @@ def _per_class_accuracy(confusion: IntArray, classes: tuple[Hashable, ...]) -> d
     return {c: float(confusion[i, i] / totals[i]) if totals[i] else float("nan") for i, c in enumerate(classes)}
 
 
+def _require_classes(classes: tuple[Hashable, ...], what: str) -> None:
+    if len(classes) < 2:
+        raise InputError(f"{what} needs at least 2 classes, got {len(classes)}", field="labels")
+
+
 def _require_per_class(y: IntArray, classes: tuple[Hashable, ...], minimum: int, what: str) -> None:
     counts = np.bincount(y, minlength=len(classes))
     for c, count in zip(classes, counts, strict=True):
         if count < minimum:
             raise InputError(f"{what} needs at least {minimum} trials per class; class {c!r} has {count}",
                              field="labels")
-
-
-def _frozen(a: IntArray) -> IntArray:
-    a = np.array(a, copy=True)
-    a.setflags(write=False)
-    return a
