@@ -265,7 +265,7 @@ class MotionKernels(TransformerMixin, BaseEstimator):  # type: ignore[misc,unuse
         self.n_frames_ = n_frames
         self.grid_ = read_only(np.linspace(0.0, 1.0, n_frames))
         self.basis_ = BSplineBasis(n_basis=min(self.n_basis, n_frames), domain=(0.0, 1.0), order=self.order)
-        self.postures_ = PrincipalPostures(self.n_postures, self.variance_to_keep).fit(data.reshape(-1, data.shape[2]))
+        self.postures_ = PrincipalPostures(n_postures=self.n_postures, variance_to_keep=self.variance_to_keep).fit(data.reshape(-1, data.shape[2]))
         self.labels_ = motion_set.labels
         self.trial_names_ = tuple(t.name for t in motion_set)
         self.dof_names_, self.units_ = motion_set.dof_names, motion_set.units
@@ -298,7 +298,7 @@ class MotionKernels(TransformerMixin, BaseEstimator):  # type: ignore[misc,unuse
         kernels, scores = [], []
         for k in range(projected.shape[2]):
             fd = smoother.smooth(projected[index, :, k].T, self.lams_[k])
-            fp = FunctionalPCA(n_harm).fit(fd)
+            fp = FunctionalPCA(n_components=n_harm).fit(fd)
             kernels.append(PostureKernel(fp.mean_, fp.harmonics_, fp.eigenvalues_, fp.explained_variance_ratio_,
                                          float(self.lams_[k])))
             scores.append(fp.scores_)

@@ -8,18 +8,24 @@ postures until they explain over 90 % of the variance.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
+from sklearn.base import BaseEstimator, TransformerMixin
 
 from fpca.arrays import FloatArray
-from fpca.errors import InputError
+from fpca.errors import InputError, NotFittedError
 from fpca.motion import MotionSet, Trial
+from fpca.params import Interval, validate_params
 
 
-class PrincipalPostures:
-    """PCA of stacked frames, with the number of postures chosen by explained variance.
+class PrincipalPostures(TransformerMixin, BaseEstimator):  # type: ignore[misc,unused-ignore]
+    """PCA of stacked frames, with the number of postures chosen by explained variance (scikit-learn's
+    estimator contract: keyword-only parameters, validated in ``fit``).
 
     Parameters
     ----------
@@ -48,12 +54,18 @@ class PrincipalPostures:
         From a fitted motion set or trial.
     """
 
-    def __init__(self, n_postures: int | None = None, variance_to_keep: float = 0.9) -> None:
+    _parameter_constraints: Mapping[str, Any] = MappingProxyType({
+        "n_postures": (Interval(int, 1, None), None),
+        "variance_to_keep": Interval(float, 0.0, 1.0, closed="right"),
+    })
+
+    def __init__(self, *, n_postures: int | None = None, variance_to_keep: float = 0.9) -> None:
         self.n_postures = n_postures
         self.variance_to_keep = variance_to_keep
 
-    def fit(self, X: ArrayLike | MotionSet | Trial) -> PrincipalPostures:
+    def fit(self, X: ArrayLike | MotionSet | Trial, y: object = None) -> PrincipalPostures:
         """Learn the postures from frames X, shape (n_samples, n_dof), or all frames of a motion set."""
+        validate_params(self._parameter_constraints, self.get_params(), type(self).__name__)
         frames, names = _frames(X, "X")
         n_samples, n_dof = frames.shape
         if n_samples < 2:
@@ -111,7 +123,7 @@ class PrincipalPostures:
 
     def _checked(self, X: ArrayLike | Trial) -> FloatArray:
         if not hasattr(self, "postures_"):
-            raise InputError("PrincipalPostures is not fitted yet: call fit first")
+            raise NotFittedError("PrincipalPostures is not fitted yet: call fit first")
         frames, _ = _frames(X, "X")
         if frames.shape[1] != self.postures_.shape[1]:
             raise InputError(
@@ -152,7 +164,7 @@ class VarianceRow:
 def variance_table(pp: PrincipalPostures, n_rows: int | None = None) -> list[VarianceRow]:
     """Variance ratio and cumulative ratio per posture (thesis table 4.1), for all n_dof or ``n_rows``."""
     if not hasattr(pp, "all_variance_ratio_"):
-        raise InputError("PrincipalPostures is not fitted yet: call fit first")
+        raise NotFittedError("PrincipalPostures is not fitted yet: call fit first")
     ratio = pp.all_variance_ratio_[:n_rows]
     cumulative = np.cumsum(ratio)
     return [

@@ -103,3 +103,25 @@ def test_labels_from_y_override_the_trials_labels(prepared: MotionSet) -> None:
     assert sorted(mk.classes_) == ["a", "b"]
     with pytest.raises(InputError, match="labels for"):
         MotionKernels(n_harmonics=3).fit(prepared, y[:-1])
+
+
+def test_principal_postures_and_fpca_follow_the_contract_too(prepared: MotionSet) -> None:
+    from fpca.functional import BSplineBasis, FunctionalPCA, smoother_for
+    from fpca.postures import PrincipalPostures
+
+    frames = prepared.stacked()
+    pp = clone(PrincipalPostures(n_postures=3)).fit(frames)
+    assert pp.postures_.shape == (3, 4) and pp.get_params() == {"n_postures": 3, "variance_to_keep": 0.9}
+    with pytest.raises(InputError, match="PrincipalPostures: n_postures must be an integer >= 1 or None, got 0"):
+        PrincipalPostures(n_postures=0).fit(frames)
+    with pytest.raises(NotFittedError):
+        PrincipalPostures().transform(frames)
+    basis = BSplineBasis(n_basis=12, domain=(0.0, 1.0), order=4)
+    fd = smoother_for(basis, np.linspace(0, 1, prepared[0].n_frames)).smooth(prepared.as_array()[:, :, 0].T, 1e-6)
+    fp = clone(FunctionalPCA(n_components=3)).fit(fd)
+    assert fp.scores_.shape == (len(prepared), 3)
+    with pytest.raises(InputError, match="FunctionalPCA: n_components must be an integer >= 1, got -1") as info:
+        FunctionalPCA(n_components=-1).fit(fd)
+    assert info.value.field == "n_components"
+    with pytest.raises(NotFittedError):
+        FunctionalPCA().transform(fd)

@@ -147,14 +147,15 @@ def _check_fpca_agreement(
 
 def test_fpca_of_the_same_coefficients_agrees_with_scikit_fda(reference: Reference) -> None:
     same = FunctionalData(reference.basis, reference.theirs.coefficients)
-    ours = FunctionalPCA(N_COMPONENTS).fit(same)
-    all_eigenvalues = FunctionalPCA(min(same.n_curves, reference.basis.n_basis)).fit(same).eigenvalues_
+    ours = FunctionalPCA(n_components=N_COMPONENTS).fit(same)
+    all_eigenvalues = FunctionalPCA(n_components=min(same.n_curves, reference.basis.n_basis)).fit(same).eigenvalues_
     _check_fpca_agreement(ours, reference.sk_fpca, reference.theirs, all_eigenvalues)
 
 
 def test_fpca_of_our_smoothing_agrees_with_scikit_fda(reference: Reference) -> None:
-    ours = FunctionalPCA(N_COMPONENTS).fit(reference.ours)
-    all_eigenvalues = FunctionalPCA(min(reference.ours.n_curves, reference.basis.n_basis)).fit(reference.ours)
+    ours = FunctionalPCA(n_components=N_COMPONENTS).fit(reference.ours)
+    n_all = min(reference.ours.n_curves, reference.basis.n_basis)
+    all_eigenvalues = FunctionalPCA(n_components=n_all).fit(reference.ours)
     _check_fpca_agreement(ours, reference.sk_fpca, reference.theirs, all_eigenvalues.eigenvalues_)
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fpca.errors import InputError
+from fpca.errors import InputError, NotFittedError
 from fpca.functional import BSplineBasis, FunctionalData, FunctionalPCA, Smoother, smooth_curves
 from fpca.io.curves_csv import read_curves_csv
 
@@ -215,7 +215,7 @@ def _dense_inner(a: FunctionalData, b: FunctionalData) -> np.ndarray:
 
 def test_harmonics_are_orthonormal_in_l2() -> None:
     fd = _random_curves(30, BSplineBasis(18, (0.0, 2.0)), seed=2)
-    fpca = FunctionalPCA(6).fit(fd)
+    fpca = FunctionalPCA(n_components=6).fit(fd)
     h = fpca.harmonic_functions()
     np.testing.assert_allclose(fpca.harmonics_ @ fd.basis.gram @ fpca.harmonics_.T, np.eye(6), atol=1e-12)
     np.testing.assert_allclose(_dense_inner(h, h), np.eye(6), atol=1e-9)
@@ -223,7 +223,7 @@ def test_harmonics_are_orthonormal_in_l2() -> None:
 
 def test_scores_are_inner_products_with_the_harmonics() -> None:
     fd = _random_curves(25, BSplineBasis(15, (0.0, 1.0)), seed=4)
-    fpca = FunctionalPCA(4).fit(fd)
+    fpca = FunctionalPCA(n_components=4).fit(fd)
     centred = FunctionalData(fd.basis, fd.coefs - fpca.mean_)
     np.testing.assert_allclose(fpca.scores_, _dense_inner(centred, fpca.harmonic_functions()), atol=1e-9)
     np.testing.assert_allclose(fpca.transform(fd), fpca.scores_, atol=1e-12)
@@ -233,7 +233,7 @@ def test_scores_are_inner_products_with_the_harmonics() -> None:
 
 def test_reconstruction_with_all_components_is_exact() -> None:
     fd = _random_curves(12, BSplineBasis(20, (0.0, 1.0)), seed=5)
-    fpca = FunctionalPCA(11).fit(fd)  # 12 centred curves span 11 dimensions
+    fpca = FunctionalPCA(n_components=11).fit(fd)  # 12 centred curves span 11 dimensions
     back = fpca.inverse_transform(fpca.scores_)
     np.testing.assert_allclose(back.coefs, fd.coefs, atol=1e-12)
     assert np.sum(fpca.explained_variance_ratio_) == pytest.approx(1.0, rel=1e-12)
@@ -243,7 +243,7 @@ def test_reconstruction_error_falls_with_more_components() -> None:
     fd = _random_curves(20, BSplineBasis(16, (0.0, 1.0)), seed=6)
     errors = []
     for k in range(1, 10):
-        fpca = FunctionalPCA(k).fit(fd)
+        fpca = FunctionalPCA(n_components=k).fit(fd)
         residual = fd.coefs - fpca.inverse_transform(fpca.scores_).coefs
         errors.append(np.einsum("ij,jk,ik->", residual, fd.basis.gram, residual))
         # the residual's L2 energy is exactly the variance left in the discarded components
@@ -253,8 +253,8 @@ def test_reconstruction_error_falls_with_more_components() -> None:
 
 def test_sign_convention_makes_the_largest_coefficient_positive() -> None:
     fd = _random_curves(15, BSplineBasis(12, (0.0, 1.0)), seed=8)
-    first = FunctionalPCA(5).fit(fd)
-    flipped = FunctionalPCA(5).fit(FunctionalData(fd.basis, -fd.coefs))
+    first = FunctionalPCA(n_components=5).fit(fd)
+    flipped = FunctionalPCA(n_components=5).fit(FunctionalData(fd.basis, -fd.coefs))
     h = first.harmonics_
     assert np.all(h[np.arange(5), np.argmax(np.abs(h), axis=1)] > 0)
     np.testing.assert_allclose(flipped.harmonics_, h, atol=1e-12)  # same harmonics for negated data
@@ -264,10 +264,10 @@ def test_sign_convention_makes_the_largest_coefficient_positive() -> None:
 def test_bad_fpca_input_raises_input_error() -> None:
     fd = _random_curves(5, BSplineBasis(8, (0.0, 1.0)))
     with pytest.raises(InputError, match="n_components"):
-        FunctionalPCA(6).fit(fd)
-    with pytest.raises(InputError, match="not fitted"):
-        FunctionalPCA(2).transform(fd)
-    fpca = FunctionalPCA(2).fit(fd)
+        FunctionalPCA(n_components=6).fit(fd)
+    with pytest.raises(NotFittedError, match="not fitted"):
+        FunctionalPCA(n_components=2).transform(fd)
+    fpca = FunctionalPCA(n_components=2).fit(fd)
     with pytest.raises(InputError, match="fitted in"):
         fpca.transform(_random_curves(5, BSplineBasis(9, (0.0, 1.0))))
     with pytest.raises(InputError, match="scores"):

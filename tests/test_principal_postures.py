@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from fpca.datasets.west import WestReference, load_west, load_west_by_subject
-from fpca.errors import InputError
+from fpca.errors import InputError, NotFittedError
 from fpca.postures import PrincipalPostures, format_variance_table, variance_table
 
 VAF_TOLERANCE = 1e-4  # the mission's bar; measured max error is ~1e-15
@@ -126,7 +126,7 @@ def test_bad_input_is_rejected_with_clear_messages() -> None:
         PrincipalPostures(n_postures=3).fit(np.random.default_rng(0).normal(size=(10, 2)))
     with pytest.raises(InputError, match="no variance"):
         PrincipalPostures().fit(np.ones((5, 3)))
-    with pytest.raises(InputError, match="not fitted"):
+    with pytest.raises(NotFittedError, match="not fitted"):
         PrincipalPostures().transform(np.zeros((2, 2)))
     pp = PrincipalPostures(n_postures=1).fit(np.random.default_rng(0).normal(size=(10, 2)))
     with pytest.raises(InputError, match="3 DOF"):

@@ -13,18 +13,24 @@ positive (the first such coefficient on ties), so results are the same from run 
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from types import MappingProxyType
+from typing import Any
+
 import numpy as np
 import scipy.linalg
 from numpy.typing import ArrayLike
+from sklearn.base import BaseEstimator, TransformerMixin
 
 from fpca.arrays import FloatArray
-from fpca.errors import InputError
+from fpca.errors import InputError, NotFittedError
 from fpca.functional.bspline import BSplineBasis
 from fpca.functional.smoothing import FunctionalData, smoother_for
+from fpca.params import Interval, validate_params
 
 
-class FunctionalPCA:
-    """Functional PCA estimator.
+class FunctionalPCA(TransformerMixin, BaseEstimator):  # type: ignore[misc,unused-ignore]
+    """Functional PCA estimator (scikit-learn's contract: a keyword-only parameter, validated in ``fit``).
 
     Parameters
     ----------
@@ -48,11 +54,14 @@ class FunctionalPCA:
         ``<x_i - mean, xi_k>_L2`` of the training curves.
     """
 
-    def __init__(self, n_components: int = 3) -> None:
+    _parameter_constraints: Mapping[str, Any] = MappingProxyType({"n_components": Interval(int, 1, None)})
+
+    def __init__(self, *, n_components: int = 3) -> None:
         self.n_components = n_components
 
-    def fit(self, fd: FunctionalData) -> FunctionalPCA:
+    def fit(self, fd: FunctionalData, y: object = None) -> FunctionalPCA:
         """Learn mean, harmonics, eigenvalues and scores from curves ``fd``."""
+        validate_params(self._parameter_constraints, self.get_params(), type(self).__name__)
         coefs = _check_fd(fd).coefs
         n_curves, n_basis = coefs.shape
         k = self._check_n_components(n_curves, n_basis)
@@ -72,7 +81,7 @@ class FunctionalPCA:
         self.scores_ = u[:, :k] * (s[:k] * signs)
         return self
 
-    def fit_transform(self, fd: FunctionalData) -> FloatArray:
+    def fit_transform(self, fd: FunctionalData, y: object = None, **_: object) -> FloatArray:
         """``fit(fd)`` and return ``scores_``, shape (n_curves, n_components)."""
         return self.fit(fd).scores_
 
@@ -107,8 +116,6 @@ class FunctionalPCA:
 
     def _check_n_components(self, n_curves: int, n_basis: int) -> int:
         k = self.n_components
-        if isinstance(k, bool) or not isinstance(k, int | np.integer) or k < 1:
-            raise InputError(f"n_components must be a positive integer, got {k!r}", field="n_components")
         if n_curves < 2:
             raise InputError(f"FPCA needs at least 2 curves, got {n_curves}")
         if k > min(n_curves, n_basis):
@@ -121,7 +128,7 @@ class FunctionalPCA:
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "harmonics_"):
-            raise InputError("this FunctionalPCA is not fitted yet: call fit first")
+            raise NotFittedError("this FunctionalPCA is not fitted yet: call fit first")
 
 
 def fit_fpca_from_samples(
@@ -155,7 +162,7 @@ def fit_fpca_from_samples(
         The fitted estimator and the smoothed curves.
     """
     fd = smoother_for(basis, t).smooth(Y, lam)
-    return FunctionalPCA(n_components).fit(fd), fd
+    return FunctionalPCA(n_components=n_components).fit(fd), fd
 
 
 def _sign_convention(harmonics: FloatArray) -> FloatArray:
