@@ -85,9 +85,11 @@ class PlanRequestIn(WireModel):
     duration: Positive | None = Field(default=None, description="seconds from first to last frame")
     objective: Objective = Field(default="map", description="map (default: the held-out winner), velocity "
                                                             "(the thesis's velocity shape) or mix")
-    weights: tuple[NonNegative, NonNegative] = (1.0, 1.0)
+    weights: Annotated[list[NonNegative], Field(min_length=2, max_length=2)] = Field(
+        default_factory=lambda: [1.0, 1.0], description="mix objective: (velocity weight, prior weight)")
     score_bounds: bool = False
-    joint_limits: list[tuple[Number, Number]] | Literal["nao"] | None = None
+    joint_limits: list[Annotated[list[Number], Field(min_length=2, max_length=2)]] | Literal["nao"] | None = Field(
+        default=None, description="[lower, upper] per DOF (rad, or deg with units), or \"nao\" for NAO's limits")
     velocity_limits: list[Positive] | None = None
     units: Literal["rad", "deg"] = "rad"
     constraints: list[ConstraintIn] = Field(default_factory=list, max_length=1000)

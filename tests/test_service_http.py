@@ -177,3 +177,46 @@ def test_health_ready_metrics_and_openapi(client: TestClient) -> None:
     plan = spec["paths"]["/v1/kernel-sets/{name}/versions/{version}/plan"]["post"]
     assert plan["requestBody"]["content"]["application/json"]["schema"]["$ref"].endswith("PlanRequestIn")
     assert "PlanRequestIn" in spec["components"]["schemas"] and "422" in plan["responses"]
+
+
+def test_concurrent_plans_through_the_handlers_are_bit_identical_to_serial(client: TestClient,
+                                                                            kernel_set: KernelSet) -> None:
+    """8 threads x 200 mixed requests on one service (one planner per class) give the bytes of serial runs."""
+    import random
+    from concurrent.futures import ThreadPoolExecutor
+
+    svc = client.app.state.service  # type: ignore[attr-defined]
+    rng = np.random.default_rng(3)
+    requests = []
+    for i in range(200):
+        doc = task(kernel_set, n=int(rng.choice([60, 75, 90])))
+        for c in doc["constraints"][:3]:  # type: ignore[index]
+            c["values"] = (np.asarray(c["values"]) + rng.normal(0, 0.02, 4)).tolist()
+        doc["class"] = "normal" if i % 3 else "elderly"
+        doc["objective"] = ("map", "velocity", "mix")[i % 3]
+        if i % 4 == 1:
+            doc["joint_limits"] = [[-3.0, 3.0]] * 4
+        if i % 5 == 2:
+            doc["velocity_limits"] = [20.0] * 4
+        if i % 7 == 3:
+            doc["score_bounds"] = True
+        requests.append(json.dumps(doc).encode())
+
+    def run(body: bytes) -> bytes:
+        try:
+            return svc.plan("raise", "1", body)  # type: ignore[no-any-return]
+        except Exception as exc:  # noqa: BLE001 - infeasible requests must fail the same way too
+            return f"{type(exc).__name__}: {exc}".encode()
+
+    def strip_time(result: bytes) -> bytes:
+        return re.sub(rb'"solve_time_s":[^,]+,', b"", result)
+
+    import re
+
+    serial = [strip_time(run(b)) for b in requests]
+    orders = [random.Random(k).sample(range(200), 200) for k in range(8)]
+    with ThreadPoolExecutor(8) as pool:
+        results = list(pool.map(lambda order: [(i, strip_time(run(requests[i]))) for i in order], orders))
+    for per_thread in results:
+        for i, result in per_thread:
+            assert result == serial[i], i
