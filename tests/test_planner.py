@@ -69,7 +69,7 @@ def test_constraint_between_frames_and_partial_joints(planner: Planner, kernels:
     request = PlanRequest(60, (position(x[0], 0), Constraint("position", target, time=0.377, name="mid"),
                                position(x[-1], 59)), frame_rate=30.0, score_bounds=False)
     result = planner.plan(request)
-    mid = [r for r in result.residuals if r.constraint == "'mid'"]
+    mid = [r for r in result.residuals if r.constraint == "mid"]
     assert [r.joint for r in mid] == [kernels.dof_names[0], kernels.dof_names[3]]
     assert max(r.residual for r in mid) <= EQ_TOL
     assert mid[0].frame == pytest.approx(0.377 * 59)

@@ -117,10 +117,10 @@ class _Structure:
 
     A: FloatArray  # (m, n_var), already divided by T^r
     offset: FloatArray  # (m,), the centroid's value of each row (divided by T^r)
-    labels: tuple[tuple[str, str, float, int], ...]  # (constraint label, kind, frame, joint)
+    labels: tuple[tuple[str, str, float, int], ...]  # (constraint label as messages quote it, kind, frame, joint)
     pinned: tuple[tuple[int, int, int], ...]  # (deriv, frame, joint) of rows on a frame
     key: tuple[object, ...]
-    named: tuple[tuple[str, str, float, str], ...]  # labels with joint names, as results report them
+    named: tuple[tuple[str, str, float, str], ...]  # (display name, kind, frame, joint name), as results report them
 
 
 class Planner:
@@ -281,17 +281,17 @@ class Planner:
                 seen[(deriv, tau)] = (con.label, con.values)
             joints = tuple(np.flatnonzero(~free).tolist())
             values.extend(con.values[list(joints)].tolist())
-            key_parts.append((deriv, tau, joints, con.display_name, con.kind))
+            key_parts.append((deriv, tau, joints, con.label, con.kind, con.display_name))
         # The exact duration, not a rounded one: a structure must be a pure function of its key (a rounded key
         # would hand a request the rows built for a slightly different duration of whichever request came first).
         key = (request.n_frames, T, tuple(key_parts))
         structure = self._structures.get_or(key, lambda: self._build_structure(grid, key_parts, T, key))
         return structure, np.array(values)
 
-    def _build_structure(self, grid: _Grid, parts: list[tuple[int, float, tuple[int, ...], str, str]],
+    def _build_structure(self, grid: _Grid, parts: list[tuple[int, float, tuple[int, ...], str, str, str]],
                          T: float, key: tuple[object, ...]) -> _Structure:
-        A, offset, labels, pinned = [], [], [], []
-        for deriv, tau, joints, label, kind in parts:
+        A, offset, labels, pinned, named = [], [], [], [], []
+        for deriv, tau, joints, label, kind, shown in parts:
             frame = tau * (grid.n_frames - 1)
             on_frame = abs(frame - round(frame)) < 1e-9
             if on_frame:
@@ -303,11 +303,11 @@ class Planner:
                 A.append(J_r[d] * T**-deriv)
                 offset.append(x0_r[d] * T**-deriv)
                 labels.append((label, kind, frame, d))
+                named.append((shown, kind, frame, self.kernels.dof_names[d]))
                 if on_frame:
                     pinned.append((deriv, int(round(frame)), d))
-        named = tuple((label, kind, frame, self.kernels.dof_names[d]) for label, kind, frame, d in labels)
         return _Structure(_frozen(np.array(A).reshape(len(A), self.n_var)), _frozen(np.array(offset)), tuple(labels),
-                          tuple(pinned), key, named)
+                          tuple(pinned), key, tuple(named))
 
     def _check_against_limits(self, structure: _Structure, values: FloatArray, limits: FloatArray | None) -> None:
         if limits is None:
