@@ -173,7 +173,7 @@ def test_position_outside_joint_limits_names_the_constraint(planner: Planner, ke
     with pytest.raises(PlanError, match=r"'via'.*shoulder_z_right = .* outside its joint limits") as info:
         planner.plan(PlanRequest(50, (position(x[0], 0), position(bad, 25, "via")), frame_rate=30.0,
                                  joint_limits=limits))
-    assert info.value.constraint == "'via'"
+    assert info.value.constraint == "via"
 
 
 def test_contradictory_constraints_name_both(planner: Planner, kernels: ClassKernels) -> None:

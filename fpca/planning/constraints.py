@@ -16,7 +16,8 @@ OBJECTIVES = ("velocity", "map", "mix")
 
 
 class PlanError(InputError):
-    """A request the kernels cannot meet; ``constraint`` names the offending constraint or limit."""
+    """A request the kernels cannot meet; ``constraint`` names the offending constraint (as its request named it)
+    or limit."""
 
     def __init__(self, message: str, *, constraint: str | None = None, field: str | None = None) -> None:
         self.constraint = constraint

@@ -274,7 +274,7 @@ class Planner:
                     d = int(clash[0])
                     raise PlanError(f"constraints {previous[0]} and {con.label} contradict each other: {con.kind} "
                                     f"of {self.kernels.dof_names[d]} at frame {tau * (request.n_frames - 1):g} is "
-                                    f"{previous[1][d]:.6g} and {con.values[d]:.6g}", constraint=con.label)
+                                    f"{previous[1][d]:.6g} and {con.values[d]:.6g}", constraint=con.display_name)
                 free = free | both
                 seen[(deriv, tau)] = (previous[0], np.where(np.isnan(previous[1]), con.values, previous[1]))
             else:
@@ -312,11 +312,11 @@ class Planner:
     def _check_against_limits(self, structure: _Structure, values: FloatArray, limits: FloatArray | None) -> None:
         if limits is None:
             return
-        for (label, kind, _, d), value in zip(structure.labels, values, strict=True):
+        for (label, kind, _, d), named, value in zip(structure.labels, structure.named, values, strict=True):
             lo, hi = limits[d]
             if kind == "position" and not lo - LIMIT_TOL <= value <= hi + LIMIT_TOL:
                 raise PlanError(f"constraint {label}: {self.kernels.dof_names[d]} = {value:.6g} rad is outside "
-                                f"its joint limits [{lo:.6g}, {hi:.6g}]", constraint=label)
+                                f"its joint limits [{lo:.6g}, {hi:.6g}]", constraint=named[0])
 
     # ------------------------------------------------------------------ equality-only closed form
     def _closed_form(self, H: FloatArray, structure: _Structure, b: FloatArray, request: PlanRequest) -> FloatArray:
@@ -346,7 +346,8 @@ class Planner:
             f"the kernels cannot meet constraint {label}: {kind} of {self.kernels.dof_names[d]} at frame {frame:g} "
             f"misses by {abs(residual[worst]):.3g}; {structure.A.shape[0]} constrained values but only {rank} "
             f"independent ones are reachable with {self.kernels.n_postures} postures x {self.kernels.n_harmonics} "
-            f"harmonics (add harmonics{self._posture_hint()}, or drop or move constraints)", constraint=label)
+            f"harmonics (add harmonics{self._posture_hint()}, or drop or move constraints)",
+            constraint=structure.named[worst][0])
 
     def _posture_hint(self) -> str:
         if self.kernels.n_postures >= self.n_dof:
