@@ -25,8 +25,8 @@ from bench_fpca import compare_fpca  # noqa: E402
 from timing import median_seconds  # noqa: E402
 
 from fpca.datasets.bandai import load_bandai  # noqa: E402
-from fpca.kernels import MotionKernels  # noqa: E402
 from fpca.motion import MotionSet  # noqa: E402
+from fpca.motion_kernels import MotionKernels  # noqa: E402
 from fpca.preprocess import align_by_class, length_normalise  # noqa: E402
 
 

@@ -36,7 +36,7 @@ from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
 from fpca.datasets.bandai import load_bandai
-from fpca.kernels import ClassKernels, MotionKernels
+from fpca.motion_kernels import ClassKernels, MotionKernels
 from fpca.planning.constraints import PlanError, PlanRequest, PlanResult, position, velocity
 from fpca.planning.planner import Planner
 from fpca.planning.promp_peer import ProMPPeer, promp_available

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from fpca.datasets.bandai import load_bandai
     from fpca.datasets.west import load_west
     from fpca.kernel_set import KernelSet
-    from fpca.kernels import ClassKernels, MotionKernels
+    from fpca.motion_kernels import ClassKernels, MotionKernels
     from fpca.planning import Constraint, PlanError, Planner, PlanRequest, PlanResult, acceleration, position, velocity
     from fpca.preprocess import Preprocessor
 
@@ -31,8 +31,8 @@ _LAZY = {
     "load_bandai": "fpca.datasets.bandai",
     "load_west": "fpca.datasets.west",
     "KernelSet": "fpca.kernel_set",
-    "ClassKernels": "fpca.kernels",
-    "MotionKernels": "fpca.kernels",
+    "ClassKernels": "fpca.motion_kernels",
+    "MotionKernels": "fpca.motion_kernels",
     "Preprocessor": "fpca.preprocess",
     **{name: "fpca.planning" for name in ("Constraint", "Planner", "PlanError", "PlanRequest", "PlanResult",
                                           "acceleration", "position", "velocity")},

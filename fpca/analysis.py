@@ -22,8 +22,8 @@ from fpca.classify import (
     recognition_table,
 )
 from fpca.kernel_set import KernelSet
-from fpca.kernels import MotionKernels
 from fpca.motion import MotionSet
+from fpca.motion_kernels import MotionKernels
 from fpca.postures import VarianceRow, variance_table
 from fpca.preprocess import OutlierReport, Preprocessor, align_by_class, detect_outliers, remove
 
@@ -81,7 +81,7 @@ class AnalysisReport:
 
     def fpc_variance(self) -> list[list[float]]:
         """Pooled explained-variance ratio of each harmonic, per posture."""
-        return [[float(x) for x in pk.explained_variance_ratio] for pk in self.kernels.pooled_.kernels]
+        return [[float(x) for x in pk.explained_variance_ratio] for pk in self.kernels.pooled_.posture_kernels]
 
     def recognition_text(self) -> str:
         return recognition_table(self.recognition) if self.recognition else "(recognition not run)"

@@ -25,8 +25,8 @@ from fpca.arrays import FloatArray
 from fpca.errors import InputError
 from fpca.functional import smoother_for
 from fpca.kernel_set import KernelSet
-from fpca.kernels import POOLED, ClassKernels, MotionKernels
 from fpca.motion import MotionSet
+from fpca.motion_kernels import POOLED, ClassKernels, MotionKernels
 from fpca.preprocess.normalise import length_normalise
 
 CLASS_POSTURES = 2

@@ -1,6 +1,6 @@
 """KernelSet: the learned motion kernels as an immutable, hashed, storable value.
 
-A kernel set holds every class's :class:`~fpca.kernels.ClassKernels` (and the pooled ones). It is
+A kernel set holds every class's :class:`~fpca.motion_kernels.ClassKernels` (and the pooled ones). It is
 serialised to one ``.npz`` of arrays plus a JSON header. Its ``digest`` (SHA-256) covers everything that
 changes a plan or a classification (every array, the class labels, DOF names and units, the basis, the
 smoothing parameters, durations, the classifier with its outlier thresholds) and nothing else (not the
@@ -29,7 +29,7 @@ from fpca.arrays import FloatArray, read_only
 from fpca.errors import DataNotFoundError, InputError
 from fpca.functional import BSplineBasis
 from fpca.io.atomic import atomic_write_bytes, atomic_write_text
-from fpca.kernels import POOLED, ClassKernels, MotionKernels, PostureKernel
+from fpca.motion_kernels import POOLED, ClassKernels, MotionKernels, PostureKernel
 
 FORMAT = "fpca-kernel-set/2"
 READABLE_FORMATS = ("fpca-kernel-set/1", FORMAT)

@@ -11,8 +11,8 @@ import numpy as np
 
 from fpca.io.arm_export import write_arm_bvh
 from fpca.io.atomic import atomic_write_text
-from fpca.kernels import MotionKernels
 from fpca.motion import MotionSet
+from fpca.motion_kernels import MotionKernels
 from fpca.planning.constraints import PlanRequest, PlanResult, position, velocity
 from fpca.planning.evaluation import EvaluationReport, evaluate, hand_positions, holdout_split
 from fpca.planning.metrics import path_straightness, velocity_profile

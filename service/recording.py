@@ -41,8 +41,8 @@ import rerun.blueprint as rrb
 from fpca.analysis import AnalysisReport
 from fpca.arrays import FloatArray
 from fpca.errors import InputError
-from fpca.kernels import ClassKernels
 from fpca.motion import MotionSet, Trial
+from fpca.motion_kernels import ClassKernels
 from fpca.planning.constraints import ConstraintResidual, PlanResult
 from fpca.planning.evaluation import TrialEvaluation, hand_positions, reach_task
 from fpca.preprocess import length_normalise
@@ -175,7 +175,7 @@ def log_motion_kernels(rec: rr.RecordingStream, kernels: ClassKernels, grid: Flo
                        n_shown: int = HARMONICS_SHOWN) -> None:
     """Mean function and first harmonics of each posture on ``grid`` (n_frames,), and harmonic variance."""
     design = kernels.basis.design(grid)  # (n_frames, n_basis)
-    for k, pk in enumerate(kernels.kernels):
+    for k, pk in enumerate(kernels.posture_kernels):
         base = f"{ROOT}/fpca/posture_{k}"
         _send_curves(rec, f"{base}/mean", (design @ pk.mean)[:, None], [f"posture {k} mean"])
         for h in range(min(n_shown, pk.n_harmonics)):

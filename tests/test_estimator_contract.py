@@ -15,8 +15,8 @@ from sklearn.pipeline import Pipeline
 from fpca.analysis import AnalysisConfig, preprocess
 from fpca.datasets.bandai import load_bandai
 from fpca.errors import InputError, NotFittedError
-from fpca.kernels import MotionKernels
 from fpca.motion import MotionSet
+from fpca.motion_kernels import MotionKernels
 from fpca.preprocess import Preprocessor
 
 

@@ -10,8 +10,8 @@ import pytest
 from fpca.datasets.bandai import BANDAI_STYLES, load_bandai
 from fpca.errors import DataNotFoundError, InputError
 from fpca.kernel_set import KernelSet
-from fpca.kernels import MotionKernels
 from fpca.motion import MotionSet
+from fpca.motion_kernels import MotionKernels
 from fpca.preprocess import length_normalise
 
 

@@ -12,8 +12,8 @@ from fpca.datasets.bandai import load_bandai
 from fpca.errors import InputError
 from fpca.io.arm import ArmJoints
 from fpca.io.bvh import BvhMotion
-from fpca.kernels import MotionKernels
 from fpca.motion import MotionSet, Trial
+from fpca.motion_kernels import MotionKernels
 from fpca.planning.planner import Planner
 from fpca.robot.export import read_trajectory
 from fpca.robot.nao import NAO_JOINT_NAMES, NAO_RIGHT, THESIS_TABLE_6_1, check_limits

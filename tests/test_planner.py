@@ -10,7 +10,7 @@ import pytest
 
 from fpca.datasets.bandai import load_bandai
 from fpca.errors import InputError
-from fpca.kernels import ClassKernels, MotionKernels
+from fpca.motion_kernels import ClassKernels, MotionKernels
 from fpca.planning.constraints import Constraint, PlanError, PlanRequest, acceleration, position, velocity
 from fpca.planning.planner import Planner
 from fpca.planning.prior import score_prior

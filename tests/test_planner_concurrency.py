@@ -14,8 +14,8 @@ import pytest
 
 from fpca.datasets.bandai import load_bandai
 from fpca.functional import BSplineBasis, Smoother, smoother_for
-from fpca.kernels import ClassKernels, MotionKernels
 from fpca.motion import MotionSet
+from fpca.motion_kernels import ClassKernels, MotionKernels
 from fpca.planning.constraints import PlanError, PlanRequest, position, velocity
 from fpca.planning.planner import Planner
 from fpca.preprocess import length_normalise

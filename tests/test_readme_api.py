@@ -12,7 +12,7 @@ import pytest
 from fpca.io.bvh import read_bvh
 
 README = Path(__file__).resolve().parents[1] / "README.md"
-DOCTEST_MODULES = ("fpca.arrays", "fpca.params", "fpca.kernels", "fpca.planning", "fpca.planning.constraints")
+DOCTEST_MODULES = ("fpca.arrays", "fpca.params", "fpca.motion_kernels", "fpca.planning", "fpca.planning.constraints")
 
 
 def python_blocks(text: str, section: str = "## Python API") -> list[str]:

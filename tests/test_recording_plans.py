@@ -15,8 +15,8 @@ from test_recording import frame_series, static_column  # noqa: E402
 
 from fpca.datasets.bandai import load_bandai  # noqa: E402
 from fpca.errors import InputError  # noqa: E402
-from fpca.kernels import MotionKernels  # noqa: E402
 from fpca.motion import MotionSet, Trial  # noqa: E402
+from fpca.motion_kernels import MotionKernels  # noqa: E402
 from fpca.planning.constraints import PlanRequest, PlanResult  # noqa: E402
 from fpca.planning.evaluation import TrialEvaluation, evaluate, hand_positions, holdout_split, reach_task  # noqa: E402
 from fpca.planning.planner import Planner  # noqa: E402

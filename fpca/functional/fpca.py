@@ -25,7 +25,8 @@ from sklearn.base import BaseEstimator, TransformerMixin
 from fpca.arrays import FloatArray
 from fpca.errors import InputError, NotFittedError
 from fpca.functional.bspline import BSplineBasis
-from fpca.functional.smoothing import FunctionalData, smoother_for
+from fpca.functional.data import FunctionalData
+from fpca.functional.smoothing import smoother_for
 from fpca.params import Interval, validate_params
 
 

@@ -47,7 +47,7 @@ from numpy.typing import NDArray
 
 from fpca.arrays import read_only
 from fpca.errors import InputError
-from fpca.kernels import ClassKernels
+from fpca.motion_kernels import ClassKernels
 from fpca.planning.active_set import LIMIT_TOL, InequalityRows, dual_active_set, feasible
 from fpca.planning.constraints import PlanError, PlanRequest, PlanResult
 from fpca.planning.prior import score_prior
@@ -158,8 +158,8 @@ class Planner:
         precision = np.linalg.inv(correlation)
         self.precision = _frozen((precision + precision.T) / (2 * np.mean(np.diag(precision))))  # R^-1, unit mean diag.
         self.ridge = ridge
-        self._harmonics = _frozen(np.stack([k.harmonics for k in kernels.kernels]))  # (K, L, n_basis)
-        self._means = _frozen(np.stack([k.mean for k in kernels.kernels]))  # (K, n_basis)
+        self._harmonics = _frozen(np.stack([k.harmonics for k in kernels.posture_kernels]))  # (K, L, n_basis)
+        self._means = _frozen(np.stack([k.mean for k in kernels.posture_kernels]))  # (K, n_basis)
         c = self.centroid.reshape(-1)
         #: The class's score region on the scaled weights z: (lower, upper), each shape (n_var,).
         self.score_box = (_frozen((kernels.score_min.reshape(-1) - c) / self.scale),

@@ -7,7 +7,7 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from fpca.errors import InputError
-from fpca.kernels import ClassKernels
+from fpca.motion_kernels import ClassKernels
 
 FloatArray = NDArray[np.float64]
 
@@ -47,6 +47,6 @@ def score_prior(kernels: ClassKernels, shrinkage: float = 0.1, local_variance: f
     if local_variance == 0:
         return base
     gram = kernels.basis.gram
-    local = scipy.linalg.block_diag(*[pk.harmonics @ gram @ gram @ pk.harmonics.T for pk in kernels.kernels])
+    local = scipy.linalg.block_diag(*[pk.harmonics @ gram @ gram @ pk.harmonics.T for pk in kernels.posture_kernels])
     local *= np.mean(np.diag(base)) / max(float(np.mean(np.diag(local))), 1e-300)
     return np.asarray(base + local_variance * local)

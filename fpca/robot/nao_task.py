@@ -41,8 +41,8 @@ from fpca.arrays import FloatArray
 from fpca.errors import InputError
 from fpca.io.arm import ArmJoints
 from fpca.io.bvh import BvhMotion
-from fpca.kernels import ClassKernels
 from fpca.motion import MotionSet, Trial
+from fpca.motion_kernels import ClassKernels
 from fpca.planning.constraints import Constraint, PlanRequest, PlanResult, position, velocity
 from fpca.planning.metrics import path_straightness
 from fpca.planning.planner import Planner

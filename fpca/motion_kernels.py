@@ -106,11 +106,6 @@ class ClassKernels:
                              f"n_harmonics), got {self.scores.shape}", field="scores")
 
     @property
-    def kernels(self) -> tuple[PostureKernel, ...]:
-        """Deprecated name of :attr:`posture_kernels`."""
-        return self.posture_kernels
-
-    @property
     def n_postures(self) -> int:
         return int(self.postures.shape[0])
 
@@ -265,7 +260,8 @@ class MotionKernels(TransformerMixin, BaseEstimator):  # type: ignore[misc,unuse
         self.n_frames_ = n_frames
         self.grid_ = read_only(np.linspace(0.0, 1.0, n_frames))
         self.basis_ = BSplineBasis(n_basis=min(self.n_basis, n_frames), domain=(0.0, 1.0), order=self.order)
-        self.postures_ = PrincipalPostures(n_postures=self.n_postures, variance_to_keep=self.variance_to_keep).fit(data.reshape(-1, data.shape[2]))
+        self.postures_ = PrincipalPostures(n_postures=self.n_postures, variance_to_keep=self.variance_to_keep).fit(
+            data.reshape(-1, data.shape[2]))
         self.labels_ = motion_set.labels
         self.trial_names_ = tuple(t.name for t in motion_set)
         self.dof_names_, self.units_ = motion_set.dof_names, motion_set.units
