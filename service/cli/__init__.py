@@ -17,10 +17,10 @@ from collections.abc import Mapping, Sequence
 from types import ModuleType
 
 from fpca.errors import FpcaError, InputError
-from service.cli import analyze, data, demo, evaluate, fda, plan, serve
+from service.cli import analyze, data, demo, evaluate, fda, plan, remote, serve
 
 #: The command groups, in the order ``fpca --help`` lists them.
-COMMANDS: tuple[ModuleType, ...] = (analyze, fda, demo, evaluate, plan, serve, data)
+COMMANDS: tuple[ModuleType, ...] = (analyze, fda, demo, evaluate, plan, serve, remote, data)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -62,6 +62,7 @@ class PlanOptions:
     out: Path | None = None
     reference: Path | None = None
     json: bool = False
+    remote: str | None = None
 
     @classmethod
     def from_args(cls, ns: argparse.Namespace) -> PlanOptions:
@@ -82,7 +83,7 @@ class PlanOptions:
                    via=tuple(parse_via(v) for v in ns.via or ()), zero_velocity=ns.zero_velocity,
                    degrees=ns.degrees, objective=ns.objective or "map", score_bounds=bool(ns.score_bounds),
                    joint_limits=ns.joint_limits, out=Path(ns.out) if ns.out else None,
-                   reference=Path(ns.reference) if ns.reference else None, json=ns.json)
+                   reference=Path(ns.reference) if ns.reference else None, json=ns.json, remote=ns.remote)
 
 
 def parse_pose(text: str, flag: str) -> Pose:
@@ -131,7 +132,8 @@ def attach_pose_values(argv: Sequence[str]) -> list[str]:
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     pl = sub.add_parser("plan", help="plan a humanlike trajectory from a kernel set")
-    pl.add_argument("kernels", help="kernel set folder (from fpca analyze --out) or kernel_set.npz")
+    pl.add_argument("kernels", help="kernel set folder (from fpca analyze --out) or kernel_set.npz; with --remote, "
+                    "a kernel set of the service: NAME or NAME@VERSION")
     pl.add_argument("--class", dest="label", metavar="CLASS",
                     help="motion class (default: the request's, or the only one)")
     pl.add_argument("--request", help="plan request JSON (the format: service/schemas.py, PlanRequestIn)")
@@ -149,10 +151,14 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     pl.add_argument("--out", help="output .json, .csv or .bvh (with --reference)")
     pl.add_argument("--reference", help="BVH whose skeleton a .bvh output uses")
     pl.add_argument("--json", action="store_true")
+    pl.add_argument("--remote", metavar="URL", help="plan on a running service (e.g. http://127.0.0.1:8000; "
+                    "$FPCA_URL) instead of a local kernel set")
     pl.set_defaults(run=lambda ns: run(PlanOptions.from_args(ns)))
 
 
 def run(opts: PlanOptions) -> int:
+    if opts.remote is not None:
+        return run_remote(opts)
     from fpca.kernel_set import KernelSet
     from fpca.planning import Planner
     from service.plan_io import write_result
@@ -171,6 +177,42 @@ def run(opts: PlanOptions) -> int:
         print(f"planned {result.n_frames} frames for {label!r} ({result.method}, {result.solve_time_s * 1e3:.2f} ms, "
               f"max residual {result.max_residual:.2e}) -> {opts.out}")
     return 0
+
+
+def run_remote(opts: PlanOptions) -> int:
+    """The same request, planned by a service: the file's document or the flags' sent as written."""
+    from service.cli.remote import call, client
+
+    ref = str(opts.kernels)
+    with client(opts.remote) as api:
+        if opts.request is not None:
+            doc: dict[str, Any] = read_request(opts.request).model_dump(by_alias=True, exclude_unset=True)
+            if opts.label is not None:
+                doc["class"] = opts.label
+        else:
+            doc, _ = request_document(opts, len(call(api.version, ref).dof_names))
+        result = call(api.plan, ref, doc)
+    text = result.model_dump_json(by_alias=True)
+    if opts.out is not None:
+        if opts.out.suffix not in {".json", ".csv"}:
+            raise flag_error("--out", "with --remote, write .json or .csv")
+        from fpca.io.atomic import atomic_write_text
+
+        atomic_write_text(opts.out, text if opts.out.suffix == ".json" else _csv(result))
+    if opts.json or opts.out is None:
+        print(text)
+    else:
+        k = result.kernel_set
+        print(f"planned {len(result.trajectory)} frames for {result.label!r} on {k.name}@{k.version} "
+              f"({result.method}, max residual {result.max_residual:.2e}) -> {opts.out}")
+    return 0
+
+
+def _csv(result: Any) -> str:
+    lines = [",".join(["time", *result.dof_names])]
+    lines += [",".join([f"{t:.6f}", *(f"{v:.10g}" for v in row)]) for t, row in zip(result.times, result.trajectory,
+                                                                                  strict=True)]
+    return "\n".join(lines) + "\n"
 
 
 # ------------------------------------------------------------------------------------------ request file

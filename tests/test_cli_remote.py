@@ -1,0 +1,72 @@
+"""The CLI's remote commands against a live service: kernels list / show / pull, plan --remote (the same plan as
+planning the pulled kernels locally), build from uploaded files, and store check on the store it leaves."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from service_process import PROJECT_ROOT, ServiceProcess, start
+
+from fpca.datasets.bandai import list_bandai, load_bandai
+from fpca.kernel_build import build_kernel_set
+from fpca.kernel_set import KernelSet
+from service.handlers import Service
+from service.settings import Settings
+from service.store import Store
+
+
+def fpca(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "service.cli", *args], capture_output=True, text=True, timeout=600,
+                          cwd=PROJECT_ROOT, env=env)
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[ServiceProcess]:
+    home = tmp_path_factory.mktemp("home")
+    store = Store(home)
+    Service(Settings(home=home), store).create_version(
+        "default", build_kernel_set(load_bandai(data_root, styles=["normal", "elderly"])), {"dataset": "test"})
+    store.close()
+    svc = start(home, data_root, {"FPCA_BUILD_DEFAULT": "false"})
+    try:
+        yield svc
+    finally:
+        svc.stop()
+
+
+def test_kernels_list_show_pull(service: ServiceProcess, tmp_path: Path) -> None:
+    listed = fpca("kernels", "list", "--remote", service.base_url)
+    assert listed.returncode == 0 and listed.stdout.startswith("default@1 "), listed.stderr
+    shown = fpca("kernels", "show", "default@1", "--remote", service.base_url, "--json")
+    digest = json.loads(shown.stdout)["digest"]
+    pulled = fpca("kernels", "pull", "default", "--remote", service.base_url, "--out", str(tmp_path / "k"))
+    assert pulled.returncode == 0, pulled.stderr
+    assert KernelSet.load(tmp_path / "k").digest == digest
+    missing = fpca("kernels", "show", "nope", "--remote", service.base_url)
+    assert missing.returncode == 2 and "name: no kernel set named 'nope'" in missing.stderr and "404" in missing.stderr
+
+
+def test_plan_remote_is_the_plan_of_the_pulled_kernels(service: ServiceProcess, tmp_path: Path) -> None:
+    assert fpca("kernels", "pull", "default@1", "--remote", service.base_url, "--out", str(tmp_path / "k")).returncode == 0
+    task = ["--class", "normal", "--n-frames", "75", "--frame-rate", "30", "--start", "0.07,-0.66,-1.19,0.37",
+            "--via", "37:-1.28,-0.21,-1.17,1.99", "--end", "0.08,-0.62,-1.2,0.3", "--zero-velocity"]
+    remote = fpca("plan", "default@1", "--remote", service.base_url, *task)
+    local = fpca("plan", str(tmp_path / "k"), *task)
+    assert remote.returncode == 0 and local.returncode == 0, remote.stderr + local.stderr
+    assert json.loads(remote.stdout)["trajectory"] == json.loads(local.stdout)["trajectory"]
+    bad = fpca("plan", "default", "--remote", service.base_url, "--class", "clumsy", *task[2:])
+    assert bad.returncode == 2 and "class" in bad.stderr and "404" in bad.stderr
+
+
+def test_build_from_files_then_store_check(service: ServiceProcess, data_root: Path) -> None:
+    files = [str(f.path) for style in ("normal", "elderly") for f in list_bandai(data_root, styles=[style])[:6]]
+    built = fpca("build", "cli", "--files", *files, "--remote", service.base_url, "--no-report")
+    assert built.returncode == 0, built.stderr
+    assert built.stdout.startswith("cli@1 "), built.stdout
+    checked = fpca("store", "check", "--data-dir", str(service.home))
+    assert checked.returncode == 0 and "0 problem(s)" in checked.stdout, checked.stdout + checked.stderr
