@@ -52,7 +52,8 @@ def test_kernels_list_show_pull(service: ServiceProcess, tmp_path: Path) -> None
 
 
 def test_plan_remote_is_the_plan_of_the_pulled_kernels(service: ServiceProcess, tmp_path: Path) -> None:
-    assert fpca("kernels", "pull", "default@1", "--remote", service.base_url, "--out", str(tmp_path / "k")).returncode == 0
+    pulled = fpca("kernels", "pull", "default@1", "--remote", service.base_url, "--out", str(tmp_path / "k"))
+    assert pulled.returncode == 0, pulled.stderr
     task = ["--class", "normal", "--n-frames", "75", "--frame-rate", "30", "--start", "0.07,-0.66,-1.19,0.37",
             "--via", "37:-1.28,-0.21,-1.17,1.99", "--end", "0.08,-0.62,-1.2,0.3", "--zero-velocity"]
     remote = fpca("plan", "default@1", "--remote", service.base_url, *task)
