@@ -199,3 +199,22 @@ def served_default(tmp_path_factory: pytest.TempPathFactory, data_root: Path) ->
         raise
     finally:
         svc.stop()
+
+
+def start_with_kernel_set(home: Path, data_root: Path, extra_env: Mapping[str, str] | None = None, *,
+                          name: str = "default", styles: tuple[str, ...] = ("normal", "elderly")) -> ServiceProcess:
+    """``fpca serve`` over a store that already holds ``name@1``: kernels of real Bandai raises of ``styles``,
+    built in this process (seconds) instead of by the service's default build. No default build runs."""
+    from fpca.datasets.bandai import load_bandai
+    from fpca.kernel_build import build_kernel_set
+    from service.handlers import Service
+    from service.settings import Settings
+    from service.store import Store
+
+    store = Store(home)
+    try:
+        kernel_set = build_kernel_set(load_bandai(data_root, styles=list(styles)))
+        Service(Settings(home=home), store).create_version(name, kernel_set, {"dataset": f"test: {', '.join(styles)}"})
+    finally:
+        store.close()
+    return start(home, data_root, {"FPCA_BUILD_DEFAULT": "false", **(extra_env or {})})

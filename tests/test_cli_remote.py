@@ -10,14 +10,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from service_process import PROJECT_ROOT, ServiceProcess, start
+from service_process import PROJECT_ROOT, ServiceProcess, start_with_kernel_set
 
-from fpca.datasets.bandai import list_bandai, load_bandai
-from fpca.kernel_build import build_kernel_set
+from fpca.datasets.bandai import list_bandai
 from fpca.kernel_set import KernelSet
-from service.handlers import Service
-from service.settings import Settings
-from service.store import Store
 
 
 def fpca(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
@@ -27,12 +23,7 @@ def fpca(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedP
 
 @pytest.fixture(scope="module")
 def service(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[ServiceProcess]:
-    home = tmp_path_factory.mktemp("home")
-    store = Store(home)
-    Service(Settings(home=home), store).create_version(
-        "default", build_kernel_set(load_bandai(data_root, styles=["normal", "elderly"])), {"dataset": "test"})
-    store.close()
-    svc = start(home, data_root, {"FPCA_BUILD_DEFAULT": "false"})
+    svc = start_with_kernel_set(tmp_path_factory.mktemp("home"), data_root)
     try:
         yield svc
     finally:

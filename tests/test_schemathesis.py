@@ -12,25 +12,14 @@ import subprocess
 import sys
 from pathlib import Path
 
-from service_process import PROJECT_ROOT, start
-
-from fpca.datasets.bandai import load_bandai
-from fpca.kernel_build import build_kernel_set
-from service.handlers import Service
-from service.settings import Settings
-from service.store import Store
+from service_process import PROJECT_ROOT, start_with_kernel_set
 
 TOKEN = "schemathesis-token"
 MIN_CASES = 500
 
 
 def test_schemathesis_finds_no_failure(tmp_path: Path, data_root: Path) -> None:
-    home = tmp_path / "home"
-    store = Store(home)
-    Service(Settings(home=home), store).create_version(
-        "default", build_kernel_set(load_bandai(data_root, styles=["normal", "elderly"])), {"dataset": "test"})
-    store.close()
-    svc = start(home, data_root, {"FPCA_BUILD_DEFAULT": "false", "FPCA_TOKEN": TOKEN})
+    svc = start_with_kernel_set(tmp_path / "home", data_root, {"FPCA_TOKEN": TOKEN})
     try:
         run = subprocess.run(
             [sys.executable, "-m", "schemathesis.cli", "--config-file", str(PROJECT_ROOT / "tests/schemathesis.toml"),

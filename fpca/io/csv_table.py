@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from fpca.arrays import FloatArray
-from fpca.errors import DataNotFoundError, InputError
+from fpca.errors import InputError
+from fpca.io.text_file import read_text
 
 DELIMITERS = (",", ";", "\t")
 
@@ -94,7 +95,7 @@ def read_csv_table(path: str | Path, *, header: bool | None = None, unnamed: str
         ragged row, an empty, non-numeric, NaN or infinite cell (with line, column number and name).
     """
     source = Path(path)
-    rows = _split_rows(_read_text(source), source)
+    rows = _split_rows(read_text(source), source)
     if not rows:
         raise InputError("empty file: no header and no data rows", source=source)
     first_line, first = rows[0]
@@ -115,15 +116,6 @@ def read_csv_table(path: str | Path, *, header: bool | None = None, unnamed: str
     return CsvTable(
         str(source), names, values, tuple(line for line, _ in rows), first_line if header else None
     )
-
-
-def _read_text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8-sig")
-    except FileNotFoundError:
-        raise DataNotFoundError("file not found", source=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read the file as UTF-8 text ({exc})", source=path) from exc
 
 
 def _split_rows(text: str, source: Path) -> list[tuple[int, list[str]]]:

@@ -24,8 +24,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from fpca.arrays import FloatArray
-from fpca.errors import DataNotFoundError, InputError
+from fpca.errors import InputError
 from fpca.io.atomic import atomic_write_text
+from fpca.io.text_file import read_text
 from fpca.robot.nao import NAO_RIGHT, NaoArm, as_joint_array, check_limits
 
 FORMATS = ("json", "csv")
@@ -123,12 +124,7 @@ def read_trajectory(path: str | Path) -> tuple[FloatArray, FloatArray, tuple[str
         non-finite values, or times that do not increase.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise DataNotFoundError("file not found", source=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read as text ({exc})", source=path) from None
+    text = read_text(path)
     if not text.strip():
         raise InputError("empty file", source=path, line=1)
     if text.lstrip().startswith("{"):

@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fpca.errors import FpcaError, InputError
+from fpca.io.text_file import read_json
 from service.cli.options import flag_error, positive_or_none
 
 if TYPE_CHECKING:
@@ -220,19 +221,12 @@ def _csv(result: Any) -> str:
 
 def read_request(path: Path) -> PlanRequestIn:
     """The wire request of a JSON file; InputError naming the file (and the line, or the field path)."""
+    from fpca.io.text_file import parse_json, read_text
     from service.handlers import ServiceError, parse
     from service.schemas import PlanRequestIn
 
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", source=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read it ({exc})", source=path) from None
-    try:
-        json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise InputError(f"not valid JSON: {exc.msg}", source=path, line=exc.lineno) from None
+    text = read_text(path)
+    parse_json(text, path)
     try:
         request: PlanRequestIn = parse(PlanRequestIn, text)
     except ServiceError as exc:
@@ -286,7 +280,7 @@ def request_document(opts: PlanOptions, n_dof: int) -> tuple[dict[str, Any], lis
     if opts.frame_rate is not None:
         doc["frame_rate"] = opts.frame_rate
     if opts.joint_limits is not None:
-        doc["joint_limits"] = "nao" if opts.joint_limits == "nao" else _read_json(Path(opts.joint_limits))
+        doc["joint_limits"] = "nao" if opts.joint_limits == "nao" else read_json(Path(opts.joint_limits))
     return doc, flags
 
 
@@ -329,13 +323,3 @@ def _known_class(ks: KernelSet, label: str) -> str:
     except FpcaError as exc:
         raise flag_error("--class", exc.reason if isinstance(exc, InputError) else str(exc)) from None
     return label
-
-
-def _read_json(path: Path) -> Any:
-    """A JSON file's content; InputError naming the file (and line) when it is missing or malformed."""
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError("file not found", source=path) from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"not valid JSON: {exc.msg}", source=path, line=exc.lineno) from None
