@@ -218,3 +218,13 @@ def start_with_kernel_set(home: Path, data_root: Path, extra_env: Mapping[str, s
     finally:
         store.close()
     return start(home, data_root, {"FPCA_BUILD_DEFAULT": "false", **(extra_env or {})})
+
+
+@pytest.fixture(scope="module")
+def served_kernel_set(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[ServiceProcess]:
+    """A live service over a store pre-filled with ``default@1`` (see :func:`start_with_kernel_set`)."""
+    svc = start_with_kernel_set(tmp_path_factory.mktemp("fpca-home"), data_root)
+    try:
+        yield svc
+    finally:
+        svc.stop()

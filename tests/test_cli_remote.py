@@ -6,14 +6,15 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
-import pytest
-from service_process import PROJECT_ROOT, ServiceProcess, start_with_kernel_set
+import service_process
+from service_process import PROJECT_ROOT, ServiceProcess
 
 from fpca.datasets.bandai import list_bandai
 from fpca.kernel_set import KernelSet
+
+served_kernel_set = service_process.served_kernel_set  # the module's service (fixture)
 
 
 def fpca(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedProcess[str]:
@@ -21,44 +22,35 @@ def fpca(*args: str, env: dict[str, str] | None = None) -> subprocess.CompletedP
                           cwd=PROJECT_ROOT, env=env)
 
 
-@pytest.fixture(scope="module")
-def service(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[ServiceProcess]:
-    svc = start_with_kernel_set(tmp_path_factory.mktemp("home"), data_root)
-    try:
-        yield svc
-    finally:
-        svc.stop()
-
-
-def test_kernels_list_show_pull(service: ServiceProcess, tmp_path: Path) -> None:
-    listed = fpca("kernels", "list", "--remote", service.base_url)
+def test_kernels_list_show_pull(served_kernel_set: ServiceProcess, tmp_path: Path) -> None:
+    listed = fpca("kernels", "list", "--remote", served_kernel_set.base_url)
     assert listed.returncode == 0 and listed.stdout.startswith("default@1 "), listed.stderr
-    shown = fpca("kernels", "show", "default@1", "--remote", service.base_url, "--json")
+    shown = fpca("kernels", "show", "default@1", "--remote", served_kernel_set.base_url, "--json")
     digest = json.loads(shown.stdout)["digest"]
-    pulled = fpca("kernels", "pull", "default", "--remote", service.base_url, "--out", str(tmp_path / "k"))
+    pulled = fpca("kernels", "pull", "default", "--remote", served_kernel_set.base_url, "--out", str(tmp_path / "k"))
     assert pulled.returncode == 0, pulled.stderr
     assert KernelSet.load(tmp_path / "k").digest == digest
-    missing = fpca("kernels", "show", "nope", "--remote", service.base_url)
+    missing = fpca("kernels", "show", "nope", "--remote", served_kernel_set.base_url)
     assert missing.returncode == 2 and "name: no kernel set named 'nope'" in missing.stderr and "404" in missing.stderr
 
 
-def test_plan_remote_is_the_plan_of_the_pulled_kernels(service: ServiceProcess, tmp_path: Path) -> None:
-    pulled = fpca("kernels", "pull", "default@1", "--remote", service.base_url, "--out", str(tmp_path / "k"))
+def test_plan_remote_is_the_plan_of_the_pulled_kernels(served_kernel_set: ServiceProcess, tmp_path: Path) -> None:
+    pulled = fpca("kernels", "pull", "default@1", "--remote", served_kernel_set.base_url, "--out", str(tmp_path / "k"))
     assert pulled.returncode == 0, pulled.stderr
     task = ["--class", "normal", "--n-frames", "75", "--frame-rate", "30", "--start", "0.07,-0.66,-1.19,0.37",
             "--via", "37:-1.28,-0.21,-1.17,1.99", "--end", "0.08,-0.62,-1.2,0.3", "--zero-velocity"]
-    remote = fpca("plan", "default@1", "--remote", service.base_url, *task)
+    remote = fpca("plan", "default@1", "--remote", served_kernel_set.base_url, *task)
     local = fpca("plan", str(tmp_path / "k"), *task)
     assert remote.returncode == 0 and local.returncode == 0, remote.stderr + local.stderr
     assert json.loads(remote.stdout)["trajectory"] == json.loads(local.stdout)["trajectory"]
-    bad = fpca("plan", "default", "--remote", service.base_url, "--class", "clumsy", *task[2:])
+    bad = fpca("plan", "default", "--remote", served_kernel_set.base_url, "--class", "clumsy", *task[2:])
     assert bad.returncode == 2 and "class" in bad.stderr and "404" in bad.stderr
 
 
-def test_build_from_files_then_store_check(service: ServiceProcess, data_root: Path) -> None:
+def test_build_from_files_then_store_check(served_kernel_set: ServiceProcess, data_root: Path) -> None:
     files = [str(f.path) for style in ("normal", "elderly") for f in list_bandai(data_root, styles=[style])[:6]]
-    built = fpca("build", "cli", "--files", *files, "--remote", service.base_url, "--no-report")
+    built = fpca("build", "cli", "--files", *files, "--remote", served_kernel_set.base_url, "--no-report")
     assert built.returncode == 0, built.stderr
     assert built.stdout.startswith("cli@1 "), built.stdout
-    checked = fpca("store", "check", "--data-dir", str(service.home))
+    checked = fpca("store", "check", "--data-dir", str(served_kernel_set.home))
     assert checked.returncode == 0 and "0 problem(s)" in checked.stdout, checked.stdout + checked.stderr

@@ -9,16 +9,17 @@ import os
 import re
 import subprocess
 import sys
-from collections.abc import Iterator
 from pathlib import Path
 
-import pytest
-from service_process import PROJECT_ROOT, ServiceProcess, start_with_kernel_set
+import service_process
+from service_process import PROJECT_ROOT, ServiceProcess
 
 from fpca.kernel_set import KernelSet
 
 README = PROJECT_ROOT / "README.md"
 MARKER = "<!-- tested: tests/test_readme_service.py"
+
+served_kernel_set = service_process.served_kernel_set  # the module's service (fixture)
 
 
 def readme_blocks(language: str) -> list[str]:
@@ -28,18 +29,10 @@ def readme_blocks(language: str) -> list[str]:
     return blocks
 
 
-@pytest.fixture(scope="module")
-def service(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[ServiceProcess]:
-    svc = start_with_kernel_set(tmp_path_factory.mktemp("home"), data_root)
-    try:
-        yield svc
-    finally:
-        svc.stop()
-
-
-def test_readme_curl_examples_run_as_written(service: ServiceProcess, data_root: Path, tmp_path: Path) -> None:
+def test_readme_curl_examples_run_as_written(served_kernel_set: ServiceProcess, data_root: Path,
+                                             tmp_path: Path) -> None:
     (script,) = readme_blocks("sh")
-    script = script.replace("BASE=http://127.0.0.1:8000", f"BASE={service.base_url}")
+    script = script.replace("BASE=http://127.0.0.1:8000", f"BASE={served_kernel_set.base_url}")
     run = subprocess.run(["bash", "-euo", "pipefail", "-c", script], cwd=tmp_path, capture_output=True, text=True,
                          timeout=600, env={**os.environ, "FPCA_DATA": str(data_root)})
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
@@ -55,9 +48,9 @@ def test_readme_curl_examples_run_as_written(service: ServiceProcess, data_root:
     assert re.search(r"fpca_plan_solve_seconds_count \d", out) or "fpca_plan_solve_seconds_count" in out
 
 
-def test_readme_zenoh_example_runs_as_written(service: ServiceProcess) -> None:
+def test_readme_zenoh_example_runs_as_written(served_kernel_set: ServiceProcess) -> None:
     (code,) = readme_blocks("python")
-    code = code.replace('connect="tcp/127.0.0.1:7447"', f'connect="{service.zenoh_endpoint}"')
+    code = code.replace('connect="tcp/127.0.0.1:7447"', f'connect="{served_kernel_set.zenoh_endpoint}"')
     run = subprocess.run([sys.executable, "-c", code], cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr[-3000:]
     version, frames, residual = run.stdout.split()
