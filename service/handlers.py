@@ -168,6 +168,7 @@ class Service:
         self.jobs: Any = None  # the JobManager, attached by the app (service.jobs)
         self.zenoh_up = False
         self.store_problems: list[str] = []
+        self.on_plan: Callable[[float], None] | None = None  # told each plan's solve time (metrics)
 
     # ------------------------------------------------------------------ events
     def subscribe(self, listener: Listener) -> Callable[[], None]:
@@ -273,6 +274,8 @@ class Service:
             result = planner.plan(plan_request)
         except FpcaError as exc:
             raise from_fpca_error(exc) from None
+        if self.on_plan is not None:
+            self.on_plan(result.solve_time_s)
         recording = self._record_plan(result, row, label) if request.record else None
         return plan_json(result, request.objective, row, label, recording)
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import logging
 import sys
+import uuid
 
 import uvicorn
 
@@ -13,7 +14,7 @@ from service.settings import Settings
 
 def banner(settings: Settings) -> str:
     base = f"http://{settings.host}:{settings.port}"
-    lines = [f"fpca service (role {settings.role}, node {settings.node_id or 'new'})",
+    lines = [f"fpca service (role {settings.role}, node {settings.node_id})",
              f"  store        {settings.home}",
              f"  HTTP API     {base}/v1   docs {base}/docs   metrics {base}/metrics",
              f"  Zenoh        {settings.zenoh_mode}, listening {settings.zenoh_listen or '-'}"
@@ -26,6 +27,8 @@ def banner(settings: Settings) -> str:
 
 def serve(settings: Settings) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    if not settings.node_id:
+        settings = settings.model_copy(update={"node_id": uuid.uuid4().hex[:12]})
     app = create_app(settings)
     print(banner(settings), file=sys.stderr, flush=True)
     config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="warning", access_log=False,

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import gzip
 import json
+import re
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -171,7 +172,11 @@ def test_uploads_store_real_recordings_and_refuse_what_is_not_one(client: TestCl
 def test_health_ready_metrics_and_openapi(client: TestClient) -> None:
     assert client.get("/v1/health").json()["status"] == "ok"
     assert client.get("/v1/ready").json()["store"] is True
+    client.post(PLAN, json=task(client.app.state.service.kernel_set_of(  # type: ignore[attr-defined]
+        client.app.state.service.resolve("raise"))))  # type: ignore[attr-defined]
     text = client.get("/metrics").text
+    solved = re.search(r"^fpca_plan_solve_seconds_count (\S+)$", text, flags=re.M)
+    assert solved is not None and float(solved.group(1)) >= 1
     assert "fpca_http_requests_total" in text and 'route="/v1/kernel-sets/{name}/versions/{version}/plan"' in text
     spec = client.get("/openapi.json").json()
     plan = spec["paths"]["/v1/kernel-sets/{name}/versions/{version}/plan"]["post"]

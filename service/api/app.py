@@ -40,6 +40,7 @@ def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, z
             log.error("store check: %s", problem)
         svc = Service(settings, store)
         svc.store_problems = problems
+        svc.on_plan = app.state.metrics.plan_solve.observe
         app.state.service = svc
         manager = None
         node = None
