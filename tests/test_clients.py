@@ -349,10 +349,11 @@ def test_build_events_wait_and_new_version(served_default: ServiceProcess, api: 
 
 
 def test_default_build_attaches_its_recording(api: FpcaClient) -> None:
-    """The first build's report and Rerun recording attach to default@1 (the worker finished that build before
-    it started the one above)."""
-    meta = api.version("default@1")
-    assert "analysis.rrd" in meta.artifacts and meta.report is not None
+    """The first build's report and Rerun recording attach to default@1 (a report job of its own, which may
+    still be running after the builds above)."""
+    meta = wait_until(lambda: (lambda m: m if "analysis.rrd" in m.artifacts else None)(api.version("default@1")),
+                      900, interval=1.0, message="the report of default@1")
+    assert meta.report is not None
     assert api.analysis_recording("default@1")[:4] == b"RRF2"
     err = _raises(lambda: api.analysis_recording("default@2"))  # built with report=False
     assert (err.status, err.code) == (404, "not_found")
