@@ -20,6 +20,7 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import multiprocessing as mp
+import os
 import signal
 import threading
 import time
@@ -51,10 +52,14 @@ def _die_with_parent() -> None:
 def worker_main(conn: Connection) -> None:
     """The worker's loop: one build at a time, until the pipe closes."""
     _die_with_parent()
+    os.nice(10)  # on 2 cores, plans (the server) get the CPU first
     from threadpoolctl import threadpool_limits
 
-    threadpool_limits(1)
     import fpca.kernel_build  # noqa: F401 - warm: the first build should not pay the imports
+
+    # after the imports: a limit set before numpy and scipy load their BLAS limits nothing (measured: builds
+    # 5.9-15.5 s with 2 OpenBLAS + 2 OpenMP threads vs 1.8-2.3 s with one)
+    threadpool_limits(1)
 
     while True:
         try:

@@ -11,13 +11,20 @@ shows the traceback) and exits 1.
 
 from __future__ import annotations
 
-import argparse
-import sys
-from collections.abc import Mapping, Sequence
-from types import ModuleType
+import os
 
-from fpca.errors import FpcaError, InputError
-from service.cli import analyze, data, demo, evaluate, fda, plan, remote, serve
+# One BLAS/OpenMP thread before any numerical library loads (numpy loads with ``fpca``, scipy later, the
+# workers inherit it): the matrices are small, threads oversubscribe 2 cores, and plans stay bit-identical.
+for _variable in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_variable, "1")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from collections.abc import Mapping, Sequence  # noqa: E402
+from types import ModuleType  # noqa: E402
+
+from fpca.errors import FpcaError, InputError  # noqa: E402
+from service.cli import analyze, data, demo, evaluate, fda, plan, remote, serve  # noqa: E402
 
 #: The command groups, in the order ``fpca --help`` lists them.
 COMMANDS: tuple[ModuleType, ...] = (analyze, fda, demo, evaluate, plan, serve, remote, data)
