@@ -458,8 +458,9 @@ def plan_json(result: PlanResult, objective: str, row: VersionRow, label: str, r
     doc = {
         "trajectory": arrays[0], "velocities": arrays[1], "accelerations": arrays[2],
         "times": np.arange(result.n_frames) / result.frame_rate, "dof_names": list(result.dof_names),
-        "residuals": [{"constraint": r.constraint, "kind": r.kind, "frame": r.frame, "joint": r.joint,
-                       "target": r.target, "achieved": r.achieved} for r in result.residuals],
+        "residuals": [{"constraint": c, "kind": k, "frame": f, "joint": j, "target": t, "achieved": a}
+                      for (c, k, f, j), t, a in zip(result.residual_labels, result.residual_targets.tolist(),
+                                                    result.residual_achieved.tolist(), strict=True)],
         "max_residual": result.max_residual, "objective": objective, "objective_value": result.objective,
         "method": result.method, "status": result.status, "solve_time_s": result.solve_time_s,
         "frame_rate": result.frame_rate, "class": label,

@@ -13,7 +13,7 @@ router = APIRouter(tags=["health"])
 
 
 @router.get("/v1/health", response_model=Health, summary="liveness")
-def health(svc: ServiceDep) -> Health:
+async def health(svc: ServiceDep) -> Health:  # async: no thread-pool hop for the cheapest call
     return Health(status="ok", version=fpca.__version__, node=svc.settings.node_id)
 
 
