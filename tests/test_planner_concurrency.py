@@ -8,6 +8,7 @@ import threading
 from collections import Counter
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -148,20 +149,7 @@ def test_concurrent_plans_on_one_planner_equal_serial_plans_bit_for_bit(models: 
     for kind, count in MIX[5:]:
         assert kinds[(kind, "refused")] == count, kind
 
-    shared = {label: Planner(models[label][1]) for label in CLASSES}
-    seen: list[list[Outcome | None]] = [[None] * len(requests) for _ in range(N_THREADS)]
-
-    def plan_all(t: int) -> None:
-        for i in np.random.default_rng(100 + t).permutation(len(requests)):  # a different order per thread
-            label, _, request = requests[i]
-            seen[t][i] = _outcome(shared[label], request)
-
-    _run_concurrently(plan_all)
-    for t in range(N_THREADS):
-        for i, (label, kind, _) in enumerate(requests):
-            got = seen[t][i]
-            assert got is not None
-            _assert_identical(got, serial[i], f"thread {t}, request {i} ({label}, {kind})")
+    _assert_threads_match_serial(models, requests, serial, seed=100)
 
 
 def test_concurrent_piqp_fallback_equals_serial(models: Models, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -172,11 +160,17 @@ def test_concurrent_piqp_fallback_equals_serial(models: Models, monkeypatch: pyt
     fresh = {label: Planner(models[label][1]) for label in CLASSES}
     serial = [_outcome(fresh[label], request) for label, _, request in requests]
     assert Counter(o[1] for o in serial)["piqp"] >= 0.9 * len(requests)
+    _assert_threads_match_serial(models, requests, serial, seed=200)
+
+
+def _assert_threads_match_serial(models: Models, requests: list[Any], serial: list[Outcome], seed: int) -> None:
+    """N_THREADS threads, each running every request in its own order on one shared planner per class, get
+    exactly the serial outcomes."""
     shared = {label: Planner(models[label][1]) for label in CLASSES}
     seen: list[list[Outcome | None]] = [[None] * len(requests) for _ in range(N_THREADS)]
 
     def plan_all(t: int) -> None:
-        for i in np.random.default_rng(200 + t).permutation(len(requests)):
+        for i in np.random.default_rng(seed + t).permutation(len(requests)):  # a different order per thread
             label, _, request = requests[i]
             seen[t][i] = _outcome(shared[label], request)
 
