@@ -359,9 +359,11 @@ def test_default_build_attaches_its_recording(api: FpcaClient) -> None:
     assert (err.status, err.code) == (404, "not_found")
 
 
-def test_cancel_and_wait_timeout(api: FpcaClient, uploaded: Any) -> None:
-    job = api.build("cancelled-set", uploaded.id, styles=["normal"], report=False)
-    if job.state not in TERMINAL:  # a build takes seconds: a 0.3 s wait times out
+def test_cancel_and_wait_timeout(api: FpcaClient) -> None:
+    # the 371 server-side raises: reading alone takes seconds, so a 0.3 s wait times out and a cancel finds the
+    # job running (a small upload can finish within the 0.3 s)
+    job = api.build("cancelled-set", "bandai-namco-2/raise-up-right-hand", report=False)
+    if job.state not in TERMINAL:
         err = _raises(lambda: api.wait(job.id, timeout=0.3))
         assert (err.status, err.code) == (0, "timeout")
     try:
