@@ -14,7 +14,7 @@ and constraints mean the same thing for every class); the FPCA is done per class
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from types import MappingProxyType
 from typing import Any
@@ -407,11 +407,4 @@ def _labelled(motion_set: MotionSet, y: Sequence[str] | None) -> MotionSet:
         raise InputError(f"{len(labels)} labels for {len(motion_set)} trials", field="y")
     if tuple(labels) == motion_set.labels:
         return motion_set
-    return MotionSet(replace_label(t, label) for t, label in zip(motion_set, labels, strict=True))
-
-
-def replace_label(trial: Trial, label: str) -> Trial:
-    """The same trial under another motion class."""
-    from dataclasses import replace
-
-    return replace(trial, label=label)
+    return MotionSet(replace(t, label=label) for t, label in zip(motion_set, labels, strict=True))

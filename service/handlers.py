@@ -14,7 +14,7 @@ import math
 import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import orjson
@@ -44,6 +44,9 @@ from service.schemas import (
 )
 from service.settings import Settings
 from service.store import Store, StoreError, VersionRow
+
+if TYPE_CHECKING:
+    from service.jobs import JobManager
 
 DEG = math.pi / 180.0
 Listener = Callable[[str, dict[str, Any]], None]
@@ -166,7 +169,7 @@ class Service:
         self.store = store
         self.models = Models()
         self._listeners: list[Listener] = []
-        self.jobs: Any = None  # the JobManager, attached by the app (service.jobs)
+        self.jobs: JobManager | None = None  # attached by the app
         self.zenoh_up = False
         self.store_problems: list[str] = []
         self.on_plan: Callable[[float], None] | None = None  # told each plan's solve time (metrics)
@@ -359,7 +362,7 @@ class Service:
             spec["files"] = [{**f, "path": str(self.store.blob_path(f["sha256"]))} for f in found["files"]]
         if self.jobs is None:
             raise ServiceError(503, "unavailable", "builds are not available in this process")
-        return self.jobs.submit(name, request, spec)  # type: ignore[no-any-return,unused-ignore]
+        return self.jobs.submit(name, request, spec)
 
     def _check_server_side(self, dataset: str) -> None:
         from fpca.datasets.location import data_root
@@ -373,7 +376,7 @@ class Service:
     def cancel_job(self, job_id: str) -> JobOut:
         if self.jobs is None:
             raise not_found(f"no job {job_id!r}", field="job")
-        return self.jobs.cancel(job_id)  # type: ignore[no-any-return,unused-ignore]
+        return self.jobs.cancel(job_id)
 
     def require_primary(self) -> None:
         if self.settings.role != "primary":

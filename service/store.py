@@ -100,9 +100,9 @@ class Store:
         self._local = threading.local()
         self._write_lock = threading.Lock()
         self._rows: dict[tuple[str, int], VersionRow] = {}  # immutable versions, parsed once
-        with self._connection() as db:
-            db.execute("PRAGMA journal_mode=WAL")
-            db.executescript(SCHEMA)
+        db = self._db()
+        db.execute("PRAGMA journal_mode=WAL")
+        db.executescript(SCHEMA)
         self.clean_tmp()
 
     # ------------------------------------------------------------------ connections
@@ -115,10 +115,6 @@ class Store:
             db.row_factory = sqlite3.Row
             self._local.db = db
         return db
-
-    @contextmanager
-    def _connection(self) -> Iterator[sqlite3.Connection]:
-        yield self._db()
 
     @contextmanager
     def transaction(self) -> Iterator[sqlite3.Connection]:
@@ -201,34 +197,34 @@ class Store:
 
         Versions never change, so a row is parsed once and kept (every plan resolves its version: the JSON of
         its summary cost ~0.6 ms a request); "latest" is one indexed lookup of the highest number."""
-        with self._connection() as db:
-            if version is None:
-                found = db.execute("SELECT MAX(version) FROM versions WHERE name = ?", (name,)).fetchone()[0]
-                if found is None:
-                    return None
-                version = int(found)
-            cached = self._rows.get((name, version))
-            if cached is not None:
-                return cached
-            row = db.execute("SELECT * FROM versions WHERE name = ? AND version = ?", (name, version)).fetchone()
+        db = self._db()
+        if version is None:
+            found = db.execute("SELECT MAX(version) FROM versions WHERE name = ?", (name,)).fetchone()[0]
+            if found is None:
+                return None
+            version = int(found)
+        cached = self._rows.get((name, version))
+        if cached is not None:
+            return cached
+        row = db.execute("SELECT * FROM versions WHERE name = ? AND version = ?", (name, version)).fetchone()
         if row is None:
             return None
         parsed = self._rows.setdefault((name, version), _version_row(row))
         return parsed
 
     def versions(self, name: str) -> list[VersionRow]:
-        with self._connection() as db:
-            rows = db.execute("SELECT * FROM versions WHERE name = ? ORDER BY version", (name,)).fetchall()
+        db = self._db()
+        rows = db.execute("SELECT * FROM versions WHERE name = ? ORDER BY version", (name,)).fetchall()
         return [_version_row(r) for r in rows]
 
     def names(self) -> list[str]:
-        with self._connection() as db:
-            return [r["name"] for r in db.execute("SELECT DISTINCT name FROM versions ORDER BY name")]
+        db = self._db()
+        return [r["name"] for r in db.execute("SELECT DISTINCT name FROM versions ORDER BY name")]
 
     def version_by_digest(self, digest: str) -> VersionRow | None:
-        with self._connection() as db:
-            row = db.execute("SELECT * FROM versions WHERE digest = ? ORDER BY name, version LIMIT 1",
-                             (digest,)).fetchone()
+        db = self._db()
+        row = db.execute("SELECT * FROM versions WHERE digest = ? ORDER BY name, version LIMIT 1",
+                         (digest,)).fetchone()
         return _version_row(row) if row else None
 
     # ------------------------------------------------------------------ artifacts (attach after creation)
@@ -242,8 +238,8 @@ class Store:
         return cur.rowcount == 1
 
     def artifacts(self, name: str, version: int) -> dict[str, sqlite3.Row]:
-        with self._connection() as db:
-            rows = db.execute("SELECT * FROM artifacts WHERE name = ? AND version = ?", (name, version)).fetchall()
+        db = self._db()
+        rows = db.execute("SELECT * FROM artifacts WHERE name = ? AND version = ?", (name, version)).fetchall()
         return {r["kind"]: r for r in rows}
 
     # ------------------------------------------------------------------ datasets
@@ -259,16 +255,16 @@ class Store:
         return found
 
     def dataset(self, dataset_id: str) -> dict[str, Any] | None:
-        with self._connection() as db:
-            row = db.execute("SELECT * FROM datasets WHERE id = ?", (dataset_id,)).fetchone()
+        db = self._db()
+        row = db.execute("SELECT * FROM datasets WHERE id = ?", (dataset_id,)).fetchone()
         if row is None:
             return None
         return {"id": row["id"], "created_at": row["created_at"], "files": json.loads(row["files"]),
                 "digest": row["digest"]}
 
     def datasets(self) -> list[dict[str, Any]]:
-        with self._connection() as db:
-            ids = [r["id"] for r in db.execute("SELECT id FROM datasets ORDER BY created_at, id")]
+        db = self._db()
+        ids = [r["id"] for r in db.execute("SELECT id FROM datasets ORDER BY created_at, id")]
         return [d for d in (self.dataset(i) for i in ids) if d is not None]
 
     # ------------------------------------------------------------------ jobs
@@ -297,13 +293,18 @@ class Store:
         return self.job(job_id)
 
     def job(self, job_id: str) -> dict[str, Any] | None:
-        with self._connection() as db:
-            row = db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        db = self._db()
+        row = db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
         return _job_row(row) if row else None
 
+    def job_counts(self) -> dict[str, int]:
+        """How many jobs are in each state."""
+        rows = self._db().execute("SELECT state, COUNT(*) FROM jobs GROUP BY state").fetchall()
+        return {r[0]: int(r[1]) for r in rows}
+
     def jobs(self, limit: int = 100) -> list[dict[str, Any]]:
-        with self._connection() as db:
-            rows = db.execute("SELECT * FROM jobs ORDER BY created_at DESC LIMIT ?", (limit,)).fetchall()
+        db = self._db()
+        rows = db.execute("SELECT * FROM jobs ORDER BY created_at DESC LIMIT ?", (limit,)).fetchall()
         return [_job_row(r) for r in rows]
 
     def interrupt_active_jobs(self) -> int:
@@ -316,31 +317,32 @@ class Store:
         return cur.rowcount
 
     # ------------------------------------------------------------------ integrity
-    def check(self, verify_digest: Any = None) -> list[str]:
+    def check(self) -> list[str]:
         """Problems found (empty: the store is whole): SQLite's integrity check, every referenced blob present
-        and matching its hash, every kernel-set digest verified by ``verify_digest(bytes) -> digest``."""
+        and matching its hash, every kernel-set version readable with the digest recorded for it."""
+        from fpca.kernel_set import KernelSet
+
         problems: list[str] = []
-        with self._connection() as db:
-            result = db.execute("PRAGMA integrity_check").fetchone()[0]
-            if result != "ok":
-                problems.append(f"sqlite integrity_check: {result}")
-            blobs = [r["sha256"] for r in db.execute("SELECT sha256 FROM blobs")]
-            versions = db.execute("SELECT name, version, digest, blob FROM versions").fetchall()
-            referenced = [r["blob"] for r in db.execute("SELECT blob FROM artifacts WHERE blob IS NOT NULL")]
+        db = self._db()
+        result = db.execute("PRAGMA integrity_check").fetchone()[0]
+        if result != "ok":
+            problems.append(f"sqlite integrity_check: {result}")
+        blobs = [r["sha256"] for r in db.execute("SELECT sha256 FROM blobs")]
+        versions = db.execute("SELECT name, version, digest, blob FROM versions").fetchall()
+        referenced = [r["blob"] for r in db.execute("SELECT blob FROM artifacts WHERE blob IS NOT NULL")]
         for sha in set(blobs) | {v["blob"] for v in versions} | set(referenced):
             try:
                 self.get_blob(sha)
             except StoreError as exc:
                 problems.append(str(exc))
-        if verify_digest is not None:
-            for v in versions:
-                try:
-                    digest = verify_digest(self.get_blob(v["blob"]))
-                except Exception as exc:  # noqa: BLE001 - every failure is a finding here
-                    problems.append(f"{v['name']}@{v['version']}: cannot be read ({exc})")
-                    continue
-                if digest != v["digest"]:
-                    problems.append(f"{v['name']}@{v['version']}: digest {digest[:12]} != recorded {v['digest'][:12]}")
+        for v in versions:
+            try:
+                digest = KernelSet.from_bytes(self.get_blob(v["blob"]), source=f"{v['name']}@{v['version']}").digest
+            except Exception as exc:  # noqa: BLE001 - every failure is a finding here
+                problems.append(f"{v['name']}@{v['version']}: cannot be read ({exc})")
+                continue
+            if digest != v["digest"]:
+                problems.append(f"{v['name']}@{v['version']}: digest {digest[:12]} != recorded {v['digest'][:12]}")
         leftovers = list(self.tmp_dir.iterdir())
         if leftovers:
             problems.append(f"{len(leftovers)} half-written blob(s) in {self.tmp_dir}")
@@ -348,12 +350,10 @@ class Store:
 
 
 def check_store(home: str | Path) -> list[str]:
-    """``fpca store check``: the store's problems, verifying every kernel-set version's digest too."""
-    from fpca.kernel_set import KernelSet
-
+    """``fpca store check``: the problems of the store in ``home`` (see :meth:`Store.check`)."""
     store = Store(home)
     try:
-        return store.check(verify_digest=lambda data: KernelSet.from_bytes(data).digest)
+        return store.check()
     finally:
         store.close()
 

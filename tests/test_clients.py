@@ -366,11 +366,7 @@ def test_cancel_and_wait_timeout(api: FpcaClient) -> None:
     if job.state not in TERMINAL:
         err = _raises(lambda: api.wait(job.id, timeout=0.3))
         assert (err.status, err.code) == (0, "timeout")
-    try:
-        cancelled = api.cancel(job.id)
-    except FpcaApiError as exc:  # it finished first on a fast machine
-        assert exc.status == 409, exc
-        pytest.skip("the build ended before it could be cancelled")
+    cancelled = api.cancel(job.id)
     assert cancelled.state == "cancelled"
     assert api.wait(job.id, timeout=60).state == "cancelled"
     again = _raises(lambda: api.cancel(job.id))

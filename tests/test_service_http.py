@@ -169,11 +169,10 @@ def test_uploads_store_real_recordings_and_refuse_what_is_not_one(client: TestCl
     assert r.status_code == 413
 
 
-def test_health_ready_metrics_and_openapi(client: TestClient) -> None:
+def test_health_ready_metrics_and_openapi(client: TestClient, kernel_set: KernelSet) -> None:
     assert client.get("/v1/health").json()["status"] == "ok"
     assert client.get("/v1/ready").json()["store"] is True
-    client.post(PLAN, json=task(client.app.state.service.kernel_set_of(  # type: ignore[attr-defined]
-        client.app.state.service.resolve("raise"))))  # type: ignore[attr-defined]
+    client.post(PLAN, json=task(kernel_set))
     text = client.get("/metrics").text
     solved = re.search(r"^fpca_plan_solve_seconds_count (\S+)$", text, flags=re.M)
     assert solved is not None and float(solved.group(1)) >= 1

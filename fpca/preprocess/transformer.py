@@ -50,9 +50,7 @@ class Preprocessor(TransformerMixin, BaseEstimator):  # type: ignore[misc,unused
         self.n_frames = n_frames
 
     def fit(self, X: MotionSet | Sequence[Trial], y: object = None) -> Preprocessor:
-        validate_params(self._parameter_constraints, self.get_params(), type(self).__name__)
-        cut = self._segmented(as_motion_set(X))
-        self.n_frames_ = self.n_frames or int(np.median([t.n_frames for t in cut]))
+        self._fit(X)
         return self
 
     def transform(self, X: MotionSet | Sequence[Trial]) -> MotionSet:
@@ -62,10 +60,14 @@ class Preprocessor(TransformerMixin, BaseEstimator):  # type: ignore[misc,unused
         return length_normalise(self._segmented(as_motion_set(X)), self.n_frames_)
 
     def fit_transform(self, X: MotionSet | Sequence[Trial], y: object = None, **_: object) -> MotionSet:
+        return length_normalise(self._fit(X), self.n_frames_)  # segments once, not twice
+
+    def _fit(self, X: MotionSet | Sequence[Trial]) -> MotionSet:
+        """Validate, segment and learn ``n_frames_``; the segmented trials."""
         validate_params(self._parameter_constraints, self.get_params(), type(self).__name__)
         cut = self._segmented(as_motion_set(X))
         self.n_frames_ = self.n_frames or int(np.median([t.n_frames for t in cut]))
-        return length_normalise(cut, self.n_frames_)
+        return cut
 
     def _segmented(self, motion_set: MotionSet) -> MotionSet:
         if not self.segment:

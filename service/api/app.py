@@ -13,7 +13,6 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
 import fpca
-from fpca.kernel_set import KernelSet
 from service.api import datasets, errors, health, jobs, kernel_sets
 from service.api.metrics import Metrics, MetricsMiddleware
 from service.handlers import Service
@@ -35,7 +34,7 @@ def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, z
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         store = Store(settings.home)
-        problems = store.check(verify_digest=lambda data: KernelSet.from_bytes(data).digest)
+        problems = store.check()
         for problem in problems:
             log.error("store check: %s", problem)
         svc = Service(settings, store)
@@ -83,9 +82,7 @@ def _build_default(svc: Service) -> None:
     """On first start (no ``default`` kernel set yet), build it from the default server-side dataset."""
     settings = svc.settings
     if svc.store.version(settings.default_kernel_set) is not None:
-        return
-    if any(j["name"] == settings.default_kernel_set and j["state"] in ("queued", "running") for j in svc.store.jobs()):
-        return
+        return  # (a build a previous run left unfinished reads interrupted by now: build again)
     try:
         job = svc.submit_build(settings.default_kernel_set, {"dataset": settings.default_dataset})
     except Exception as exc:  # noqa: BLE001 - a missing data root must not stop the service

@@ -27,9 +27,7 @@ class Metrics:
         self.jobs = Gauge("fpca_jobs", "build jobs by state", ["state"], registry=self.registry)
 
     def render(self, store: Any) -> Response:
-        counts: dict[str, int] = {}
-        for job in store.jobs(limit=10_000):
-            counts[job["state"]] = counts.get(job["state"], 0) + 1
+        counts = store.job_counts()
         for state in ("queued", "running", "succeeded", "failed", "cancelled", "interrupted"):
             self.jobs.labels(state).set(counts.get(state, 0))
         return Response(generate_latest(self.registry), media_type=CONTENT_TYPE_LATEST)
