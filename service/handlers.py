@@ -23,6 +23,7 @@ from pydantic import BaseModel, ValidationError
 from fpca.errors import FpcaError, InputError
 from fpca.kernel_build import classify_frames
 from fpca.kernel_set import KernelSet
+from fpca.motion_kernels import POOLED
 from fpca.planning import Constraint, PlanError, Planner, PlanRequest, PlanResult
 from service.schemas import (
     NAME_RE,
@@ -239,7 +240,7 @@ class Service:
         summary = row.summary
         classes = [ClassSummary(label=label, n_trials=c["n_trials"], n_postures=c["n_postures"],
                                 n_harmonics=c["n_harmonics"], duration_s=c["duration_s"])
-                   for label, c in summary["classes"].items()]
+                   for label, c in summary["classes"].items() if label != POOLED]  # the plannable classes
         return KernelSetVersionOut(name=row.name, version=row.version, digest=row.digest, created_at=row.created_at,
                                    classes=classes, dof_names=summary["dof_names"], units=summary["units"],
                                    provenance=row.provenance,

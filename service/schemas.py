@@ -173,7 +173,7 @@ class KernelSetVersionOut(WireModel):
     version: int
     digest: str
     created_at: str
-    classes: list[ClassSummary]
+    classes: list[ClassSummary] = Field(description="the motion classes a plan can name (not the pooled kernels)")
     dof_names: list[str]
     units: list[str]
     provenance: dict[str, Any]
