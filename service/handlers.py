@@ -48,6 +48,7 @@ from service.store import Store, StoreError, VersionRow
 
 if TYPE_CHECKING:
     from service.jobs import JobManager
+    from service.live import LiveRecording
 
 DEG = math.pi / 180.0
 Listener = Callable[[str, dict[str, Any]], None]
@@ -174,6 +175,7 @@ class Service:
         self.zenoh_up = False
         self.store_problems: list[str] = []
         self.on_plan: Callable[[float], None] | None = None  # told each plan's solve time (metrics)
+        self.live: LiveRecording | None = None  # the live Rerun stream, attached by the app
 
     # ------------------------------------------------------------------ events
     def subscribe(self, listener: Listener) -> Callable[[], None]:

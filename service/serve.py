@@ -21,6 +21,9 @@ def banner(settings: Settings) -> str:
              + (f", connecting {settings.zenoh_connect}" if settings.zenoh_connect else ""),
              f"  recordings   {base}/v1/kernel-sets/{settings.default_kernel_set}/versions/latest/analysis.rrd "
              f"(open with `rerun <file>`)",
+             "  live Rerun   "
+             + (f"rerun+http://{settings.rerun_live}/proxy (open with `rerun rerun+http://{settings.rerun_live}/proxy`)"
+                if settings.rerun_live != "none" else "off"),
              "  stop with Ctrl-C"]
     return "\n".join(lines)
 

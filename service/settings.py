@@ -4,7 +4,9 @@
 recordings root for server-side datasets (as the CLI reads it), ``FPCA_HOST`` / ``FPCA_PORT`` the HTTP bind
 (127.0.0.1:8000), ``FPCA_ZENOH_MODE`` (peer | client | router), ``FPCA_ZENOH_LISTEN`` / ``FPCA_ZENOH_CONNECT``
 (comma-separated endpoints; ``none`` disables Zenoh), ``FPCA_TOKEN`` (bearer token that mutating calls then
-require; required to bind a non-loopback address), ``FPCA_ROLE`` (primary | mirror), upload limits.
+require; required to bind a non-loopback address), ``FPCA_ROLE`` (primary | mirror), upload limits,
+``FPCA_RERUN_LIVE`` (``HOST:PORT`` of the live Rerun gRPC stream on loopback, default 127.0.0.1:9877; ``none``
+disables it).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ class Settings(BaseSettings):
     zenoh_mode: Literal["peer", "client", "router"] = "peer"
     zenoh_listen: str = DEFAULT_ZENOH_LISTEN
     zenoh_connect: str = ""
+    rerun_live: str = Field(default="127.0.0.1:9877", description="live Rerun stream HOST:PORT (loopback) or none")
     token: str | None = None
     role: Literal["primary", "mirror"] = "primary"
     default_kernel_set: str = "default"
@@ -61,6 +64,19 @@ class Settings(BaseSettings):
     @classmethod
     def _empty_token_is_none(cls, v: str | None) -> str | None:
         return v or None
+
+    @field_validator("rerun_live")
+    @classmethod
+    def _live_on_loopback(cls, v: str) -> str:
+        if v.strip().lower() == "none":
+            return "none"
+        host, sep, port = v.rpartition(":")
+        if not sep or not port.isdigit() or not 0 < int(port) < 65536:
+            raise ValueError(f"FPCA_RERUN_LIVE={v!r}: expected HOST:PORT or none")
+        if not is_loopback(host):
+            raise ValueError(f"FPCA_RERUN_LIVE={v!r}: the live recording has no access control, so it binds "
+                             "loopback only (127.0.0.1 or ::1)")
+        return v
 
     @model_validator(mode="after")
     def _token_off_loopback(self) -> Settings:

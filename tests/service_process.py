@@ -86,6 +86,7 @@ class ServiceProcess:
 
     base_url: str
     zenoh_endpoint: str
+    live_url: str  # the live Rerun stream (rerun+http://127.0.0.1:PORT/proxy)
     process: subprocess.Popen[bytes]
     home: Path
     log_path: Path
@@ -140,13 +141,14 @@ def start(home: Path, data_root: Path | None, extra_env: Mapping[str, str] | Non
     home.mkdir(parents=True, exist_ok=True)
     failure = ""
     for attempt in range(attempts):
-        http_port, zenoh_port = free_port(), free_port()
-        while zenoh_port == http_port:
-            zenoh_port = free_port()
+        http_port, zenoh_port, live_port = free_port(), free_port(), free_port()
+        while len({http_port, zenoh_port, live_port}) < 3:
+            zenoh_port, live_port = free_port(), free_port()
         endpoint = f"tcp/127.0.0.1:{zenoh_port}"
         env = {k: v for k, v in os.environ.items() if k not in _CLEARED_ENV}
         env.update({"FPCA_HOME": str(home), "FPCA_HOST": "127.0.0.1", "FPCA_PORT": str(http_port),
-                    "FPCA_ZENOH_LISTEN": endpoint, "PYTHONUNBUFFERED": "1"})
+                    "FPCA_ZENOH_LISTEN": endpoint, "FPCA_RERUN_LIVE": f"127.0.0.1:{live_port}",
+                    "PYTHONUNBUFFERED": "1"})
         if data_root is not None:
             env["FPCA_DATA"] = str(data_root)
         env.update(extra_env or {})
@@ -155,7 +157,8 @@ def start(home: Path, data_root: Path | None, extra_env: Mapping[str, str] | Non
             process = subprocess.Popen([sys.executable, "-m", "service.cli", "serve"], cwd=PROJECT_ROOT, env=env,
                                        stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
                                        start_new_session=True)
-        svc = ServiceProcess(base_url=f"http://127.0.0.1:{http_port}", zenoh_endpoint=endpoint, process=process,
+        svc = ServiceProcess(base_url=f"http://127.0.0.1:{http_port}", zenoh_endpoint=endpoint,
+                             live_url=f"rerun+http://127.0.0.1:{live_port}/proxy", process=process,
                              home=home, log_path=log_path, env=env)
         try:
             ready_url = f"{svc.base_url}/v1/ready"

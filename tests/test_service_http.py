@@ -34,7 +34,7 @@ def kernel_set(data_root: Path) -> KernelSet:
 @pytest.fixture(scope="module")
 def client(tmp_path_factory: pytest.TempPathFactory, kernel_set: KernelSet, data_root: Path) -> Iterator[TestClient]:
     settings = Settings(home=tmp_path_factory.mktemp("home"), data=data_root, token="s3cret",
-                        max_upload_files=5, max_upload_bytes=2_000_000)
+                        max_upload_files=5, max_upload_bytes=2_000_000, rerun_live="none")
     app = create_app(settings, jobs_enabled=False, zenoh_enabled=False, build_default=False)
     with TestClient(app) as c:
         app.state.service.create_version("raise", kernel_set, {"dataset": "test"})

@@ -44,6 +44,9 @@ def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, z
         manager = None
         node = None
         try:
+            from service.live import open_live
+
+            svc.live = open_live(settings.rerun_live)
             if jobs_enabled:
                 from service.jobs import JobManager
 
@@ -64,6 +67,8 @@ def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, z
                 node.close()
             if manager is not None:
                 manager.close()
+            if svc.live is not None:
+                svc.live.close()
             store.close()
 
     app = FastAPI(title="fpca motion kernels", version=fpca.__version__, lifespan=lifespan,
