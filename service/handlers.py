@@ -353,10 +353,13 @@ class Service:
             raise invalid(f"kernel set names match [A-Za-z0-9._-]+, got {name!r}", field="name")
         request = parse(BuildRequestIn, body)
         from service.datasets import is_server_side
+        from service.ingest.recorder import recorder_of
 
         spec: dict[str, Any] = {"data_root": str(self.settings.data) if self.settings.data else None, "files": None}
         if is_server_side(request.dataset):
             self._check_server_side(request.dataset)
+        elif (ingest := recorder_of(self).build_source(request.dataset)) is not None:
+            spec["ingest"] = ingest  # an ingest dataset's complete trials (or a sealed one's)
         else:
             found = self.store.dataset(request.dataset)
             if found is None:

@@ -128,6 +128,10 @@ def _read_dataset(spec: dict[str, Any], options: BuildOptions,
             yield item
 
     progress("reading", 0.0, force=True)
+    if spec.get("ingest") is not None:  # an ingest dataset: its complete trials, read by the server
+        from service.ingest.recorder import ingest_motion_set
+
+        return ingest_motion_set(spec["ingest"], options.styles), spec["ingest"]["digest"]
     if spec.get("files") is not None:
         files = spec["files"]
         paths = {f["sha256"]: Path(f["path"]) for f in files}

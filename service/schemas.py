@@ -18,6 +18,7 @@ Angles in rad (``"units": "deg"`` switches values and limits to degrees); ``null
 from __future__ import annotations
 
 import re
+import struct
 from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
@@ -290,3 +291,132 @@ def parse_ref(ref: str) -> tuple[str, int | None]:
     if not NAME_RE.match(name) or (version and not (version.isdigit() or version == "latest")):
         raise ValueError(f"not a kernel set reference: {ref!r} (write name or name@version)")
     return name, int(version) if version and version != "latest" else None
+
+
+# ------------------------------------------------------------------------------------------ live ingest
+# A trial streams on ``fpca/v1/ingest/{dataset}/{trial}``: one start message, frames, one end message (see
+# ``service/ingest``). Frames are JSON (``{"seq": 0, "values": [...] | [[...], ...]}``) or the binary form below.
+
+IngestUnit = Literal["rad", "deg", "unit", "m", "cm", "mm", "N"]
+FRAMES_ENCODING = "application/octet-stream;fpca-frames-v1"  # the Zenoh encoding of a binary frames message
+FRAMES_MAGIC = b"FPF1"
+FRAMES_HEADER = struct.Struct("<4sIIIQ")  # magic, n_frames, n_dof, reserved (0), seq of the first frame: 24 bytes
+
+
+class IngestStartIn(WireModel):
+    """The first message of a trial: what its frames hold. ``dof_names`` are the columns of every frame (arm DOF,
+    glove sensors, or every BVH channel ``Joint.Xrotation`` when a ``skeleton`` comes with them)."""
+
+    dof_names: list[Annotated[str, StringConstraints(min_length=1, max_length=200)]] = Field(
+        min_length=1, max_length=2000)
+    units: list[IngestUnit] = Field(min_length=1, max_length=2000, description="one per DOF")
+    frame_rate: Positive = Field(description="Hz")
+    label: Name | None = Field(default=None, description="the motion class, when known (builds use it)")
+    skeleton: Annotated[str, StringConstraints(max_length=1_000_000)] | None = Field(
+        default=None, description="BVH HIERARCHY text; the frames are then its channels in file order")
+    classify_with: Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9._-]{1,100}(@([0-9]+|latest))?$")] | None = (
+        Field(default=None, description="name@version of the kernel set to classify with (default: the latest "
+                                        "default)"))
+    token: str | None = Field(default=None, description="the service's FPCA_TOKEN, when it has one (never stored)")
+
+    @model_validator(mode="after")
+    def _one_unit_per_dof(self) -> IngestStartIn:
+        if len(self.units) != len(self.dof_names):
+            raise ValueError(f"{len(self.units)} units for {len(self.dof_names)} dof_names")
+        return self
+
+
+class IngestTrialIn(WireModel):
+    """A whole trial in one request (``POST /v1/datasets/{dataset}/trials``): the start document and its frames."""
+
+    trial: Name
+    start: IngestStartIn
+    frames: list[list[Number]] = Field(min_length=1, max_length=1_000_000, description="n_frames x n_dof")
+
+
+class TrialClassification(WireModel):
+    """How a trial was classified when it ended (or why it could not be)."""
+
+    label: str | None = Field(default=None, alias="class")
+    distances: dict[str, float] | None = None
+    scores: list[list[float]] | None = None
+    outlier: bool | None = None
+    kernel_set: KernelSetRef | None = None
+    error: ErrorBody | None = None
+
+
+class TrialOut(WireModel):
+    """A trial of an ingest dataset: ``receiving`` (streaming now), ``complete`` (ended; part of the dataset) or
+    ``incomplete`` (its stream stopped: what arrived is kept, builds leave it out)."""
+
+    dataset: str
+    trial: str
+    state: Literal["receiving", "complete", "incomplete"]
+    n_frames: int
+    dof_names: list[str]
+    units: list[str]
+    frame_rate: float
+    label: str | None = None
+    has_skeleton: bool
+    started_at: str
+    ended_at: str | None = None
+    reason: str | None = Field(default=None, description="why an incomplete trial stopped")
+    classification: TrialClassification | None = None
+
+
+class TrialFramesOut(TrialOut):
+    frames: list[list[float]] = Field(description="n_frames x n_dof, as received (bit-identical float64)")
+
+
+class IngestDatasetOut(WireModel):
+    """An ingest dataset: its trials; sealed ones are frozen and content-addressed (``id``, ``digest``)."""
+
+    name: str
+    kind: Literal["ingest"] = "ingest"
+    created_at: str
+    sealed: bool
+    id: str | None = Field(default=None, description="the sealed dataset's id (ds-...), builds accept it")
+    digest: str | None = Field(default=None, description="SHA-256 over the complete trials (sealed only)")
+    n_trials: int
+    n_complete: int
+    n_frames: int
+    trials: list[TrialOut]
+
+
+class TrialEventOut(WireModel):
+    """Published on ``fpca/v1/events/trials/{dataset}/{trial}`` when a trial ends."""
+
+    dataset: str
+    trial: str
+    state: Literal["complete", "incomplete"]
+    n_frames: int
+    reason: str | None = None
+    classification: TrialClassification | None = None
+
+
+def encode_frames(seq: int, frames: Any) -> bytes:
+    """A binary frames message: the 24-byte header (``FRAMES_HEADER``) then the frames as little-endian float64,
+    frame after frame. ``frames``: a float64 array (n_frames, n_dof)."""
+    import numpy as np
+
+    data = np.ascontiguousarray(frames, dtype="<f8")
+    if data.ndim != 2:
+        raise ValueError(f"frames must be (n_frames, n_dof), got shape {data.shape}")
+    return FRAMES_HEADER.pack(FRAMES_MAGIC, data.shape[0], data.shape[1], 0, seq) + data.tobytes()
+
+
+def decode_frames(payload: bytes) -> tuple[int, Any]:
+    """(seq, frames (n_frames, n_dof) float64) of a binary frames message; ValueError naming what is wrong."""
+    import numpy as np
+
+    if len(payload) < FRAMES_HEADER.size:
+        raise ValueError(f"binary frames: {len(payload)} bytes, shorter than the {FRAMES_HEADER.size}-byte header")
+    magic, n_frames, n_dof, _reserved, seq = FRAMES_HEADER.unpack_from(payload)
+    if magic != FRAMES_MAGIC:
+        raise ValueError(f"binary frames: magic {magic!r}, expected {FRAMES_MAGIC!r}")
+    expected = FRAMES_HEADER.size + 8 * n_frames * n_dof
+    if len(payload) != expected or n_frames == 0 or n_dof == 0:
+        raise ValueError(f"binary frames: {len(payload)} bytes for {n_frames} frames x {n_dof} values "
+                         f"(expected {expected})")
+    frames = np.frombuffer(payload, dtype="<f8", offset=FRAMES_HEADER.size).reshape(n_frames, n_dof)
+    return int(seq), frames.astype(np.float64)

@@ -56,6 +56,7 @@ class ZenohNode:
         self._declared: list[Any] = []
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="fpca-zenoh")
         self._unsubscribe: Callable[[], None] | None = None
+        self._ingest: Any = None  # live ingest (service/ingest)
 
     def open(self) -> None:
         s = self.service.settings
@@ -71,6 +72,9 @@ class ZenohNode:
             self.session.liveliness().declare_token(f"{ROOT}/nodes/{s.node_id}"),
         ]
         self._unsubscribe = self.service.subscribe(self._on_event)
+        from service.ingest.node import IngestNode
+
+        self._ingest = IngestNode(self.service, self.session)
         self.service.zenoh_up = True
         log.info("zenoh %s node %s listening on %s", s.zenoh_mode, s.node_id, ", ".join(s.endpoints("listen")))
 
@@ -78,6 +82,9 @@ class ZenohNode:
         self.service.zenoh_up = False
         if self._unsubscribe is not None:
             self._unsubscribe()
+        if self._ingest is not None:
+            self._ingest.close()
+            self._ingest = None
         self._pool.shutdown(wait=True, cancel_futures=True)
         for item in reversed(self._declared):
             try:

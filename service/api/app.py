@@ -13,7 +13,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
 import fpca
-from service.api import datasets, errors, health, jobs, kernel_sets
+from service.api import datasets, errors, health, ingest, jobs, kernel_sets
 from service.api.metrics import Metrics, MetricsMiddleware
 from service.handlers import Service
 from service.schemas import BuildRequestIn, ClassifyRequestIn, PlanRequestIn
@@ -77,6 +77,7 @@ def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, z
     errors.install(app)
     for module in (health, kernel_sets, jobs, datasets):
         app.include_router(module.router)
+    app.include_router(ingest.router)
     app.state.metrics = Metrics()
     app.add_middleware(MetricsMiddleware, metrics=app.state.metrics)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]

@@ -11,7 +11,7 @@ from starlette.datastructures import UploadFile
 from service.api.deps import ServiceDep, require_token
 from service.api.errors import ERROR_RESPONSES
 from service.handlers import Service, ServiceError
-from service.schemas import DatasetList, DatasetOut
+from service.schemas import DatasetList, DatasetOut, IngestDatasetOut
 
 router = APIRouter(tags=["datasets"])
 UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-data": {"schema": {
@@ -61,9 +61,14 @@ def list_datasets(svc: ServiceDep) -> DatasetList:
     return svc.list_datasets()
 
 
-@router.get("/v1/datasets/{dataset_id}", response_model=DatasetOut, responses={404: ERROR_RESPONSES[404]})
-def dataset(dataset_id: Annotated[str, Path(pattern=r"^[A-Za-z0-9._-]{1,100}$")], svc: ServiceDep) -> DatasetOut:
-    return svc.dataset(dataset_id)
+@router.get("/v1/datasets/{dataset_id}", response_model=DatasetOut | IngestDatasetOut,
+            responses={404: ERROR_RESPONSES[404]}, summary="an uploaded dataset, or an ingest dataset (its trials)")
+def dataset(dataset_id: Annotated[str, Path(pattern=r"^[A-Za-z0-9._-]{1,100}$")],
+            svc: ServiceDep) -> DatasetOut | IngestDatasetOut:
+    from service.api.ingest import ingest_dataset
+
+    found = None if svc.store.dataset(dataset_id) is not None else ingest_dataset(svc, dataset_id)
+    return found if found is not None else svc.dataset(dataset_id)
 
 
 @router.get("/v1/recordings/{sha}", response_class=Response, responses={

@@ -1,0 +1,58 @@
+"""Ingest datasets over HTTP: a trial's frames (JSON, CSV or BVH), a whole trial in one request, sealing.
+
+``GET /v1/datasets/{dataset}`` answers for ingest datasets too (the route in :mod:`service.api.datasets`
+asks :func:`ingest_dataset` when the id is no upload). The streams themselves arrive over Zenoh
+(:mod:`service.ingest`).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Depends, Path, Query
+from fastapi.responses import Response
+
+from service.api.deps import ServiceDep, json_body, require_token
+from service.api.errors import ERROR_RESPONSES
+from service.handlers import Service, not_found
+from service.ingest.recorder import recorder_of
+from service.schemas import NAME_PATTERN, IngestDatasetOut, IngestTrialIn, TrialFramesOut, TrialOut
+
+router = APIRouter(prefix="/v1/datasets", tags=["ingest"])
+DatasetArg = Annotated[str, Path(pattern=NAME_PATTERN, description="an ingest dataset's name (or sealed id)")]
+TrialArg = Annotated[str, Path(pattern=NAME_PATTERN, description="the trial's name")]
+
+
+def ingest_dataset(svc: Service, dataset: str) -> IngestDatasetOut | None:
+    """The ingest dataset named ``dataset`` (or sealed as that id), or None."""
+    return recorder_of(svc).dataset_out(dataset)
+
+
+@router.get("/{dataset}/trials/{trial}", response_model=TrialFramesOut, responses={
+    200: {"content": {"text/csv": {}, "text/plain": {}}, "description": "json (default), csv, or bvh"},
+    404: ERROR_RESPONSES[404], 422: ERROR_RESPONSES[422]},
+    summary="a trial's frames as received: json, csv (a time column t, then one column per DOF) or bvh")
+def trial(dataset: DatasetArg, trial: TrialArg, svc: ServiceDep,
+          format: Literal["json", "csv", "bvh"] = Query("json", description="bvh needs a skeleton")) -> Response:
+    body, media = recorder_of(svc).trial_document(dataset, trial, format)
+    return Response(body, media_type=media)
+
+
+@router.post("/{dataset}/trials", status_code=201, response_model=TrialOut,
+             dependencies=[Depends(require_token), Depends(json_body)],
+             responses={k: ERROR_RESPONSES[k] for k in (400, 401, 403, 409, 413, 422)},
+             summary="a whole trial in one request (the stream's start document and its frames); classified")
+def post_trial(dataset: DatasetArg, doc: IngestTrialIn, svc: ServiceDep) -> Response:
+    out = recorder_of(svc).post_trial(dataset, doc.model_dump(by_alias=True, exclude_unset=True))
+    return Response(out.model_dump_json(by_alias=True), status_code=201, media_type="application/json",
+                    headers={"Location": f"/v1/datasets/{dataset}/trials/{out.trial}"})
+
+
+@router.post("/{dataset}/seal", response_model=IngestDatasetOut, dependencies=[Depends(require_token)],
+             responses={k: ERROR_RESPONSES[k] for k in (401, 403, 404, 409)},
+             summary="freeze an ingest dataset: no new trials; content-addressed id and digest of its complete trials")
+def seal(dataset: DatasetArg, svc: ServiceDep) -> IngestDatasetOut:
+    found = recorder_of(svc).storage.dataset(dataset)
+    if found is None:
+        raise not_found(f"no ingest dataset {dataset!r}", field="dataset")
+    return recorder_of(svc).seal(dataset)

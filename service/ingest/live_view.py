@@ -1,0 +1,72 @@
+"""Ingested frames on the service's live Rerun stream, as they arrive.
+
+Entities per trial (``{dataset}/{trial}``)::
+
+    /ingest/{dataset}/{trial}/values      Scalars, one wide entity: every DOF of every frame (names static)
+    /ingest/{dataset}/{trial}/skeleton    Points3D, the joints (file's length unit), when a skeleton came
+    /ingest/{dataset}/{trial}/bones       LineStrips3D, parent -> child segments
+
+on the timelines ``frame`` (the frame's ``seq``) and ``t`` (seconds, seq / frame rate). Batches go out with
+``send_columns`` (one call per batch and entity, not one ``log`` per frame).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import rerun as rr
+
+from fpca.io.bvh import BvhMotion, Skeleton, forward_kinematics
+
+if TYPE_CHECKING:
+    from service.live import LiveRecording
+
+ROOT = "/ingest"
+
+
+def entity(dataset: str, trial: str) -> str:
+    return f"{ROOT}/{dataset}/{trial}"
+
+
+def log_start(live: LiveRecording | None, dataset: str, trial: str, dof_names: list[str]) -> None:
+    """Name the series of a new trial (static)."""
+    if live is None:
+        return
+
+    def write(rec: rr.RecordingStream) -> None:
+        rec.log(f"{entity(dataset, trial)}/values", rr.SeriesLines(names=dof_names), static=True)
+
+    live.log(write)
+
+
+def log_frames(live: LiveRecording | None, dataset: str, trial: str, first_seq: int, frames: np.ndarray,
+               frame_rate: float, skeleton: Skeleton | None) -> None:
+    """One batch of frames (n, n_dof) whose first is ``first_seq``; the skeleton animated when there is one."""
+    if live is None or len(frames) == 0:
+        return
+    n, n_dof = frames.shape
+    seqs = np.arange(first_seq, first_seq + n)
+    indexes = [rr.TimeColumn("frame", sequence=seqs), rr.TimeColumn("t", duration=seqs / frame_rate)]
+    base = entity(dataset, trial)
+    positions = _joint_positions(skeleton, frames, frame_rate) if skeleton is not None else None
+
+    def write(rec: rr.RecordingStream) -> None:
+        rec.send_columns(f"{base}/values", indexes=indexes,
+                         columns=rr.Scalars.columns(scalars=frames.reshape(-1)).partition([n_dof] * n))
+        if positions is not None and skeleton is not None:
+            n_joints = positions.shape[1]
+            rec.send_columns(f"{base}/skeleton", indexes=indexes,
+                             columns=rr.Points3D.columns(positions=positions.reshape(-1, 3)).partition([n_joints] * n))
+            bones = [(j.parent, i) for i, j in enumerate(skeleton.joints) if j.parent >= 0]
+            strips = [positions[f, [p, c]] for f in range(n) for p, c in bones]
+            rec.send_columns(f"{base}/bones", indexes=indexes,
+                             columns=rr.LineStrips3D.columns(strips=strips).partition([len(bones)] * n))
+
+    live.log(write)
+
+
+def _joint_positions(skeleton: Skeleton, frames: np.ndarray, frame_rate: float) -> np.ndarray:
+    """Global joint positions (n_frames, n_joints, 3) of a batch of BVH channel frames."""
+    positions = forward_kinematics(BvhMotion(skeleton, frames, 1.0 / frame_rate))
+    return np.stack([positions[j.name] for j in skeleton.joints], axis=1)

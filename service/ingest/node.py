@@ -1,0 +1,129 @@
+"""The ingest subscriber of a service's Zenoh session: ``fpca/v1/ingest/{dataset}/{trial}`` and the publishers'
+liveliness tokens on the same keys.
+
+Zenoh runs subscriber callbacks on its own threads: they only queue the message (a size check, no parsing, no
+SQLite). One worker thread handles the queue in order, writes buffered frames every ``FLUSH_INTERVAL_S`` (one
+transaction for every trial), and stops trials that time out or whose publisher's token went away.
+``FPCA_INGEST_TIMEOUT_S`` (default 10) is how long a trial may stay silent.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import queue
+import threading
+import time
+from typing import TYPE_CHECKING, Any
+
+import zenoh
+
+from service.ingest.recorder import RESTART_REASON, recorder_of
+from service.ingest.streams import TrialStreams
+
+if TYPE_CHECKING:
+    from service.handlers import Service
+
+log = logging.getLogger("fpca.ingest")
+ROOT = "fpca/v1"
+KEYS = f"{ROOT}/ingest/*/*"
+FLUSH_INTERVAL_S = 0.05
+EXPIRE_INTERVAL_S = 0.25
+MAX_DRAIN = 2000  # messages handled between two clock checks
+_STOP = object()
+
+
+def ingest_timeout() -> float:
+    return float(os.environ.get("FPCA_INGEST_TIMEOUT_S", "10"))
+
+
+class IngestNode:
+    """Subscribes, queues, and runs the worker; :meth:`close` ends open trials as incomplete."""
+
+    def __init__(self, service: Service, session: Any) -> None:
+        self.recorder = recorder_of(service)
+        self.streams = TrialStreams(self.recorder, timeout_s=ingest_timeout(),
+                                    max_message_bytes=service.settings.max_body_bytes)
+        self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
+        self._session = session
+        self._remove_sink = self.recorder.add_sink(self._publish)
+        self._worker = threading.Thread(target=self._run, name="fpca-ingest", daemon=True)
+        self._worker.start()
+        self._declared = [session.declare_subscriber(KEYS, self._on_sample),
+                          session.liveliness().declare_subscriber(KEYS, self._on_token)]
+
+    def _publish(self, key: str, payload: bytes) -> None:
+        self._session.put(key, payload, encoding=zenoh.Encoding.APPLICATION_JSON,
+                          congestion_control=zenoh.CongestionControl.BLOCK)
+
+    # ------------------------------------------------------------------ Zenoh threads: queue only
+    def _on_sample(self, sample: Any) -> None:
+        now = time.monotonic()
+        parts = str(sample.key_expr).split("/")
+        size = len(sample.payload)
+        payload: bytes | int = size if size > self.streams.max_message_bytes else sample.payload.to_bytes()
+        binary = str(sample.encoding).startswith("application/octet-stream")
+        self._queue.put(("message", parts[3], parts[4], payload, binary, now))
+
+    def _on_token(self, sample: Any) -> None:
+        if sample.kind == zenoh.SampleKind.DELETE:
+            parts = str(sample.key_expr).split("/")
+            self._queue.put(("gone", parts[3], parts[4], time.monotonic()))
+
+    # ------------------------------------------------------------------ the worker
+    def _run(self) -> None:
+        next_flush = next_expire = time.monotonic()
+        stopping = False
+        while not stopping:
+            wait = max(0.0, min(next_flush, next_expire) - time.monotonic())
+            try:
+                item = self._queue.get(timeout=wait)
+            except queue.Empty:
+                item = None
+            handled = 0
+            while item is not None:
+                if item is _STOP:
+                    stopping = True
+                    break
+                self._handle(item)
+                handled += 1
+                if handled >= MAX_DRAIN:
+                    break
+                try:
+                    item = self._queue.get_nowait()
+                except queue.Empty:
+                    item = None
+            now = time.monotonic()
+            if now >= next_flush or stopping:
+                self._guarded(self.streams.flush)
+                next_flush = now + FLUSH_INTERVAL_S
+            if now >= next_expire:
+                self._guarded(self.streams.expire, now)
+                next_expire = now + EXPIRE_INTERVAL_S
+        self._guarded(self.streams.close, RESTART_REASON)
+
+    def _handle(self, item: tuple[Any, ...]) -> None:
+        if item[0] == "message":
+            _, dataset, trial, payload, binary, received = item
+            self._guarded(self.streams.message, dataset, trial, payload, binary, received)
+        else:
+            _, dataset, trial, at = item
+            self.streams.publisher_gone(dataset, trial, at)
+
+    @staticmethod
+    def _guarded(fn: Any, *args: Any) -> None:
+        try:
+            fn(*args)
+        except Exception:  # noqa: BLE001 - the worker must keep ingesting the other streams
+            log.exception("ingest worker: %s failed", getattr(fn, "__name__", fn))
+
+    def close(self) -> None:
+        """Stop subscribing, write what is buffered, end open trials as incomplete."""
+        for item in self._declared:
+            try:
+                item.undeclare()
+            except Exception:  # noqa: BLE001 - closing
+                log.debug("undeclare failed", exc_info=True)
+        self._queue.put(_STOP)
+        self._worker.join(timeout=30)
+        self._remove_sink()

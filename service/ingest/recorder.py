@@ -1,0 +1,315 @@
+"""The ingest use cases, once, for Zenoh streams and HTTP: begin a trial, store frames, end it (classified and
+announced), report bad streams, show and seal datasets, and hand a dataset to a build.
+
+Events (sent to every sink, e.g. the Zenoh node's publisher; JSON):
+
+- ``fpca/v1/events/trials/{dataset}/{trial}``: a trial ended (:class:`~service.schemas.TrialEventOut`, its
+  classification inside)
+- ``fpca/v1/events/errors/{dataset}/{trial}``: a bad message or stream (the wire's error body plus ``dataset``,
+  ``trial``)
+- ``fpca/v1/events/ingest/{dataset}/{trial}``: ``{"dataset", "trial", "stored": n}`` after each write (the
+  frames now durable; publishers and the benchmark measure latency by it)
+"""
+
+from __future__ import annotations
+
+import hmac
+import logging
+import threading
+import weakref
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+import orjson
+
+from fpca.errors import FpcaError, InputError
+from fpca.io.bvh import Skeleton
+from service.handlers import ServiceError, invalid, not_found, parse
+from service.ingest import live_view
+from service.ingest.storage import Batch, IngestStore, TrialConflict, TrialRow
+from service.ingest.trials import channel_names, motion_set, motion_trial, parse_skeleton, trial_bvh, trial_csv
+from service.schemas import (
+    NAME_RE,
+    ClassifyRequestIn,
+    ErrorBody,
+    IngestDatasetOut,
+    IngestStartIn,
+    IngestTrialIn,
+    TrialClassification,
+    TrialEventOut,
+    TrialOut,
+    parse_ref,
+)
+
+if TYPE_CHECKING:
+    from fpca.motion import MotionSet
+    from service.handlers import Service
+
+log = logging.getLogger("fpca.ingest")
+ROOT = "fpca/v1"
+RESTART_REASON = "the service stopped while the trial streamed"
+Sink = Callable[[str, bytes], None]
+
+
+@dataclass(frozen=True)
+class OpenTrial:
+    """What the stream of a begun trial needs to check and log its frames."""
+
+    dataset: str
+    trial: str
+    n_dof: int
+    frame_rate: float
+    skeleton: Skeleton | None
+
+
+class Recorder:
+    """Ingest over one service's store. Thread-safe (the store serialises writes; sinks are called in turn)."""
+
+    def __init__(self, service: Service) -> None:
+        self.service = service
+        self.storage = IngestStore(service.store)
+        self._sinks: list[Sink] = []
+        self._lock = threading.Lock()
+        for dataset, trial in self.storage.interrupt_receiving(RESTART_REASON):
+            log.warning("trial %s/%s was streaming when the service stopped: kept as incomplete", dataset, trial)
+
+    # ------------------------------------------------------------------ events
+    def add_sink(self, sink: Sink) -> Callable[[], None]:
+        with self._lock:
+            self._sinks.append(sink)
+        return lambda: self._remove_sink(sink)
+
+    def _remove_sink(self, sink: Sink) -> None:
+        with self._lock:
+            if sink in self._sinks:
+                self._sinks.remove(sink)
+
+    def emit(self, key: str, doc: dict[str, Any]) -> None:
+        payload = orjson.dumps(doc, option=orjson.OPT_SERIALIZE_NUMPY)
+        for sink in list(self._sinks):
+            try:
+                sink(key, payload)
+            except Exception:  # noqa: BLE001 - one broken sink must not stop ingest
+                log.debug("event sink failed", exc_info=True)
+
+    def error(self, dataset: str, trial: str, exc: ServiceError) -> None:
+        """Report a bad message or stream on ``fpca/v1/events/errors/{dataset}/{trial}``."""
+        log.warning("ingest %s/%s: %s", dataset, trial, exc.body.message)
+        body = exc.body.model_dump(exclude_none=True)
+        self.emit(f"{ROOT}/events/errors/{dataset}/{trial}", {**body, "dataset": dataset, "trial": trial})
+
+    # ------------------------------------------------------------------ streams
+    def begin(self, dataset: str, trial: str, start: bytes | dict[str, Any] | IngestStartIn,
+              *, check_token: bool = True) -> OpenTrial:
+        """Validate a start document and record the trial as receiving; ServiceError naming the problem."""
+        check_names(dataset, trial)
+        doc = parse(IngestStartIn, start)
+        if check_token:
+            check_start_token(doc.token, self.service.settings.token)
+        skeleton = None
+        if doc.skeleton is not None:
+            try:
+                skeleton = parse_skeleton(doc.skeleton, f"{dataset}/{trial} start.skeleton")
+            except FpcaError as exc:
+                raise invalid(str(exc), field="start.skeleton") from None
+            if skeleton.n_channels != len(doc.dof_names):
+                raise invalid(f"the skeleton has {skeleton.n_channels} channels but dof_names lists "
+                              f"{len(doc.dof_names)} (frames are every channel, e.g. "
+                              f"{', '.join(channel_names(skeleton)[:3])}, ...)", field="start.dof_names")
+        if doc.classify_with is not None:
+            parse_ref(doc.classify_with)
+        stored = doc.model_dump(by_alias=True, exclude={"token"}, exclude_none=True)
+        try:
+            self.storage.begin_trial(dataset, trial, stored)
+        except TrialConflict as exc:
+            raise ServiceError(409, "conflict", str(exc), field="trial") from None
+        live_view.log_start(self.service.live, dataset, trial, doc.dof_names)
+        return OpenTrial(dataset, trial, len(doc.dof_names), doc.frame_rate, skeleton)
+
+    def store(self, batches: Iterable[tuple[OpenTrial, int, np.ndarray]]) -> None:
+        """Write frame batches ``(trial, first seq, frames)`` in one transaction, then log them live and tell
+        how many frames of each trial are stored."""
+        items = list(batches)
+        if not items:
+            return
+        self.storage.append(Batch(t.dataset, t.trial, seq, frames) for t, seq, frames in items)
+        self._after_store(items)
+
+    def _after_store(self, items: list[tuple[OpenTrial, int, np.ndarray]]) -> None:
+        stored: dict[tuple[str, str], int] = {}
+        for t, seq, frames in items:
+            live_view.log_frames(self.service.live, t.dataset, t.trial, seq, frames, t.frame_rate, t.skeleton)
+            stored[(t.dataset, t.trial)] = seq + len(frames)
+        for (dataset, trial), n in stored.items():
+            self.emit(f"{ROOT}/events/ingest/{dataset}/{trial}", {"dataset": dataset, "trial": trial, "stored": n})
+
+    def end(self, t: OpenTrial, complete: bool, reason: str | None = None,
+            last: list[tuple[int, np.ndarray]] | None = None) -> TrialEventOut:
+        """End a trial: its last frames and state in one transaction; a complete trial is classified; the trial
+        event goes out."""
+        last = last or []
+        self.storage.end_trial(t.dataset, t.trial, "complete" if complete else "incomplete", reason,
+                               [Batch(t.dataset, t.trial, seq, f) for seq, f in last])
+        if last:
+            self._after_store([(t, seq, f) for seq, f in last])
+        row = self.storage.trial(t.dataset, t.trial)
+        assert row is not None
+        classification = None
+        if complete:
+            classification = self.classify(row)
+            self.storage.set_classification(t.dataset, t.trial, classification.model_dump(by_alias=True,
+                                                                                          exclude_none=True))
+        else:
+            log.warning("trial %s/%s incomplete after %d frames: %s", t.dataset, t.trial, row.n_frames, reason)
+        event = TrialEventOut(dataset=t.dataset, trial=t.trial, state="complete" if complete else "incomplete",
+                              n_frames=row.n_frames, reason=reason, classification=classification)
+        self.emit(f"{ROOT}/events/trials/{t.dataset}/{t.trial}", event.model_dump(by_alias=True, exclude_none=True))
+        return event
+
+    # ------------------------------------------------------------------ classification
+    def classify(self, row: TrialRow) -> TrialClassification:
+        """The class of a stored trial by ``classify_with`` (or the latest default kernel set), or the error."""
+        ref = row.start.get("classify_with") or self.service.settings.default_kernel_set
+        try:
+            name, version = parse_ref(ref)
+            trial = motion_trial(row, self.frames_of(row))
+            ks_row = self.service.resolve(name, version)
+            ks = self.service.kernel_set_of(ks_row)
+            if tuple(trial.dof_names) != tuple(ks.dof_names):
+                raise invalid(f"the trial's DOF ({', '.join(trial.dof_names[:6])}) are not those of "
+                              f"{name}@{ks_row.version} ({', '.join(ks.dof_names)})", field="start.classify_with")
+            units: Literal["rad", "deg"] = "deg" if set(trial.units) == {"deg"} else "rad"
+            request = ClassifyRequestIn(frames=trial.data.tolist(), units=units)
+            found = self.service.classify(name, version, request)
+        except ServiceError as exc:
+            return TrialClassification(error=exc.body)
+        except (FpcaError, ValueError) as exc:
+            return TrialClassification(error=ErrorBody(code="invalid_request", message=str(exc)))
+        return TrialClassification(label=found.label, distances=found.distances, scores=found.scores,
+                                   outlier=found.outlier, kernel_set=found.kernel_set)
+
+    # ------------------------------------------------------------------ HTTP: a whole trial
+    def post_trial(self, dataset: str, body: bytes | dict[str, Any]) -> TrialOut:
+        """A whole trial in one request: the same start document as a stream, then its frames."""
+        doc = parse(IngestTrialIn, body)
+        widths = [i for i, f in enumerate(doc.frames) if len(f) != len(doc.start.dof_names)]
+        if widths:
+            i = widths[0]
+            raise invalid(f"frames[{i}]: {len(doc.frames[i])} values for {len(doc.start.dof_names)} dof_names",
+                          field=f"frames[{i}]")
+        frames = np.asarray(doc.frames, dtype=np.float64)
+        t = self.begin(dataset, doc.trial, doc.start, check_token=False)  # HTTP checks the bearer token
+        self.end(t, True, last=[(0, frames)])
+        return self.trial_out(dataset, doc.trial)
+
+    # ------------------------------------------------------------------ views
+    def frames_of(self, row: TrialRow) -> np.ndarray:
+        return self.storage.frames(row.dataset, row.trial, len(row.start["dof_names"]))
+
+    def dataset_out(self, name: str) -> IngestDatasetOut | None:
+        found = self.storage.dataset(name) or self.storage.dataset_by_id(name)
+        if found is None:
+            return None
+        trials = [trial_out(r) for r in self.storage.trials(found["name"])]
+        return IngestDatasetOut(name=found["name"], created_at=found["created_at"],
+                                sealed=found["sealed_at"] is not None, id=found["id"], digest=found["digest"],
+                                n_trials=len(trials), n_complete=sum(t.state == "complete" for t in trials),
+                                n_frames=sum(t.n_frames for t in trials), trials=trials)
+
+    def _row(self, dataset: str, trial: str) -> TrialRow:
+        found = self.storage.dataset(dataset) or self.storage.dataset_by_id(dataset)
+        row = self.storage.trial(found["name"], trial) if found is not None else None
+        if row is None:
+            raise not_found(f"no trial {trial!r} in ingest dataset {dataset!r}", field="trial")
+        return row
+
+    def trial_out(self, dataset: str, trial: str) -> TrialOut:
+        return trial_out(self._row(dataset, trial))
+
+    def trial_document(self, dataset: str, trial: str, fmt: str) -> tuple[bytes, str]:
+        """(body, media type) of a trial as ``json`` (TrialFramesOut), ``csv`` or ``bvh``."""
+        row = self._row(dataset, trial)
+        frames = self.frames_of(row)
+        if fmt == "csv":
+            return trial_csv(row, frames).encode(), "text/csv"
+        if fmt == "bvh":
+            try:
+                return trial_bvh(row, frames).encode(), "text/plain"
+            except InputError as exc:
+                raise ServiceError(422, "invalid_request", exc.reason, field="format") from None
+        doc = trial_out(row).model_dump(by_alias=True)
+        doc["frames"] = frames
+        return orjson.dumps(doc, option=orjson.OPT_SERIALIZE_NUMPY), "application/json"
+
+    def seal(self, dataset: str) -> IngestDatasetOut:
+        if self.storage.dataset(dataset) is None:
+            raise not_found(f"no ingest dataset {dataset!r}", field="dataset")
+        busy = [r.trial for r in self.storage.trials(dataset) if r.state == "receiving"]
+        if busy:
+            raise ServiceError(409, "conflict", f"trial(s) {', '.join(busy)} still streaming: seal when they end",
+                               field="dataset")
+        self.storage.seal(dataset)
+        out = self.dataset_out(dataset)
+        assert out is not None
+        return out
+
+    # ------------------------------------------------------------------ builds
+    def build_source(self, dataset: str) -> dict[str, Any] | None:
+        """What a build of ``dataset`` (an ingest name or a sealed id) reads: its complete trials (rows and
+        frames, handed to the build worker) and their digest; None when it is no ingest dataset."""
+        found = self.storage.dataset(dataset) or self.storage.dataset_by_id(dataset)
+        if found is None:
+            return None
+        rows = [r for r in self.storage.trials(found["name"]) if r.state == "complete"]
+        if not rows:
+            raise invalid(f"ingest dataset {dataset!r} has no complete trials yet", field="dataset")
+        digest = found["digest"] or self.storage.digest(found["name"])
+        return {"name": found["name"], "digest": digest, "trials": [(r, self.frames_of(r)) for r in rows]}
+
+
+def trial_out(row: TrialRow) -> TrialOut:
+    s = row.start
+    return TrialOut(dataset=row.dataset, trial=row.trial, state=row.state, n_frames=row.n_frames,  # type: ignore[arg-type]
+                    dof_names=s["dof_names"], units=s["units"], frame_rate=s["frame_rate"], label=s.get("label"),
+                    has_skeleton=bool(s.get("skeleton")), started_at=row.started_at, ended_at=row.ended_at,
+                    reason=row.reason,
+                    classification=TrialClassification.model_validate(row.classification) if row.classification
+                    else None)
+
+
+def check_names(dataset: str, trial: str) -> None:
+    for what, value in (("dataset", dataset), ("trial", trial)):
+        if not NAME_RE.match(value):
+            raise invalid(f"{what} names match [A-Za-z0-9._-]{{1,100}}, got {value!r}", field=what)
+
+
+def check_start_token(given: str | None, token: str | None) -> None:
+    """With ``FPCA_TOKEN`` set, a start message carries it as ``"token"`` (compared in constant time)."""
+    if not token:
+        return
+    if not given:
+        raise ServiceError(401, "unauthorized", "this service has a token: the start message must carry "
+                                                "\"token\"", field="start.token")
+    if not hmac.compare_digest(given.encode(), token.encode()):
+        raise ServiceError(403, "forbidden", "the start message's token is not the service's", field="start.token")
+
+
+def ingest_motion_set(source: dict[str, Any], styles: list[str] | None) -> MotionSet:
+    """The motion set a build reads from :meth:`Recorder.build_source` (in the build worker)."""
+    return motion_set(source["trials"], f"ingest dataset {source['name']!r}", styles)
+
+
+_recorders: weakref.WeakKeyDictionary[Any, Recorder] = weakref.WeakKeyDictionary()
+_recorders_lock = threading.Lock()
+
+
+def recorder_of(service: Service) -> Recorder:
+    """The one recorder of a service (made on first use: trials a previous run left streaming become
+    incomplete then)."""
+    with _recorders_lock:
+        found = _recorders.get(service)
+        if found is None:
+            found = _recorders[service] = Recorder(service)
+        return found
