@@ -1,0 +1,133 @@
+"""Ingest in process: whole trials over HTTP (JSON, CSV and BVH back), sealing, the token of a stream's start
+message, and the documented binary frames encoding."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import struct
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from fpca.datasets.bandai import load_bandai
+from fpca.io.arm import read_arm_trial
+from fpca.io.glove_csv import read_glove_csv
+from fpca.kernel_build import build_kernel_set
+from service.api import create_app
+from service.ingest.recorder import recorder_of
+from service.ingest.streams import TrialStreams
+from service.schemas import decode_frames, encode_frames
+from service.settings import Settings
+
+AUTH = {"Authorization": "Bearer s3cret"}
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[TestClient]:
+    settings = Settings(home=tmp_path_factory.mktemp("home"), data=data_root, token="s3cret", rerun_live="none")
+    app = create_app(settings, jobs_enabled=False, zenoh_enabled=False, build_default=False)
+    with TestClient(app) as c:
+        kernel_set = build_kernel_set(load_bandai(data_root, styles=["normal", "elderly"]))
+        app.state.service.create_version("default", kernel_set, {"dataset": "test"})
+        yield c
+
+
+@pytest.fixture(scope="module")
+def raise_trial(data_root: Path) -> Any:
+    path = sorted((data_root / "bandai-namco-2" / "raise-up-right-hand").glob("*_elderly_*.bvh.gz"))[0]
+    return read_arm_trial(str(path), label="elderly")
+
+
+def whole_trial(trial: Any, name: str) -> dict[str, Any]:
+    return {"trial": name, "start": {"dof_names": list(trial.dof_names), "units": list(trial.units),
+                                     "frame_rate": trial.frame_rate, "label": trial.label},
+            "frames": trial.data.tolist()}
+
+
+def test_a_whole_trial_is_stored_classified_and_read_back_exactly(client: TestClient, raise_trial: Any,
+                                                                  tmp_path: Path) -> None:
+    r = client.post("/v1/datasets/posted/trials", json=whole_trial(raise_trial, "t1"), headers=AUTH)
+    assert r.status_code == 201, r.text
+    assert r.headers["location"] == "/v1/datasets/posted/trials/t1"
+    out = r.json()
+    assert out["state"] == "complete" and out["n_frames"] == raise_trial.n_frames
+    direct = client.post("/v1/kernel-sets/default/versions/latest/classify", json={"frames": raise_trial.data.tolist()})
+    assert out["classification"]["class"] == direct.json()["class"]
+    assert out["classification"]["distances"] == pytest.approx(direct.json()["distances"], rel=1e-12)
+
+    doc = client.get("/v1/datasets/posted/trials/t1").json()
+    assert np.array_equal(np.array(doc["frames"]), raise_trial.data)
+    csv = client.get("/v1/datasets/posted/trials/t1", params={"format": "csv"})
+    assert csv.status_code == 200 and csv.headers["content-type"].startswith("text/csv")
+    (tmp_path / "t1.csv").write_text(csv.text)
+    back = read_glove_csv(tmp_path / "t1.csv")  # an independent reader: time column t, one column per DOF
+    assert back.dof_names == raise_trial.dof_names and np.array_equal(back.data, raise_trial.data)
+    bvh = client.get("/v1/datasets/posted/trials/t1", params={"format": "bvh"})
+    assert bvh.status_code == 422 and bvh.json()["field"] == "format"
+
+
+def test_bad_whole_trials_get_4xx_naming_the_problem(client: TestClient, raise_trial: Any) -> None:
+    doc = whole_trial(raise_trial, "bad")
+    assert client.post("/v1/datasets/posted/trials", json=doc).status_code == 401
+    ragged = {**doc, "frames": [*doc["frames"][:3], doc["frames"][3][:2]]}
+    r = client.post("/v1/datasets/posted/trials", json=ragged, headers=AUTH)
+    assert r.status_code == 422 and r.json()["field"] == "frames[3]"
+    r = client.post("/v1/datasets/posted/trials", json={**doc, "frames": [[True] * 4] * 5}, headers=AUTH)
+    assert r.status_code == 422
+    client.post("/v1/datasets/posted/trials", json={**doc, "trial": "once"}, headers=AUTH)
+    r = client.post("/v1/datasets/posted/trials", json={**doc, "trial": "once"}, headers=AUTH)
+    assert r.status_code == 409 and "used before" in r.json()["message"]
+    assert client.get("/v1/datasets/nothing-here").status_code == 404
+    assert client.get("/v1/datasets/posted/trials/nothing-here").status_code == 404
+
+
+def test_sealing_freezes_the_dataset_under_the_digest_of_its_complete_trials(client: TestClient,
+                                                                            raise_trial: Any) -> None:
+    for name in ("a", "b"):
+        assert client.post("/v1/datasets/to-seal/trials", json=whole_trial(raise_trial, name),
+                           headers=AUTH).status_code == 201
+    sealed = client.post("/v1/datasets/to-seal/seal", headers=AUTH).json()
+    start = {"dof_names": list(raise_trial.dof_names), "units": list(raise_trial.units),
+             "frame_rate": raise_trial.frame_rate, "label": "elderly"}
+    per_trial = hashlib.sha256(json.dumps(start, sort_keys=True).encode() + raise_trial.data.astype("<f8").tobytes())
+    expected = hashlib.sha256(json.dumps([["a", per_trial.hexdigest()], ["b", per_trial.hexdigest()]]).encode())
+    assert sealed["sealed"] and sealed["digest"] == expected.hexdigest()
+    assert sealed["id"] == f"ds-{expected.hexdigest()[:16]}"
+    assert client.get(f"/v1/datasets/{sealed['id']}").json()["name"] == "to-seal"
+    r = client.post("/v1/datasets/to-seal/trials", json=whole_trial(raise_trial, "c"), headers=AUTH)
+    assert r.status_code == 409 and "sealed" in r.json()["message"]
+
+
+def test_a_stream_start_must_carry_the_token(client: TestClient) -> None:
+    recorder = recorder_of(client.app.state.service)  # type: ignore[attr-defined]
+    events: list[tuple[str, dict[str, Any]]] = []
+    remove = recorder.add_sink(lambda key, payload: events.append((key, json.loads(payload))))
+    streams = TrialStreams(recorder, timeout_s=10, max_message_bytes=10_000)
+    start = {"dof_names": ["a", "b"], "units": ["rad", "rad"], "frame_rate": 50.0}
+    try:
+        streams.message("tok", "none", json.dumps({"start": start}).encode(), False, 0.0)
+        streams.message("tok", "wrong", json.dumps({"start": {**start, "token": "guess"}}).encode(), False, 0.0)
+        streams.message("tok", "right", json.dumps({"start": {**start, "token": "s3cret"}}).encode(), False, 0.0)
+    finally:
+        remove()
+    codes = {key: body["code"] for key, body in events}
+    assert codes == {"fpca/v1/events/errors/tok/none": "unauthorized", "fpca/v1/events/errors/tok/wrong": "forbidden"}
+    assert list(streams.open) == [("tok", "right")]
+    assert "token" not in recorder.storage.trial("tok", "right").start  # type: ignore[union-attr]
+    streams.close("test over")
+
+
+def test_binary_frames_have_the_documented_layout() -> None:
+    frames = np.array([[0.1, -2.5, np.pi], [1e-300, 3.0, -0.0]])
+    by_hand = b"FPF1" + struct.pack("<IIIQ", 2, 3, 0, 41) + struct.pack("<6d", *frames.reshape(-1))
+    assert encode_frames(41, frames) == by_hand
+    seq, back = decode_frames(by_hand)
+    assert seq == 41 and back.tobytes() == frames.tobytes()
+    for bad, why in ((by_hand[:-1], "expected"), (b"XXXX" + by_hand[4:], "magic"), (by_hand[:10], "header")):
+        with pytest.raises(ValueError, match=why):
+            decode_frames(bad)
