@@ -10,6 +10,7 @@ import json
 import queue
 import subprocess
 import sys
+import time
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
@@ -68,6 +69,10 @@ def test_replayed_trials_are_stored_bit_identical_classified_built_and_seen_live
     try:
         session.declare_subscriber(f"fpca/v1/events/trials/{DATASET}/*",
                                    lambda s: events.put(json.loads(s.payload.to_bytes())))
+        watcher = subprocess.Popen(
+            [sys.executable, "-m", "clients.examples.watch_classifications", "--connect", served.zenoh_endpoint,
+             "--dataset", DATASET, "--count", str(len(raises))], cwd=PROJECT_ROOT, stdout=subprocess.PIPE, text=True)
+        time.sleep(3)  # the watcher subscribes before the first trial ends (a trial lasts >= 0.4 s at 4x)
         replay = subprocess.run(
             [sys.executable, "-m", "service.cli", "replay", *map(str, raises), "--dataset", DATASET, "--rate", "4",
              "--connect", served.zenoh_endpoint, "--wait", "60"],
@@ -77,9 +82,11 @@ def test_replayed_trials_are_stored_bit_identical_classified_built_and_seen_live
         while len(got) < len(raises):
             event = events.get(timeout=60)
             got[event["trial"]] = event
+        printed, _ = watcher.communicate(timeout=60)
     finally:
         viewer.stop()
         session.close()
+        watcher.kill()
 
     # every trial complete, every frame as the file has it, in order (JSON and BVH downloads)
     for path in raises:
@@ -102,6 +109,13 @@ def test_replayed_trials_are_stored_bit_identical_classified_built_and_seen_live
         assert c["class"] == direct["class"] and c["outlier"] == direct["outlier"]
         assert c["distances"] == pytest.approx(direct["distances"], rel=1e-9)
         assert c["kernel_set"]["name"] == "default" and c["kernel_set"]["version"] == 1
+
+    # the example subscriber printed each trial's class (the one the event carries)
+    lines = printed.splitlines()
+    assert len(lines) == len(raises), printed
+    for path in raises:
+        line = next(x for x in lines if x.startswith(f"{DATASET}/{trial_name(path)}: complete"))
+        assert f"class {got[trial_name(path)]['classification']['class']}" in line
 
     status, dataset = http_json(f"{served.base_url}/v1/datasets/{DATASET}")
     assert status == 200 and dataset["kind"] == "ingest"

@@ -12,7 +12,9 @@ on the timelines ``frame`` (the frame's ``seq``) and ``t`` (seconds, seq / frame
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+import threading
+import time
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import rerun as rr
@@ -23,6 +25,7 @@ if TYPE_CHECKING:
     from service.live import LiveRecording
 
 ROOT = "/ingest"
+LIVE_INTERVAL_S = 0.25  # frames go to the viewer at most this often per trial (each send costs ~1 ms)
 
 
 def entity(dataset: str, trial: str) -> str:
@@ -64,6 +67,39 @@ def log_frames(live: LiveRecording | None, dataset: str, trial: str, first_seq: 
                              columns=rr.LineStrips3D.columns(strips=strips).partition([len(bones)] * n))
 
     live.log(write)
+
+
+class LiveBuffer:
+    """Stored frames waiting to be logged live, per trial: sent every ``LIVE_INTERVAL_S`` (and when a trial
+    ends), so a viewer sees a 4 Hz update of every trial whatever the frame rate."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._pending: dict[tuple[str, str], tuple[Any, int, list[np.ndarray]]] = {}
+        self._due = 0.0
+
+    def add(self, trial: Any, first_seq: int, frames: np.ndarray) -> None:
+        with self._lock:
+            key = (trial.dataset, trial.trial)
+            if key in self._pending:
+                self._pending[key][2].append(frames)
+            else:
+                self._pending[key] = (trial, first_seq, [frames])
+
+    def send(self, live: LiveRecording | None, ended: Any = None) -> None:
+        """Log what is due: everything once the interval has passed, else only the ``ended`` trial's frames."""
+        now = time.monotonic()
+        with self._lock:
+            if now >= self._due:
+                batches, self._pending = list(self._pending.values()), {}
+                self._due = now + LIVE_INTERVAL_S
+            elif ended is not None and (ended.dataset, ended.trial) in self._pending:
+                batches = [self._pending.pop((ended.dataset, ended.trial))]
+            else:
+                return
+        for t, seq, parts in batches:
+            frames = parts[0] if len(parts) == 1 else np.concatenate(parts)
+            log_frames(live, t.dataset, t.trial, seq, frames, t.frame_rate, t.skeleton)
 
 
 def _joint_positions(skeleton: Skeleton, frames: np.ndarray, frame_rate: float) -> np.ndarray:

@@ -72,6 +72,7 @@ class Recorder:
         self.storage = IngestStore(service.store)
         self._sinks: list[Sink] = []
         self._lock = threading.Lock()
+        self._live = live_view.LiveBuffer()
         for dataset, trial in self.storage.interrupt_receiving(RESTART_REASON):
             log.warning("trial %s/%s was streaming when the service stopped: kept as incomplete", dataset, trial)
 
@@ -137,11 +138,12 @@ class Recorder:
         self.storage.append(Batch(t.dataset, t.trial, seq, frames) for t, seq, frames in items)
         self._after_store(items)
 
-    def _after_store(self, items: list[tuple[OpenTrial, int, np.ndarray]]) -> None:
+    def _after_store(self, items: list[tuple[OpenTrial, int, np.ndarray]], ended: OpenTrial | None = None) -> None:
         stored: dict[tuple[str, str], int] = {}
         for t, seq, frames in items:
-            live_view.log_frames(self.service.live, t.dataset, t.trial, seq, frames, t.frame_rate, t.skeleton)
+            self._live.add(t, seq, frames)
             stored[(t.dataset, t.trial)] = seq + len(frames)
+        self._live.send(self.service.live, ended)
         for (dataset, trial), n in stored.items():
             self.emit(f"{ROOT}/events/ingest/{dataset}/{trial}", {"dataset": dataset, "trial": trial, "stored": n})
 
@@ -152,8 +154,7 @@ class Recorder:
         last = last or []
         self.storage.end_trial(t.dataset, t.trial, "complete" if complete else "incomplete", reason,
                                [Batch(t.dataset, t.trial, seq, f) for seq, f in last])
-        if last:
-            self._after_store([(t, seq, f) for seq, f in last])
+        self._after_store([(t, seq, f) for seq, f in last], ended=t)
         row = self.storage.trial(t.dataset, t.trial)
         assert row is not None
         classification = None

@@ -156,7 +156,7 @@ class TrialStreams:
             self._not_open(key, "end")
             return
         self._remember(key)
-        self.recorder.end(stream.trial, True, last=stream.pending)
+        self.recorder.end(stream.trial, True, last=[_joined(stream.pending)] if stream.pending else [])
 
     def _not_open(self, key: tuple[str, str], what: str) -> None:
         if key in self._ended:
@@ -180,7 +180,7 @@ class TrialStreams:
     def _stop(self, key: tuple[str, str], reason: str) -> None:
         stream = self.open.pop(key)
         self._remember(key)
-        self.recorder.end(stream.trial, False, reason, last=stream.pending)
+        self.recorder.end(stream.trial, False, reason, last=[_joined(stream.pending)] if stream.pending else [])
 
     def _remember(self, key: tuple[str, str], reported: bool = False) -> None:
         self._ended[key] = reported
@@ -195,7 +195,7 @@ class TrialStreams:
 
     def flush(self) -> int:
         """Write every open trial's buffered frames (one transaction); returns how many frames."""
-        items = [(s.trial, seq, frames) for s in self.open.values() for seq, frames in s.pending]
+        items = [(s.trial, *_joined(s.pending)) for s in self.open.values() if s.pending]
         if not items:
             return 0
         try:
@@ -213,7 +213,7 @@ class TrialStreams:
             return 0
         for s in self.open.values():
             s.pending = []
-        return len(items)
+        return sum(len(frames) for _, _, frames in items)
 
     def expire(self, now: float) -> None:
         """Stop trials whose publisher went away (liveliness lost) or that sent nothing for the timeout."""
@@ -232,6 +232,13 @@ class TrialStreams:
         self.flush()
         for key in list(self.open):
             self._stop(key, reason)
+
+
+def _joined(pending: list[tuple[int, np.ndarray]]) -> tuple[int, np.ndarray]:
+    """Consecutive buffered messages of one trial as one batch (first seq, frames): one row, one live log."""
+    if len(pending) == 1:
+        return pending[0]
+    return pending[0][0], np.concatenate([frames for _, frames in pending])
 
 
 def _loads(payload: bytes) -> Any:
