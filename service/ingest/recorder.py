@@ -143,9 +143,9 @@ class Recorder:
         for t, seq, frames in items:
             self._live.add(t, seq, frames)
             stored[(t.dataset, t.trial)] = seq + len(frames)
-        self._live.send(self.service.live, ended)
         for (dataset, trial), n in stored.items():
             self.emit(f"{ROOT}/events/ingest/{dataset}/{trial}", {"dataset": dataset, "trial": trial, "stored": n})
+        self._live.send(self.service.live, ended)
 
     def end(self, t: OpenTrial, complete: bool, reason: str | None = None,
             last: list[tuple[int, np.ndarray]] | None = None) -> TrialEventOut:
