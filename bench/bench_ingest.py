@@ -14,7 +14,8 @@ and each N:
   event covering it; and plans over Zenoh (the thesis-style task on ``normal``, 20 per second) the whole time;
 - afterwards, every trial's stored frame count against what was published (lost frames) and its state.
 
-Before the first run, the same plan loop alone gives the baseline. A configuration *holds* when no frame is
+Just before each configuration, the same plan loop alone (no ingest) gives its baseline ("alone"), so the
+cost of ingest on plans reads against the machine's load of that minute. A configuration *holds* when no frame is
 lost, every trial is complete, and plan p99 <= 20 ms. Absolute times move a lot on a shared 2-core machine:
 compare the columns of one run.
 """
@@ -150,6 +151,46 @@ def plan_body(base_url: str) -> bytes:
     return json.dumps({"class": "normal", "n_frames": 75, "frame_rate": 30.0, "constraints": constraints}).encode()
 
 
+def in_process_cost(frames: np.ndarray, n_trials: int = 20, n_frames: int = 240) -> dict[str, float]:
+    """The ingest worker's time per frame without Zenoh (µs): the protocol, the writes (one transaction per 6
+    messages of every trial, as at 120 Hz with 50 ms flushes) and the live view, JSON against binary."""
+    from service_process import free_port
+
+    from service.handlers import Service
+    from service.ingest.recorder import Recorder
+    from service.ingest.streams import TrialStreams
+    from service.live import LiveRecording
+    from service.schemas import encode_frames
+    from service.settings import Settings
+    from service.store import Store
+
+    out = {}
+    for encoding in ("json", "binary"):
+        with tempfile.TemporaryDirectory(prefix="fpca-bench-ingest-") as tmp:
+            store = Store(tmp)
+            svc = Service(Settings(home=Path(tmp), rerun_live="none"), store)
+            svc.live = LiveRecording("127.0.0.1", free_port())
+            streams = TrialStreams(Recorder(svc), timeout_s=60, max_message_bytes=4_000_000)
+            start = {"dof_names": [f"s{i}" for i in range(frames.shape[1])], "units": ["rad"] * frames.shape[1],
+                     "frame_rate": RATE_HZ}
+            for i in range(n_trials):
+                streams.message("cost", f"t{i}", json.dumps({"start": start}).encode(), False, 0.0)
+            rows = frames[:n_frames]
+            msgs = ([encode_frames(k, rows[k:k + 1]) for k in range(n_frames)] if encoding == "binary" else
+                    [json.dumps({"seq": k, "values": rows[k].tolist()}).encode() for k in range(n_frames)])
+            t0 = time.perf_counter()
+            for k in range(n_frames):
+                for i in range(n_trials):
+                    streams.message("cost", f"t{i}", msgs[k], encoding == "binary", 0.0)
+                if k % 6 == 5:
+                    streams.flush()
+            streams.flush()
+            out[encoding] = (time.perf_counter() - t0) / (n_trials * n_frames) * 1e6
+            svc.live.close()
+            store.close()
+    return out
+
+
 def ms(a: list[float] | np.ndarray) -> dict[str, float]:
     x = np.asarray(a, dtype=np.float64) * 1e3
     if x.size == 0:
@@ -160,6 +201,8 @@ def ms(a: list[float] | np.ndarray) -> dict[str, float]:
 def run_case(svc: Any, session: Any, body: bytes, glove: Any, n: int, seconds: float, binary: bool) -> dict[str, Any]:
     from service_process import http_json, wait_until
 
+    with PlanLoop(session, body) as alone:  # the baseline of this case, just before it
+        time.sleep(max(2.0, seconds / 2))
     frames, names_, units = glove
     dataset = f"bench-{'bin' if binary else 'json'}-{n}-{int(time.time())}"
     names = [f"glove-{i:02d}" for i in range(n)]
@@ -202,6 +245,7 @@ def run_case(svc: Any, session: Any, body: bytes, glove: Any, n: int, seconds: f
     return {"encoding": "binary" if binary else "json", "publishers": n, "seconds": seconds,
             "published": published, "stored": n_stored, "lost": lost, "complete": complete,
             "stored_per_s": n_stored / max(1e-9, last_ack - start_at), "latency": ms(latency), "plan": plan,
+            "plan_alone": ms(alone.latencies),
             "plan_failures": plans.failures,
             "holds": lost == 0 and complete == n and plan["p99_ms"] <= PLAN_P99_TARGET_MS}
 
@@ -222,6 +266,9 @@ def main() -> int:
 
     root = data_root(None)
     glove = glove_frames(root)
+    cost = in_process_cost(glove[0])
+    print(f"ingest worker per frame, in process (no Zenoh; writes and live view included): json "
+          f"{cost['json']:.0f} us, binary {cost['binary']:.0f} us (binary/json {cost['binary'] / cost['json']:.2f})")
     with tempfile.TemporaryDirectory(prefix="fpca-bench-ingest-") as tmp:
         svc = start_with_kernel_set(Path(tmp) / "home", root)
         session = zenoh.open(zenoh_config("client", [svc.zenoh_endpoint]))
@@ -234,7 +281,7 @@ def main() -> int:
             print(f"plan over Zenoh, no ingest: median {base['median_ms']:.2f} ms, p99 {base['p99_ms']:.2f} ms "
                   f"({base['n']} plans)")
             print(f"{'enc':>6} {'N':>3} {'frames/s':>9} {'published':>9} {'lost':>5} {'complete':>8} "
-                  f"{'lat med':>8} {'lat p99':>8} {'plan med':>8} {'plan p99':>8}  holds")
+                  f"{'lat med':>8} {'lat p99':>8} {'plan med':>8} {'plan p99':>8} {'alone p99':>9}  holds")
             for encoding in args.encodings.split(","):
                 for n in (int(x) for x in args.publishers.split(",")):
                     r = run_case(svc, session, body, glove, n, args.seconds, encoding == "binary")
@@ -242,7 +289,8 @@ def main() -> int:
                     print(f"{r['encoding']:>6} {n:>3} {r['stored_per_s']:>9.0f} {r['published']:>9} {r['lost']:>5} "
                           f"{r['complete']:>5}/{n:<2} {r['latency']['median_ms']:>6.1f}ms "
                           f"{r['latency']['p99_ms']:>6.1f}ms {r['plan']['median_ms']:>6.2f}ms "
-                          f"{r['plan']['p99_ms']:>6.2f}ms  {'yes' if r['holds'] else 'NO'}", flush=True)
+                          f"{r['plan']['p99_ms']:>6.2f}ms {r['plan_alone']['p99_ms']:>7.2f}ms  "
+                          f"{'yes' if r['holds'] else 'NO'}", flush=True)
         finally:
             session.close()
             svc.stop()
@@ -251,7 +299,7 @@ def main() -> int:
         print(f"{encoding}: highest N that holds (0 lost, all complete, plan p99 <= {PLAN_P99_TARGET_MS:g} ms): "
               f"{max(held) if held else 'none'}")
     if args.json:
-        print(json.dumps({"baseline_plan": base, "results": results}, indent=1))
+        print(json.dumps({"worker_us_per_frame": cost, "baseline_plan": base, "results": results}, indent=1))
     return 0
 
 

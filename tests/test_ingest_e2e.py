@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import pytest
 import zenoh
+from ingest_rig import post_json
 from live_viewer import SavingViewer
 from service_process import PROJECT_ROOT, ServiceProcess, http_json, start_with_kernel_set, wait_until
 
@@ -49,16 +50,6 @@ def raises(data_root: Path) -> list[Path]:
 
 def trial_name(path: Path) -> str:
     return path.name.removesuffix(".bvh.gz")
-
-
-def post_json(url: str, doc: dict[str, Any]) -> tuple[int, Any]:
-    request = urllib.request.Request(url, data=json.dumps(doc).encode(), method="POST",
-                                     headers={"Content-Type": "application/json"})
-    try:
-        with urllib.request.urlopen(request, timeout=30) as response:  # noqa: S310 - loopback
-            return response.status, json.loads(response.read())
-    except urllib.error.HTTPError as exc:
-        return exc.code, json.loads(exc.read())
 
 
 def test_replayed_trials_are_stored_bit_identical_classified_built_and_seen_live(

@@ -6,19 +6,16 @@ start, wrong number of values, NaN, a reused trial key, an oversized message) re
 
 from __future__ import annotations
 
-import json
-import queue
 import signal
 import subprocess
 import sys
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-import zenoh
+from ingest_rig import Rig, post_json
 from service_process import (
     PROJECT_ROOT,
     ServiceProcess,
@@ -28,9 +25,8 @@ from service_process import (
     wait_until,
 )
 
-from clients.zenoh_client import zenoh_config
 from fpca.io.bvh import read_bvh
-from service.schemas import FRAMES_ENCODING, encode_frames
+from service.schemas import encode_frames
 
 MAX_MESSAGE = 100_000  # FPCA_MAX_BODY_BYTES of the service under test
 GLOVE = {"dof_names": [f"s{i}" for i in range(3)], "units": ["rad"] * 3, "frame_rate": 100.0}
@@ -49,40 +45,6 @@ def served(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterato
 @pytest.fixture(scope="module")
 def raise_file(data_root: Path) -> Path:
     return sorted((data_root / "bandai-namco-2" / "raise-up-right-hand").glob("*_normal_*.bvh.gz"))[-1]
-
-
-class Rig:
-    """A hand-driven publisher and an event listener (one Zenoh session of the test)."""
-
-    def __init__(self, endpoint: str, dataset: str) -> None:
-        self.dataset = dataset
-        self.session = zenoh.open(zenoh_config("client", [endpoint]))
-        self.events: queue.Queue[tuple[str, dict[str, Any]]] = queue.Queue()
-        self.backlog: list[tuple[str, dict[str, Any]]] = []
-        for kind in ("trials", "errors"):
-            self.session.declare_subscriber(f"fpca/v1/events/{kind}/{dataset}/*", lambda s, k=kind: self.events.put(
-                (k, json.loads(s.payload.to_bytes()))))
-
-    def send(self, trial: str, doc: dict[str, Any] | bytes, binary: bool = False) -> None:
-        payload = doc if isinstance(doc, bytes) else json.dumps(doc).encode()
-        encoding = zenoh.Encoding(FRAMES_ENCODING) if binary else zenoh.Encoding.APPLICATION_JSON
-        self.session.put(f"fpca/v1/ingest/{self.dataset}/{trial}", payload, encoding=encoding,
-                         congestion_control=zenoh.CongestionControl.BLOCK)
-
-    def next(self, kind: str, trial: str, timeout: float = 30.0) -> dict[str, Any]:
-        """The next event of ``kind`` about ``trial``; the others are kept, in order, for later calls."""
-        for i, (k, event) in enumerate(self.backlog):
-            if k == kind and event["trial"] == trial:
-                return self.backlog.pop(i)[1]
-        deadline = time.monotonic() + timeout
-        while True:
-            k, event = self.events.get(timeout=max(0.01, deadline - time.monotonic()))
-            if k == kind and event["trial"] == trial:
-                return event
-            self.backlog.append((k, event))
-
-    def close(self) -> None:
-        self.session.close()
 
 
 @pytest.fixture
@@ -137,7 +99,7 @@ def test_publisher_killed_mid_trial_leaves_it_incomplete_with_what_arrived(
     assert_prefix_kept(doc, read_bvh(raise_file).frames)
     status, dataset_doc = http_json(f"{served.base_url}/v1/datasets/{dataset}")
     assert (dataset_doc["n_trials"], dataset_doc["n_complete"]) == (1, 0)
-    status, body = http_json_post(f"{served.base_url}/v1/kernel-sets/from-killed/builds", {"dataset": dataset})
+    status, body = post_json(f"{served.base_url}/v1/kernel-sets/from-killed/builds", {"dataset": dataset})
     assert status == 422 and "no complete trials" in body["message"]  # not merged into a build
 
 
@@ -238,16 +200,3 @@ def test_service_restarted_mid_trial_keeps_the_trial_incomplete(tmp_path: Path, 
         again.stop()
     assert doc["state"] == "incomplete" and "service stopped" in doc["reason"]
     assert_prefix_kept(doc, read_bvh(raise_file).frames)
-
-
-def http_json_post(url: str, doc: dict[str, Any]) -> tuple[int, Any]:
-    import urllib.error
-    import urllib.request
-
-    request = urllib.request.Request(url, data=json.dumps(doc).encode(), method="POST",
-                                     headers={"Content-Type": "application/json"})
-    try:
-        with urllib.request.urlopen(request, timeout=30) as response:  # noqa: S310 - loopback
-            return response.status, json.loads(response.read())
-    except urllib.error.HTTPError as exc:
-        return exc.code, json.loads(exc.read())

@@ -19,7 +19,7 @@ from fpca.io.arm import read_arm_trial
 from fpca.io.glove_csv import read_glove_csv
 from fpca.kernel_build import build_kernel_set
 from service.api import create_app
-from service.ingest.recorder import recorder_of
+from service.ingest.recorder import ingest_motion_set, recorder_of
 from service.ingest.streams import TrialStreams
 from service.schemas import decode_frames, encode_frames
 from service.settings import Settings
@@ -101,6 +101,13 @@ def test_sealing_freezes_the_dataset_under_the_digest_of_its_complete_trials(cli
     assert client.get(f"/v1/datasets/{sealed['id']}").json()["name"] == "to-seal"
     r = client.post("/v1/datasets/to-seal/trials", json=whole_trial(raise_trial, "c"), headers=AUTH)
     assert r.status_code == 409 and "sealed" in r.json()["message"]
+
+    # what a build of the sealed id reads: the complete trials, as the analysis reads them
+    source = recorder_of(client.app.state.service).build_source(sealed["id"])  # type: ignore[attr-defined]
+    assert source is not None and source["digest"] == sealed["digest"]
+    motion_set = ingest_motion_set(source, None)
+    assert len(motion_set) == 2 and motion_set.classes == ("elderly",)
+    assert np.array_equal(motion_set[0].data, raise_trial.data)
 
 
 def test_a_stream_start_must_carry_the_token(client: TestClient) -> None:
