@@ -10,7 +10,6 @@ import json
 import queue
 import subprocess
 import sys
-import time
 import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
@@ -63,7 +62,7 @@ def test_replayed_trials_are_stored_bit_identical_classified_built_and_seen_live
         watcher = subprocess.Popen(
             [sys.executable, "-m", "clients.examples.watch_classifications", "--connect", served.zenoh_endpoint,
              "--dataset", DATASET, "--count", str(len(raises))], cwd=PROJECT_ROOT, stdout=subprocess.PIPE, text=True)
-        time.sleep(3)  # the watcher subscribes before the first trial ends (a trial lasts >= 0.4 s at 4x)
+        assert watcher.stdout is not None and watcher.stdout.readline().startswith("watching")  # subscribed
         replay = subprocess.run(
             [sys.executable, "-m", "service.cli", "replay", *map(str, raises), "--dataset", DATASET, "--rate", "4",
              "--connect", served.zenoh_endpoint, "--wait", "60"],

@@ -49,6 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     with zenoh.open(zenoh_config("client", _endpoints(args.connect))) as session:
         for kind in ("trials", "errors"):
             session.declare_subscriber(f"fpca/v1/events/{kind}/{args.dataset}/*", _queue_as(kind, events))
+        print(f"watching fpca/v1/events/trials/{args.dataset}/* on {args.connect}", flush=True)
         seen = 0
         try:
             while not args.count or seen < args.count:

@@ -58,7 +58,12 @@ def run(opts: ReplayOptions) -> int:
 
     trials = read_trials(opts.files)
     events: queue.Queue[dict[str, Any]] = queue.Queue()
-    with Replayer(opts.connect) as rig:
+    try:
+        rig = Replayer(opts.connect)
+    except Exception as exc:  # noqa: BLE001 - zenoh raises its own ZError: no service (or router) there
+        raise InputError(f"cannot reach a service at {opts.connect}: {exc}".split(" at /")[0],
+                         field="connect") from None
+    with rig:
         sub = rig.session.declare_subscriber(f"fpca/v1/events/trials/{opts.dataset}/*",
                                              lambda s: events.put(json.loads(s.payload.to_bytes())))
         errors = rig.session.declare_subscriber(f"fpca/v1/events/errors/{opts.dataset}/*",
