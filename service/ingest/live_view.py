@@ -32,13 +32,16 @@ def entity(dataset: str, trial: str) -> str:
     return f"{ROOT}/{dataset}/{trial}"
 
 
-def log_start(live: LiveRecording | None, dataset: str, trial: str, dof_names: list[str]) -> None:
-    """Name the series of a new trial (static)."""
+def log_start(live: LiveRecording | None, dataset: str, trial: str, dof_names: list[str],
+              skeleton: bool = False) -> None:
+    """Name the series of a new trial (static); a skeleton's space is Y up, as BVH is."""
     if live is None:
         return
 
     def write(rec: rr.RecordingStream) -> None:
         rec.log(f"{entity(dataset, trial)}/values", rr.SeriesLines(names=dof_names), static=True)
+        if skeleton:
+            rec.log(ROOT, rr.ViewCoordinates.RIGHT_HAND_Y_UP, static=True)
 
     live.log(write)
 

@@ -126,7 +126,7 @@ class Recorder:
             self.storage.begin_trial(dataset, trial, stored)
         except TrialConflict as exc:
             raise ServiceError(409, "conflict", str(exc), field="trial") from None
-        live_view.log_start(self.service.live, dataset, trial, doc.dof_names)
+        live_view.log_start(self.service.live, dataset, trial, doc.dof_names, skeleton is not None)
         return OpenTrial(dataset, trial, len(doc.dof_names), doc.frame_rate, skeleton)
 
     def store(self, batches: Iterable[tuple[OpenTrial, int, np.ndarray]]) -> None:
