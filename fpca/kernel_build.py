@@ -28,6 +28,8 @@ from fpca.kernel_set import KernelSet
 from fpca.motion import MotionSet
 from fpca.motion_kernels import POOLED, ClassKernels, MotionKernels
 from fpca.preprocess.normalise import length_normalise
+from fpca.registration.phase import PhaseKernels
+from fpca.registration.register import DEFAULT_LANDMARKS, register_class
 
 CLASS_POSTURES = 2
 CLASS_HARMONICS = 3
@@ -42,6 +44,10 @@ class BuildConfig:
 
     n_harmonics: int = 29
     n_basis: int = 30
+    landmarks: tuple[str, ...] = DEFAULT_LANDMARKS
+    knots: tuple[str, ...] | None = ("rise", "fall")  # the landmarks the warp aligns (None: all)
+    via_landmark: str | None = "peak"
+    phase: bool = True  # also learn amplitude-phase kernels (objective "warp")
 
 
 def class_planning_kernels(motion_set: MotionSet, label: str, config: BuildConfig = BuildConfig(),
@@ -57,6 +63,21 @@ def class_planning_kernels(motion_set: MotionSet, label: str, config: BuildConfi
     return kernels.classes_[label]
 
 
+def class_phase_kernels(motion_set: MotionSet, label: str, config: BuildConfig = BuildConfig(),
+                        n_frames: int | None = None) -> PhaseKernels:
+    """The amplitude-phase kernels of one class: amplitude kernels fitted on its landmark-registered trials
+    (as :func:`class_planning_kernels`, in registered time) and its phase model (the landmark times)."""
+    trials = motion_set.of_class(label)
+    if len(trials) < 3:
+        raise InputError(f"class {label!r} has {len(trials)} trial(s); a kernel set needs at least 3 per class",
+                         field="dataset")
+    n = n_frames or int(np.median([t.n_frames for t in trials]))
+    registered, phase = register_class(trials, n, config.landmarks, config.knots, config.via_landmark)
+    kernels = MotionKernels(n_postures=trials.n_dof, n_harmonics=config.n_harmonics, n_basis=config.n_basis,
+                            n_frames=n).fit(registered)
+    return PhaseKernels(kernels.classes_[label], phase)
+
+
 def build_kernel_set(motion_set: MotionSet, config: BuildConfig = BuildConfig(),
                      progress: Progress | None = None, info: dict[str, object] | None = None) -> KernelSet:
     """Planning kernels for every class, pooled kernels and the classifier, as one immutable KernelSet.
@@ -66,9 +87,12 @@ def build_kernel_set(motion_set: MotionSet, config: BuildConfig = BuildConfig(),
     say = progress or (lambda _stage, _fraction: None)
     labels = motion_set.classes
     classes: dict[str, ClassKernels] = {}
+    phases: dict[str, PhaseKernels] = {}
     for i, label in enumerate(labels):
         say(f"kernels: {label}", i / (len(labels) + 1))
         classes[label] = class_planning_kernels(motion_set, label, config)
+        if config.phase:
+            phases[label] = class_phase_kernels(motion_set, label, config)
     say("kernels: pooled", len(labels) / (len(labels) + 1))
     pooled = MotionKernels(n_postures=motion_set.n_dof, n_harmonics=config.n_harmonics,
                            n_basis=config.n_basis).fit(motion_set)
@@ -76,7 +100,7 @@ def build_kernel_set(motion_set: MotionSet, config: BuildConfig = BuildConfig(),
     params = {"n_harmonics": config.n_harmonics, "n_basis": config.n_basis, "n_postures": motion_set.n_dof,
               "per_class": True}
     return KernelSet({POOLED: pooled.pooled_, **classes}, pooled.postures_.all_variance_ratio_,
-                     {"parameters": params, **(info or {})}, classifier)
+                     {"parameters": params, **(info or {})}, classifier, phases)
 
 
 def _features(scores: FloatArray) -> FloatArray:

@@ -6,7 +6,9 @@ changes a plan or a classification (every array, the class labels, DOF names and
 smoothing parameters, durations, the classifier with its outlier thresholds) and nothing else (not the
 provenance in ``info``, not trial names), so the same kernels have the same digest wherever they were learned.
 
-The file format carries a version (``fpca-kernel-set/2``); files of version 1 still load.
+The file format carries a version (``fpca-kernel-set/3``: version 2 plus the optional phase part, the
+amplitude-phase kernels of :mod:`fpca.registration`); files of versions 1 and 2 still load (and plan with
+``map``). A kernel set without a phase part has the digest it had as version 2.
 """
 
 from __future__ import annotations
@@ -30,9 +32,11 @@ from fpca.errors import DataNotFoundError, InputError
 from fpca.functional import BSplineBasis
 from fpca.io.atomic import atomic_write_bytes, atomic_write_text
 from fpca.motion_kernels import POOLED, ClassKernels, MotionKernels, PostureKernel
+from fpca.registration.phase import PhaseKernels, PhaseModel
 
-FORMAT = "fpca-kernel-set/2"
-READABLE_FORMATS = ("fpca-kernel-set/1", FORMAT)
+FORMAT = "fpca-kernel-set/3"
+READABLE_FORMATS = ("fpca-kernel-set/1", "fpca-kernel-set/2", FORMAT)
+DEFAULT_OBJECTIVE = "map"
 FILE_NAME = "kernel_set.npz"
 SUMMARY_NAME = "kernel_set.json"
 
@@ -67,15 +71,22 @@ class KernelSet:
     info : read-only JSON-like description (source, motion, parameters, provenance); not in the digest
     classifier : read-only JSON-like description of the nearest-centroid classifier on the pooled scores
         (feature layout, scale, centroids and outlier thresholds per class; see :mod:`fpca.kernel_build`)
+    phases : read-only mapping label -> PhaseKernels, the amplitude-phase kernels of the classes that have
+        them (objective ``warp``); empty for sets of format 1 and 2
     """
 
     classes: Mapping[str, ClassKernels]
     posture_variance_ratio: FloatArray
     info: Mapping[str, Any] = field(default_factory=dict)
     classifier: Mapping[str, Any] = field(default_factory=dict)
+    phases: Mapping[str, PhaseKernels] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "classes", MappingProxyType(dict(self.classes)))
+        object.__setattr__(self, "phases", MappingProxyType(dict(self.phases)))
+        unknown = sorted(set(self.phases) - set(self.classes))
+        if unknown:
+            raise InputError(f"phase kernels for unknown class(es) {unknown}", field="phases")
         object.__setattr__(self, "posture_variance_ratio", read_only(self.posture_variance_ratio, np.float64))
         object.__setattr__(self, "info", _frozen_json(dict(self.info)))
         object.__setattr__(self, "classifier", _frozen_json(dict(self.classifier)))
@@ -94,7 +105,18 @@ class KernelSet:
     def with_info(self, **info: object) -> KernelSet:
         """The same kernels (same digest) with more description."""
         return KernelSet(self.classes, self.posture_variance_ratio, {**_plain_json(self.info), **info},
-                         self.classifier)
+                         self.classifier, self.phases)
+
+    @property
+    def default_objective(self) -> str:
+        """The objective a request without one plans with: ``map``, the held-out winner (README, "Timing:
+        amplitude-phase kernels": the warp did not beat it, so sets with a phase part keep it too)."""
+        return DEFAULT_OBJECTIVE
+
+    @property
+    def objectives(self) -> tuple[str, ...]:
+        """The objectives this set can plan with (``warp`` needs a phase part)."""
+        return ("map", "velocity", "mix", "warp") if self.phases else ("map", "velocity", "mix")
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -117,28 +139,31 @@ class KernelSet:
     # ---------------------------------------------------------------- serialisation
     def _class_headers(self) -> list[dict[str, Any]]:
         """What the digest covers besides the arrays, per class (no trial names)."""
-        return [{"label": label, "prefix": f"c{i}_", "n_postures": ck.n_postures,
-                 "lams": [pk.lam for pk in ck.posture_kernels],
-                 "basis": {"n_basis": ck.basis.n_basis, "domain": list(ck.basis.domain), "order": ck.basis.order},
-                 "duration": ck.duration, "dof_names": list(ck.dof_names), "units": list(ck.units)}
-                for i, (label, ck) in enumerate(self.classes.items())]
+        return [_kernel_header(label, f"c{i}_", ck) for i, (label, ck) in enumerate(self.classes.items())]
+
+    def _phase_headers(self) -> list[dict[str, Any]]:
+        return [{**_kernel_header(label, f"p{i}_", pk.amplitude), "landmarks": list(pk.phase.names),
+                 "knots": list(pk.phase.knots), "via": pk.phase.via}
+                for i, (label, pk) in enumerate(self.phases.items())]
 
     def _arrays(self) -> dict[str, np.ndarray]:
         arrays: dict[str, np.ndarray] = {"posture_variance_ratio": self.posture_variance_ratio}
         for i, ck in enumerate(self.classes.values()):
-            p = f"c{i}_"
-            arrays.update({p + "mean_posture": ck.mean_posture, p + "postures": ck.postures, p + "scores": ck.scores})
-            for k, pk in enumerate(ck.posture_kernels):
-                arrays.update({f"{p}k{k}_mean": pk.mean, f"{p}k{k}_harmonics": pk.harmonics,
-                               f"{p}k{k}_eigenvalues": pk.eigenvalues, f"{p}k{k}_evr": pk.explained_variance_ratio})
+            arrays.update(_kernel_arrays(f"c{i}_", ck))
+        for i, pk in enumerate(self.phases.values()):
+            arrays.update({**_kernel_arrays(f"p{i}_", pk.amplitude), f"p{i}_landmark_times": pk.phase.times})
         return dict(sorted(arrays.items()))
 
     def _canonical_header(self) -> dict[str, Any]:
-        return {"classes": self._class_headers(), "classifier": _plain_json(self.classifier)}
+        header: dict[str, Any] = {"classes": self._class_headers(), "classifier": _plain_json(self.classifier)}
+        if self.phases:  # absent when empty, so a set without phase part keeps its version-2 digest
+            header["phases"] = self._phase_headers()
+        return header
 
     def to_bytes(self) -> bytes:
         header = {"format": FORMAT, **self._canonical_header(), "info": _plain_json(self.info),
-                  "trial_names": {label: list(ck.trial_names) for label, ck in self.classes.items()}}
+                  "trial_names": {label: list(ck.trial_names) for label, ck in self.classes.items()},
+                  "phase_trial_names": {label: list(pk.amplitude.trial_names) for label, pk in self.phases.items()}}
         arrays = {**self._arrays(), "header": np.frombuffer(json.dumps(header, sort_keys=True).encode(),
                                                             dtype=np.uint8)}
         buf = io.BytesIO()
@@ -169,19 +194,14 @@ class KernelSet:
     @classmethod
     def _from_parts(cls, arrays: Mapping[str, np.ndarray], header: Mapping[str, Any]) -> KernelSet:
         names = header.get("trial_names", {})
-        classes: dict[str, ClassKernels] = {}
-        for c in header["classes"]:
-            p, b = c["prefix"], c["basis"]
-            kernels = tuple(
-                PostureKernel(arrays[f"{p}k{k}_mean"], arrays[f"{p}k{k}_harmonics"], arrays[f"{p}k{k}_eigenvalues"],
-                              arrays[f"{p}k{k}_evr"], float(c["lams"][k])) for k in range(c["n_postures"]))
-            classes[c["label"]] = ClassKernels(
-                label=c["label"], basis=BSplineBasis(n_basis=b["n_basis"], domain=tuple(b["domain"]),
-                                                     order=b["order"]),
-                mean_posture=arrays[p + "mean_posture"], postures=arrays[p + "postures"], posture_kernels=kernels,
-                scores=arrays[p + "scores"], trial_names=tuple(c.get("trial_names", names.get(c["label"], ()))),
-                duration=float(c["duration"]), dof_names=tuple(c["dof_names"]), units=tuple(c["units"]))
-        return cls(classes, arrays["posture_variance_ratio"], header.get("info", {}), header.get("classifier", {}))
+        classes = {c["label"]: _kernels_from(arrays, c, names) for c in header["classes"]}
+        phase_names = header.get("phase_trial_names", {})
+        phases = {c["label"]: PhaseKernels(_kernels_from(arrays, c, phase_names),
+                                           PhaseModel(tuple(c["landmarks"]), tuple(c["knots"]), c["via"],
+                                                      arrays[c["prefix"] + "landmark_times"]))
+                  for c in header.get("phases", [])}
+        return cls(classes, arrays["posture_variance_ratio"], header.get("info", {}), header.get("classifier", {}),
+                   phases)
 
     @cached_property
     def digest(self) -> str:
@@ -227,4 +247,38 @@ class KernelSet:
                                 "explained_variance_ratio": [[float(x) for x in pk.explained_variance_ratio]
                                                              for pk in ck.posture_kernels]}
                         for label, ck in self.classes.items()},
+            "phases": {label: {"landmarks": list(pk.phase.names),
+                               "knots": [pk.phase.names[k] for k in pk.phase.knots],
+                               "mean_landmark_times": [float(x) for x in pk.phase.mean]}
+                       for label, pk in self.phases.items()},
         }
+
+
+def _kernel_header(label: str, prefix: str, ck: ClassKernels) -> dict[str, Any]:
+    return {"label": label, "prefix": prefix, "n_postures": ck.n_postures,
+            "lams": [pk.lam for pk in ck.posture_kernels],
+            "basis": {"n_basis": ck.basis.n_basis, "domain": list(ck.basis.domain), "order": ck.basis.order},
+            "duration": ck.duration, "dof_names": list(ck.dof_names), "units": list(ck.units)}
+
+
+def _kernel_arrays(prefix: str, ck: ClassKernels) -> dict[str, np.ndarray]:
+    p = prefix
+    arrays: dict[str, np.ndarray] = {p + "mean_posture": ck.mean_posture, p + "postures": ck.postures,
+                                     p + "scores": ck.scores}
+    for k, pk in enumerate(ck.posture_kernels):
+        arrays.update({f"{p}k{k}_mean": pk.mean, f"{p}k{k}_harmonics": pk.harmonics,
+                       f"{p}k{k}_eigenvalues": pk.eigenvalues, f"{p}k{k}_evr": pk.explained_variance_ratio})
+    return arrays
+
+
+def _kernels_from(arrays: Mapping[str, np.ndarray], c: Mapping[str, Any],
+                  names: Mapping[str, Any]) -> ClassKernels:
+    p, b = c["prefix"], c["basis"]
+    kernels = tuple(
+        PostureKernel(arrays[f"{p}k{k}_mean"], arrays[f"{p}k{k}_harmonics"], arrays[f"{p}k{k}_eigenvalues"],
+                      arrays[f"{p}k{k}_evr"], float(c["lams"][k])) for k in range(c["n_postures"]))
+    return ClassKernels(
+        label=c["label"], basis=BSplineBasis(n_basis=b["n_basis"], domain=tuple(b["domain"]), order=b["order"]),
+        mean_posture=arrays[p + "mean_posture"], postures=arrays[p + "postures"], posture_kernels=kernels,
+        scores=arrays[p + "scores"], trial_names=tuple(c.get("trial_names", names.get(c["label"], ()))),
+        duration=float(c["duration"]), dof_names=tuple(c["dof_names"]), units=tuple(c["units"]))

@@ -12,7 +12,7 @@ from fpca.arrays import FloatArray, read_only
 from fpca.errors import InputError
 
 KINDS = ("position", "velocity", "acceleration")
-OBJECTIVES = ("velocity", "map", "mix")
+OBJECTIVES = ("velocity", "map", "mix", "warp")  # warp: map in registered time (fpca.planning.warp)
 
 
 class PlanError(InputError):

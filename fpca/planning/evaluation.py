@@ -17,10 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from fpca.errors import InputError
-from fpca.io.arm import ArmJoints, vertical_axis
-from fpca.io.arm_export import motion_with_arm_dof
-from fpca.io.bvh import BvhMotion, forward_kinematics
-from fpca.kernel_build import BuildConfig, class_planning_kernels
+from fpca.kernel_build import BuildConfig, class_phase_kernels, class_planning_kernels
 from fpca.motion import MotionSet, Trial
 from fpca.planning.baselines import baseline
 from fpca.planning.constraints import Constraint, PlanRequest, position, velocity
@@ -28,18 +25,19 @@ from fpca.planning.metrics import (
     finite_velocity,
     hand_rmse,
     jerk_cost,
-    max_hand_height_frame,
     path_straightness,
     sse,
     velocity_profile,
 )
 from fpca.planning.planner import Planner
 from fpca.planning.promp_peer import ProMPPeer, promp_available
+from fpca.planning.warp import WarpPlanner
+from fpca.registration.landmarks import hand_positions, via_frame
 
 FloatArray = NDArray[np.float64]
 PLANNER_METHODS = {"optimal": "velocity", "map": "map", "mix": "mix"}  # mix: velocity shape + prior, 1:1
 BASELINE_METHODS = ("quintic", "cubic", "linear")
-METHODS = ("optimal", "map", "mix", "quintic", "cubic", "linear", "mean", "promp")
+METHODS = ("optimal", "map", "mix", "warp", "quintic", "cubic", "linear", "mean", "promp")
 
 
 @dataclass(frozen=True)
@@ -60,6 +58,9 @@ class EvaluationConfig:
     local_variance: float = 0.1
     promp_weights: int = 12
     peers: bool = True
+    warp: bool = True  # also plan with amplitude-phase kernels (objective "warp") where landmarks exist
+    landmarks: tuple[str, ...] = BuildConfig.landmarks
+    knots: tuple[str, ...] | None = BuildConfig.knots
 
 
 @dataclass(frozen=True)
@@ -154,29 +155,11 @@ def _median(values: Sequence[float]) -> float:
 # ----------------------------------------------------------------------------------------------- task
 
 
-def hand_positions(trial: Trial, dof: FloatArray | None = None) -> FloatArray | None:
-    """Hand (wrist joint) positions (n, 3) in the recording's length unit: of the recording itself, or of
-    arm DOF ``dof`` written into the trial's own skeleton. None for trials without a skeleton."""
-    motion, arm = trial.meta.get("bvh"), trial.meta.get("arm")
-    if not isinstance(motion, BvhMotion) or not isinstance(arm, ArmJoints):
-        return None
-    if dof is not None:
-        motion = motion_with_arm_dof(motion, dof, arm)
-    return forward_kinematics(motion, [arm.hand])[arm.hand]
-
-
 def reach_task(trial: Trial) -> ReachTask:
     """Start, via (frame of maximal hand height; without a skeleton, the pose farthest from the start) and
     end poses of a trial, with zero velocity at all three."""
     x, n = trial.data, trial.n_frames
-    hand = hand_positions(trial)
-    if hand is not None:
-        motion = trial.meta["bvh"]
-        assert isinstance(motion, BvhMotion)
-        via = max_hand_height_frame(hand, vertical_axis(motion))
-    else:
-        via = int(np.argmax(np.linalg.norm(x - x[0], axis=1)))
-    via = min(max(via, 1), n - 2)
+    via = via_frame(trial)
     frames = (0, via, n - 1)
     zero = np.zeros(trial.n_dof)
     cons = (position(x[0], 0, "start"), position(x[via], via, "via"), position(x[-1], n - 1, "end"),
@@ -192,6 +175,7 @@ def reach_task(trial: Trial) -> ReachTask:
 class _ClassModels:
     planner: Planner
     promp: ProMPPeer | None
+    warp: WarpPlanner | None = None
 
 
 def _class_models(train: MotionSet, label: str, config: EvaluationConfig) -> _ClassModels:
@@ -203,7 +187,13 @@ def _class_models(train: MotionSet, label: str, config: EvaluationConfig) -> _Cl
     planner = Planner(kernels, shrinkage=config.shrinkage, local_variance=config.local_variance)
     promp = ProMPPeer([t.data for t in trials], config.promp_weights, n_frames) \
         if config.peers and promp_available() else None
-    return _ClassModels(planner, promp)
+    warp = None
+    if config.warp:
+        build = BuildConfig(config.n_harmonics, config.n_basis, config.landmarks, config.knots)
+        phase = class_phase_kernels(train, label, build, n_frames)
+        warp = WarpPlanner(phase.amplitude, phase.phase, shrinkage=config.shrinkage,
+                           local_variance=config.local_variance)
+    return _ClassModels(planner, promp, warp)
 
 
 def _task_residual(traj: FloatArray, vel: FloatArray, task: ReachTask) -> float:
@@ -226,6 +216,14 @@ def _plans(trial: Trial, task: ReachTask, models: _ClassModels, config: Evaluati
             failures[key] = str(exc)
             continue
         out[key] = (result.trajectory, result.max_residual)
+    if models.warp is not None:
+        request = PlanRequest(n, task.constraints, frame_rate=rate, objective="warp",
+                              score_bounds=config.score_bounds)
+        try:
+            result = models.warp.plan(request)
+            out["warp"] = (result.trajectory, result.max_residual)
+        except InputError as exc:
+            failures["warp"] = str(exc)
     for name in BASELINE_METHODS:
         traj = baseline(name, list(task.frames), task.poses, n)
         vel = baseline(name, list(task.frames), task.poses, n, derivative=1, frame_rate=rate)

@@ -51,6 +51,7 @@ from fpca.motion_kernels import ClassKernels
 from fpca.planning.active_set import LIMIT_TOL, InequalityRows, dual_active_set, feasible
 from fpca.planning.constraints import PlanError, PlanRequest, PlanResult
 from fpca.planning.prior import score_prior
+from fpca.registration.warp import Warp
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -104,6 +105,7 @@ class _Grid:
     """
 
     n_frames: int
+    warp: Warp | None  # real -> registered time of the kernels (None: the kernels' time is real time)
     J: tuple[FloatArray, FloatArray, FloatArray]
     x0: tuple[FloatArray, FloatArray, FloatArray]
     H_velocity: FloatArray  # (n_var, n_var), scaled to unit mean diagonal
@@ -170,24 +172,41 @@ class Planner:
         self._active_sets = _LRU()
 
     # ------------------------------------------------------------------ precomputation
-    def grid(self, n_frames: int) -> _Grid:
-        """The per-length matrices (computed once per number of frames, kept for the next requests)."""
-        return self._grids.get_or(n_frames, lambda: self._build_grid(n_frames))
+    def grid(self, n_frames: int, warp: Warp | None = None) -> _Grid:
+        """The per-length (and per-warp) matrices, computed once and kept for the next requests."""
+        key = (n_frames, None if warp is None else warp.key)
+        return self._grids.get_or(key, lambda: self._build_grid(n_frames, warp))
 
-    def _build_grid(self, n_frames: int) -> _Grid:
+    def _build_grid(self, n_frames: int, warp: Warp | None) -> _Grid:
         tau = np.linspace(0.0, 1.0, n_frames)
-        J, x0 = zip(*(self._maps_at(tau, r) for r in range(3)), strict=True)
+        J, x0 = zip(*(self._maps_at(tau, r, warp) for r in range(3)), strict=True)
         dJ = np.diff(J[0], axis=0).reshape(-1, self.n_var)
         H = dJ.T @ dJ
         H /= np.trace(H) / self.n_var
         J = tuple(_frozen(a) for a in J)
         x0 = tuple(_frozen(a) for a in x0)
-        return _Grid(n_frames, (J[0], J[1], J[2]), (x0[0], x0[1], x0[2]), _frozen(H))
+        return _Grid(n_frames, warp, (J[0], J[1], J[2]), (x0[0], x0[1], x0[2]), _frozen(H))
 
-    def _maps_at(self, tau: FloatArray, deriv: int) -> tuple[FloatArray, FloatArray]:
+    def _design(self, tau: FloatArray, deriv: int, warp: Warp | None) -> FloatArray:
+        """The basis's ``deriv``-th derivative per unit normalised real time at ``tau``, shape (n_t, n_basis).
+
+        Through a warp ``s = h(t)`` by the chain rule: ``B(h)``, ``B'(h) h'``, ``B''(h) h'^2 + B'(h) h''``.
+        """
+        basis = self.kernels.basis
+        if warp is None:
+            return np.asarray(basis.design(tau, deriv))
+        s = warp(tau)
+        if deriv == 0:
+            return np.asarray(basis.design(s, 0))
+        h1 = warp(tau, 1)[:, None]
+        if deriv == 1:
+            return np.asarray(basis.design(s, 1) * h1)
+        return np.asarray(basis.design(s, 2) * h1**2 + basis.design(s, 1) * warp(tau, 2)[:, None])
+
+    def _maps_at(self, tau: FloatArray, deriv: int, warp: Warp | None = None) -> tuple[FloatArray, FloatArray]:
         """(J (n_t, n_dof, n_var), x0 (n_t, n_dof)) of the ``deriv``-th derivative at normalised times."""
         ck = self.kernels
-        design = ck.basis.design(tau, deriv)  # (n_t, n_basis)
+        design = self._design(tau, deriv, warp)  # (n_t, n_basis)
         phi = np.einsum("tb,klb->tkl", design, self._harmonics)  # (n_t, K, L)
         J = np.einsum("tkl,kd->tdkl", phi, ck.postures).reshape(len(tau), self.n_dof, self.n_var) * self.scale
         curves = design @ self._means.T + np.einsum("tkl,kl->tk", phi, self.centroid)  # (n_t, K)
@@ -196,11 +215,11 @@ class Planner:
 
     def hessian(self, grid: _Grid, request: PlanRequest) -> FloatArray:
         """The objective's Hessian in z (the linear term is zero: both targets are z = 0)."""
-        key = (grid.n_frames, request.objective, request.weights)
+        key = (grid.n_frames, None if grid.warp is None else grid.warp.key, request.objective, request.weights)
         return self._hessians.get_or(key, lambda: self._build_hessian(grid, request))
 
     def _build_hessian(self, grid: _Grid, request: PlanRequest) -> FloatArray:
-        if request.objective == "map":
+        if request.objective in ("map", "warp"):
             return self.precision
         H = grid.H_velocity + self.ridge * np.eye(self.n_var)
         if request.objective == "velocity":
@@ -209,10 +228,17 @@ class Planner:
         return _frozen(np.asarray(wv * H + wp * self.precision))
 
     # ------------------------------------------------------------------ planning
-    def plan(self, request: PlanRequest) -> PlanResult:
-        """Solve one request; raises :class:`PlanError` naming the constraint that cannot be met."""
+    def plan(self, request: PlanRequest, warp: Warp | None = None) -> PlanResult:
+        """Solve one request; raises :class:`PlanError` naming the constraint that cannot be met.
+
+        ``warp`` maps the request's normalised real time to the kernels' registered time (see
+        :mod:`fpca.planning.warp`); constraints, limits and the returned trajectory are in real time.
+        """
         start = time.perf_counter()
-        grid = self.grid(request.n_frames)
+        if request.objective == "warp" and warp is None:
+            raise InputError("objective 'warp' needs kernels with a phase part (a kernel set of format 3 built "
+                             "from recordings with landmarks); plan these with 'map'", field="objective")
+        grid = self.grid(request.n_frames, warp)
         T = request.duration_s(self.kernels.duration)
         limits = self._checked_limits(request)
         vmax = self._checked_velocity_limits(request)
@@ -284,7 +310,7 @@ class Planner:
             key_parts.append((deriv, tau, joints, con.label, con.kind, con.display_name))
         # The exact duration, not a rounded one: a structure must be a pure function of its key (a rounded key
         # would hand a request the rows built for a slightly different duration of whichever request came first).
-        key = (request.n_frames, T, tuple(key_parts))
+        key = (request.n_frames, T, None if grid.warp is None else grid.warp.key, tuple(key_parts))
         structure = self._structures.get_or(key, lambda: self._build_structure(grid, key_parts, T, key))
         return structure, np.array(values)
 
@@ -297,7 +323,7 @@ class Planner:
             if on_frame:
                 J_r, x0_r = grid.J[deriv][int(round(frame))], grid.x0[deriv][int(round(frame))]
             else:
-                J, x0 = self._maps_at(np.array([tau]), deriv)
+                J, x0 = self._maps_at(np.array([tau]), deriv, grid.warp)
                 J_r, x0_r = J[0], x0[0]
             for d in joints:
                 A.append(J_r[d] * T**-deriv)
@@ -536,9 +562,9 @@ class Planner:
                           limit_frames=limit_frames, frame_rate=(grid.n_frames - 1) / T,
                           dof_names=self.kernels.dof_names)
 
-    def mean_trajectory(self, n_frames: int) -> FloatArray:
+    def mean_trajectory(self, n_frames: int, warp: Warp | None = None) -> FloatArray:
         """The class centroid's trajectory (no constraints), shape (n_frames, n_dof)."""
-        return self.grid(n_frames).x0[0].copy()
+        return self.grid(n_frames, warp).x0[0].copy()
 
 
 def _f(a: FloatArray | None) -> FloatArray | None:
