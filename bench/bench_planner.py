@@ -14,9 +14,19 @@ at the start, at a via frame (``round(0.3 * (n - 1))``) and at the end, velociti
 3. joint limits on every frame: the class's recorded range shrunk by 10% of its span at each side,
    widened per request just enough (1e-3 rad) to contain that request's own constrained poses.
 
+Through the warp (objective ``warp``: amplitude-phase kernels of the same trials, landmark-registered, and the
+class's most likely warp through the via frame; :class:`fpca.planning.warp.WarpPlanner`):
+
+1w. case 1's requests through the warp (one via fraction: one warp per n_frames);
+3w. case 3's requests through the warp;
+1v / 1vw. case 1 with a via frame of its own per request (drawn in 0.25-0.6 of the movement), linear time (map) and
+    through the warp: most requests then need their own constraint rows and gain, and through the warp also
+    their own grid (the matrices of every frame at its warped time).
+
 The peer (movement_primitives' ProMP, imitated from the same trials) is conditioned on the same three
 poses of each request and asked for its mean trajectory on the same n_frames; it meets no velocities,
-bounds or limits. Targets on this machine: median <= 0.3 ms with score bounds, <= 1 ms with joint limits.
+bounds or limits. Targets on this machine: median <= 0.3 ms with score bounds, <= 1 ms with joint limits,
+<= 0.5 ms through the warp.
 ``--profile`` adds where the time goes inside ``Planner.plan`` (inclusive time of its stages per plan).
 One BLAS thread throughout.
 """
@@ -28,7 +38,7 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -36,20 +46,24 @@ from numpy.typing import NDArray
 from threadpoolctl import threadpool_limits
 
 from fpca.datasets.bandai import load_bandai
+from fpca.kernel_build import BuildConfig, class_phase_kernels
 from fpca.motion_kernels import ClassKernels, MotionKernels
 from fpca.planning.constraints import PlanError, PlanRequest, PlanResult, position, velocity
 from fpca.planning.planner import Planner
 from fpca.planning.promp_peer import ProMPPeer, promp_available
+from fpca.planning.warp import WarpPlanner
 from fpca.preprocess import length_normalise
 from fpca.preprocess.normalise import resample
 
 FloatArray = NDArray[np.float64]
+AnyPlanner = Planner | WarpPlanner
 LABEL = "normal"
 FRAME_RATE = 30.0
 VIA_FRACTION = 0.3
 LIMIT_SHRINK = 0.1  # of the recorded span, at each side
 LIMIT_MARGIN = 1e-3  # rad kept between a constrained pose and its widened limit
-TARGETS_MS = {"2a": 0.3, "2b": 0.3, "3": 1.0}
+TARGETS_MS = {"2a": 0.3, "2b": 0.3, "3": 1.0, "1w": 0.5}
+VIA_RANGE = (0.25, 0.6)  # via fractions of cases 1v / 1vw
 STAGES = ("grid", "_checked_limits", "_structure", "hessian", "_closed_form", "_active_set_of", "_bounds",
           "_solve_qp", "_piqp", "_polish", "_violated_frames", "_result")
 
@@ -61,10 +75,11 @@ class Task:
     n_frames: int
     poses: FloatArray
     velocities: FloatArray
+    via_fraction: float = VIA_FRACTION
 
     @property
     def frames(self) -> tuple[int, int, int]:
-        return 0, round(VIA_FRACTION * (self.n_frames - 1)), self.n_frames - 1
+        return 0, round(self.via_fraction * (self.n_frames - 1)), self.n_frames - 1
 
     @property
     def times(self) -> list[float]:
@@ -96,20 +111,23 @@ class Timing:
 
 
 # ---------------------------------------------------------------------------------------- requests
-def request(task: Task, score_bounds: bool = False, joint_limits: FloatArray | None = None) -> PlanRequest:
+def request(task: Task, score_bounds: bool = False, joint_limits: FloatArray | None = None,
+            objective: str = "velocity") -> PlanRequest:
     cons = [position(p, f, name) for p, f, name in zip(task.poses, task.frames, ("start", "via", "end"), strict=True)]
     cons += [velocity(v, f) for v, f in zip(task.velocities, task.frames, strict=True)]
-    return PlanRequest(task.n_frames, constraints=tuple(cons), frame_rate=FRAME_RATE, objective="velocity",
+    return PlanRequest(task.n_frames, constraints=tuple(cons), frame_rate=FRAME_RATE, objective=objective,
                        score_bounds=score_bounds, joint_limits=joint_limits)
 
 
-def real_tasks(trials: Sequence[FloatArray], draws: Sequence[tuple[int, int]]) -> list[Task]:
+def real_tasks(trials: Sequence[FloatArray], draws: Sequence[tuple[int, int]],
+               via_fractions: Sequence[float] | None = None) -> list[Task]:
     """Poses of real trials (resampled to each draw's n_frames), zero velocities; draws = (trial, n_frames)."""
     tasks = []
-    for i, n in draws:
+    for k, (i, n) in enumerate(draws):
         x = resample(trials[i], n)
-        task = Task(n, np.zeros((3, x.shape[1])), np.zeros((3, x.shape[1])))
-        tasks.append(Task(n, x[list(task.frames)], task.velocities))
+        via = VIA_FRACTION if via_fractions is None else via_fractions[k]
+        task = Task(n, np.zeros((3, x.shape[1])), np.zeros((3, x.shape[1])), via)
+        tasks.append(Task(n, x[list(task.frames)], task.velocities, via))
     return tasks
 
 
@@ -145,6 +163,7 @@ def build_cases(mk: MotionKernels, ck: ClassKernels, trials: Sequence[FloatArray
     draws = [(int(rng.integers(len(trials))), int(rng.choice(n_frames))) for _ in range(n_requests)]
     real = real_tasks(trials, draws)
     sampled = sampled_tasks(mk, ck, [n for _, n in draws], rng)
+    varied = real_tasks(trials, draws, rng.uniform(*VIA_RANGE, size=len(draws)).tolist())
     limits = shrunk_limits(trials)
     return [
         Case("1", "equality only (closed form)", tuple(request(t) for t in real), tuple(real)),
@@ -153,11 +172,25 @@ def build_cases(mk: MotionKernels, ck: ClassKernels, trials: Sequence[FloatArray
              tuple(sampled)),
         Case("3", "joint limits on all frames", tuple(request(t, False, limits_containing(limits, t)) for t in real),
              tuple(real)),
+        Case("1v", "equality only, a via frame per request", tuple(request(t, objective="map") for t in varied),
+             tuple(varied)),
     ]
 
 
+def warp_cases(cases: Sequence[Case]) -> list[Case]:
+    """Cases 1, 3 and 1v through the warp (the same tasks, objective ``warp``)."""
+    by_key = {c.key: c for c in cases}
+    out = []
+    for key, new, title in (("1", "1w", "equality only, through the warp"),
+                            ("3", "3w", "joint limits on all frames, through the warp"),
+                            ("1v", "1vw", "a via frame per request, through the warp")):
+        case = by_key[key]
+        out.append(Case(new, title, tuple(replace(r, objective="warp") for r in case.requests), case.tasks))
+    return out
+
+
 # ---------------------------------------------------------------------------------------- timing
-def feasible_only(planner: Planner, case: Case) -> Case:
+def feasible_only(planner: AnyPlanner, case: Case) -> Case:
     """The case without the requests the kernels cannot meet (e.g. real constraints outside a small score box);
     how many were dropped goes into the title."""
     keep = []
@@ -172,7 +205,7 @@ def feasible_only(planner: Planner, case: Case) -> Case:
     return Case(case.key, title, tuple(case.requests[i] for i in keep), tuple(case.tasks[i] for i in keep))
 
 
-def warm_up(planner: Planner, case: Case) -> None:
+def warm_up(planner: AnyPlanner, case: Case) -> None:
     """One untimed request per number of frames: grids, gains and solvers of each structure are built."""
     seen: set[int] = set()
     for req in case.requests:
@@ -181,7 +214,7 @@ def warm_up(planner: Planner, case: Case) -> None:
             planner.plan(req)
 
 
-def time_both(planner: Planner, peer: ProMPPeer | None, case: Case) -> tuple[Timing, Timing | None]:
+def time_both(planner: AnyPlanner, peer: ProMPPeer | None, case: Case) -> tuple[Timing, Timing | None]:
     """Per-request wall times of our plan and the peer's, interleaved so both see the same machine load."""
     ours, theirs, results = [], [], []
     for req, task in zip(case.requests, case.tasks, strict=True):
@@ -195,9 +228,9 @@ def time_both(planner: Planner, peer: ProMPPeer | None, case: Case) -> tuple[Tim
     return Timing(np.array(ours), tuple(results)), (Timing(np.array(theirs)) if peer is not None else None)
 
 
-def cold_ms(ck: ClassKernels, case: Case) -> float:
+def cold_ms(make: Callable[[], AnyPlanner], case: Case) -> float:
     """Median over the distinct n_frames of the first request on a fresh Planner (grid, gain, solver setup)."""
-    planner = Planner(ck)
+    planner = make()
     firsts: dict[int, PlanRequest] = {}
     for req in case.requests:
         firsts.setdefault(req.n_frames, req)
@@ -314,17 +347,21 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         planner = Planner(ck)
         setup_ms = (time.perf_counter() - start) * 1e3
+        phase = class_phase_kernels(ms, LABEL, BuildConfig(n_harmonics=args.n_harmonics, n_basis=30), 75)
+        warp = WarpPlanner(phase.amplitude, phase.phase)
         peer = ProMPPeer(trials, n_weights_per_dim=12, n_steps=75) if promp_available() else None
         cases = [feasible_only(planner, c) for c in build_cases(mk, ck, trials, args.requests, args.n_frames, rng)]
+        warped = [feasible_only(warp, c) for c in warp_cases(cases)]
         rows, timings = [], {}
-        for case in cases:
-            warm_up(planner, case)
+        for case, used, make in [*((c, planner, lambda: Planner(ck)) for c in cases),
+                                 *((c, warp, lambda: WarpPlanner(phase.amplitude, phase.phase)) for c in warped)]:
+            warm_up(used, case)
             if peer is not None:
                 peer.plan(case.tasks[0].times, case.tasks[0].poses, case.tasks[0].n_frames)  # warm-up
-            ours, theirs = time_both(planner, peer, case)
-            rows.append((case, ours, theirs, cold_ms(ck, case)))
+            ours, theirs = time_both(used, peer, case)
+            rows.append((case, ours, theirs, cold_ms(make, case)))
             timings[case.key] = ours
-        rounds = qp_rounds(planner, cases[-1])
+        rounds = qp_rounds(planner, cases[3])
         stages = {case.key: stage_profile(planner, case) for case in cases} if args.profile else {}
     print(f"Bandai raise-up-right-hand, style {LABEL!r}: {len(ms)} trials, {ck.n_postures} postures x "
           f"{ck.n_harmonics} harmonics = {ck.n_postures * ck.n_harmonics} weights, {ck.basis.n_basis} B-splines; "

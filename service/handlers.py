@@ -24,7 +24,8 @@ from fpca.errors import FpcaError, InputError
 from fpca.kernel_build import classify_frames
 from fpca.kernel_set import KernelSet
 from fpca.motion_kernels import POOLED
-from fpca.planning import Constraint, PlanError, Planner, PlanRequest, PlanResult
+from fpca.planning import Constraint, PlanError, PlanRequest, PlanResult
+from fpca.planning.warp import ClassPlanner
 from service.schemas import (
     NAME_RE,
     BuildRequestIn,
@@ -133,7 +134,7 @@ class Models:
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._kernel_sets: dict[str, KernelSet] = {}
-        self._planners: dict[tuple[str, str], Planner] = {}
+        self._planners: dict[tuple[str, str], ClassPlanner] = {}
         self._building: dict[object, threading.Lock] = {}
 
     @contextmanager
@@ -152,14 +153,14 @@ class Models:
                 self._kernel_sets[digest] = load()
             return self._kernel_sets[digest]
 
-    def planner(self, kernel_set: KernelSet, label: str) -> Planner:
+    def planner(self, kernel_set: KernelSet, label: str) -> ClassPlanner:
         key = (kernel_set.digest, label)
         found = self._planners.get(key)
         if found is not None:
             return found
         with self._once(key):
             if key not in self._planners:
-                self._planners[key] = Planner(kernel_set[label])
+                self._planners[key] = ClassPlanner.of(kernel_set, label)
             return self._planners[key]
 
 

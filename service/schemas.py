@@ -31,7 +31,7 @@ Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
 Count = Annotated[int, Field(strict=True, ge=0)]
 Name = Annotated[str, StringConstraints(pattern=NAME_PATTERN)]
-Objective = Literal["map", "velocity", "mix"]
+Objective = Literal["map", "velocity", "mix", "warp"]
 Kind = Literal["position", "velocity", "acceleration"]
 JobState = Literal["queued", "running", "succeeded", "failed", "cancelled", "interrupted"]
 
@@ -84,7 +84,9 @@ class PlanRequestIn(WireModel):
     frame_rate: Positive | None = Field(default=None, description="Hz; or give duration")
     duration: Positive | None = Field(default=None, description="seconds from first to last frame")
     objective: Objective = Field(default="map", description="map (default: the held-out winner), velocity "
-                                                            "(the thesis's velocity shape) or mix")
+                                                            "(the thesis's velocity shape), mix, or warp (map in "
+                                                            "registered time through the most likely warp; kernel "
+                                                            "sets of format 3)")
     weights: Annotated[list[NonNegative], Field(min_length=2, max_length=2)] = Field(
         default_factory=lambda: [1.0, 1.0], description="mix objective: (velocity weight, prior weight)")
     score_bounds: bool = False

@@ -3,7 +3,9 @@
 >>> from fpca.planning import Planner, PlanRequest, position, velocity
 
 ``Planner(class_kernels).plan(PlanRequest(n_frames, constraints, ...))`` returns a :class:`PlanResult`;
-requests it cannot meet raise :class:`PlanError` naming the constraint or limit.
+requests it cannot meet raise :class:`PlanError` naming the constraint or limit. ``WarpPlanner`` plans with
+amplitude-phase kernels through a warp (objective ``warp``); ``ClassPlanner.of(kernel_set, label)`` picks the
+planner an objective needs.
 """
 
 from fpca.planning.baselines import baseline, cubic_trajectory, linear_trajectory, quintic_trajectory
@@ -21,6 +23,7 @@ from fpca.planning.constraints import (
 )
 from fpca.planning.planner import Planner
 from fpca.planning.prior import score_prior
+from fpca.planning.warp import ClassPlanner, WarpPlanner
 
 __all__ = [
     "KINDS",
@@ -30,7 +33,9 @@ __all__ = [
     "PlanError",
     "PlanRequest",
     "PlanResult",
+    "ClassPlanner",
     "Planner",
+    "WarpPlanner",
     "acceleration",
     "baseline",
     "cubic_trajectory",

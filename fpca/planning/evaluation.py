@@ -33,11 +33,13 @@ from fpca.planning.planner import Planner
 from fpca.planning.promp_peer import ProMPPeer, promp_available
 from fpca.planning.warp import WarpPlanner
 from fpca.registration.landmarks import hand_positions, via_frame
+from fpca.registration.register import landmark_times
 
 FloatArray = NDArray[np.float64]
 PLANNER_METHODS = {"optimal": "velocity", "map": "map", "mix": "mix"}  # mix: velocity shape + prior, 1:1
 BASELINE_METHODS = ("quintic", "cubic", "linear")
-METHODS = ("optimal", "map", "mix", "warp", "quintic", "cubic", "linear", "mean", "promp")
+TIMING_LANDMARKS = ("rise", "fall")
+METHODS = ("optimal", "map", "mix", "warp", "warp_timed", "quintic", "cubic", "linear", "mean", "promp")
 
 
 @dataclass(frozen=True)
@@ -219,11 +221,16 @@ def _plans(trial: Trial, task: ReachTask, models: _ClassModels, config: Evaluati
     if models.warp is not None:
         request = PlanRequest(n, task.constraints, frame_rate=rate, objective="warp",
                               score_bounds=config.score_bounds)
-        try:
-            result = models.warp.plan(request)
-            out["warp"] = (result.trajectory, result.max_residual)
-        except InputError as exc:
-            failures["warp"] = str(exc)
+        # warp_timed: also told when the hand rises and falls (the trial's own landmark frames, measured like
+        # its via frame): what a caller who knows the task's timing gets
+        timed = {name: float(f) for name, f in zip(TIMING_LANDMARKS, landmark_times(trial, TIMING_LANDMARKS)
+                                                   * (n - 1), strict=True)}
+        for key, landmarks in (("warp", None), ("warp_timed", timed)):
+            try:
+                result = models.warp.plan(request, landmarks)
+                out[key] = (result.trajectory, result.max_residual)
+            except InputError as exc:
+                failures[key] = str(exc)
     for name in BASELINE_METHODS:
         traj = baseline(name, list(task.frames), task.poses, n)
         vel = baseline(name, list(task.frames), task.poses, n, derivative=1, frame_rate=rate)

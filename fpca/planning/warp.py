@@ -19,7 +19,7 @@ from fpca.errors import InputError
 from fpca.kernel_set import KernelSet
 from fpca.motion_kernels import ClassKernels
 from fpca.planning.constraints import PlanRequest, PlanResult
-from fpca.planning.planner import Planner
+from fpca.planning.planner import _LRU, Planner
 from fpca.registration.phase import PhaseKernels, PhaseModel
 from fpca.registration.warp import Warp
 
@@ -47,6 +47,7 @@ class WarpPlanner:
         self.phase = phase
         self.amplitude = Planner(kernels, shrinkage=shrinkage, local_variance=local_variance)
         self.kernels = kernels
+        self._warps = _LRU()  # the most likely warp per via time, built once
 
     def warp_for(self, request: PlanRequest, landmarks: Mapping[str, float] | None = None) -> Warp:
         """The warp of a request: landmark frames given in ``landmarks`` (name -> frame, fractional allowed)
@@ -64,7 +65,8 @@ class WarpPlanner:
                                      field="landmarks")
             given = {self.phase.names.index(k): float(f) / (n - 1) for k, f in landmarks.items()}
             return self.phase.trial_warp(self.phase.conditional_times(given))
-        return self.phase.most_likely_warp(request_via_time(request))
+        via = request_via_time(request)
+        return self._warps.get_or(via, lambda: self.phase.most_likely_warp(via))
 
     def plan(self, request: PlanRequest, landmarks: Mapping[str, float] | None = None) -> PlanResult:
         """Solve one request (objective ``warp``) in real time through its warp (see :meth:`warp_for`)."""
@@ -97,11 +99,15 @@ class ClassPlanner:
     def of(cls, kernel_set: KernelSet, label: str) -> ClassPlanner:
         return cls(kernel_set[label], kernel_set.phases.get(label))
 
-    def plan(self, request: PlanRequest) -> PlanResult:
+    def plan(self, request: PlanRequest, landmarks: Mapping[str, float] | None = None) -> PlanResult:
+        """Plan with the request's objective; ``landmarks`` (objective ``warp`` only): frames of landmarks
+        the caller knows (see :meth:`WarpPlanner.warp_for`)."""
         if request.objective != "warp":
+            if landmarks:
+                raise InputError("landmarks are for objective 'warp'", field="landmarks")
             return self.planner.plan(request)
         if self.warp is None:
             raise InputError(f"class {self.kernels.label!r} has no amplitude-phase kernels (kernel sets of format "
                              "3 built from recordings with landmarks have them); plan it with 'map'",
                              field="objective")
-        return self.warp.plan(request)
+        return self.warp.plan(request, landmarks)

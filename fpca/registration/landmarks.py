@@ -47,7 +47,8 @@ def progress_signal(trial: Trial) -> FloatArray:
     if hand is not None:
         motion = trial.meta["bvh"]
         assert isinstance(motion, BvhMotion)
-        return np.asarray(hand[:, vertical_axis(motion)], dtype=np.float64)
+        up = vertical_axis(motion.with_frames(motion.frames[:1]))  # it reads the first frame only
+        return np.asarray(hand[:, up], dtype=np.float64)
     return np.asarray(np.linalg.norm(trial.data - trial.data[0], axis=1), dtype=np.float64)
 
 

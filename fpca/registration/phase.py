@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -56,20 +57,20 @@ class PhaseModel:
                              field="landmarks")
         Warp(self.mean[list(self.knots)], self.registered)  # the mean knots must make a warp
 
-    @property
+    @cached_property
     def mean(self) -> FloatArray:
         """Mean landmark times, shape (n_landmarks,)."""
-        return np.asarray(self.times.mean(axis=0))
+        return read_only(self.times.mean(axis=0))
 
-    @property
+    @cached_property
     def covariance(self) -> FloatArray:
         """Covariance of the landmark times, shape (n_landmarks, n_landmarks)."""
-        return np.atleast_2d(np.cov(self.times, rowvar=False, ddof=1))
+        return read_only(np.atleast_2d(np.cov(self.times, rowvar=False, ddof=1)))
 
-    @property
+    @cached_property
     def registered(self) -> FloatArray:
         """Registered times of the knots: their class means, shape (n_knots,)."""
-        return np.asarray(self.mean[list(self.knots)])
+        return read_only(self.mean[list(self.knots)])
 
     def trial_warp(self, times: FloatArray) -> Warp:
         """The warp of a trial with landmark times ``times`` (n_landmarks,); knots closer than twice the
@@ -85,11 +86,11 @@ class PhaseModel:
         """
         mu = self.mean
         if not given:
-            return mu
+            return np.array(mu)
         g = sorted(given)
         values = np.array([float(np.clip(given[i], MIN_GAP, 1.0 - MIN_GAP)) for i in g])
         free = [i for i in range(mu.size) if i not in given]
-        times = mu.copy()
+        times = np.array(mu)
         times[g] = values
         if free:
             cov = self.covariance
@@ -107,7 +108,7 @@ class PhaseModel:
         """Landmark times given the via landmark's time (:meth:`conditional_times`); without a via (or a
         model without one) the mean times. Shape (n_landmarks,)."""
         if via_time is None or self.via is None:
-            return self.mean
+            return np.array(self.mean)
         return self.conditional_times({self.via: via_time})
 
     def most_likely_warp(self, via_time: float | None) -> Warp:
