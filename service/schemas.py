@@ -130,7 +130,7 @@ class PlanResultOut(WireModel):
     dof_names: list[str]
     residuals: list[ResidualOut]
     max_residual: float
-    objective: str = Field(description="the objective planned with (map, velocity, mix)")
+    objective: str = Field(description="the objective planned with (map, velocity, mix, warp)")
     objective_value: float = Field(description="its value at the solution")
     method: str
     status: str
