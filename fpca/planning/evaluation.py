@@ -132,20 +132,20 @@ class EvaluationReport:
     def table(self, label: str | None = None) -> str:
         """Plain-text table of the summary."""
         s = self.summary(label)
-        head = (f"{'method':9s} {'median SSE':>11s} {'vs quintic':>10s} {'mean SSE':>9s} {'hand RMSE':>10s} "
+        head = (f"{'method':10s} {'median SSE':>11s} {'vs quintic':>10s} {'mean SSE':>9s} {'hand RMSE':>10s} "
                 f"{'max resid':>10s} {'peak t':>7s} {'straight':>8s} {'jerk':>9s}")
         lines = [head, "-" * len(head)]
         for m in self.methods:
             r = s[m]
             hand = f"{r['median_hand_rmse_cm']:8.2f}cm" if np.isfinite(r["median_hand_rmse_cm"]) else f"{'-':>10s}"
             straight = f"{r['median_straightness']:8.3f}" if np.isfinite(r["median_straightness"]) else f"{'-':>8s}"
-            lines.append(f"{m:9s} {r['median_sse']:11.4f} {r['sse_vs_quintic']:10.3f} {r['mean_sse']:9.4f} "
+            lines.append(f"{m:10s} {r['median_sse']:11.4f} {r['sse_vs_quintic']:10.3f} {r['mean_sse']:9.4f} "
                          f"{hand} {r['max_residual']:10.2e} {r['median_peak_time']:7.2f} {straight} "
                          f"{r['median_jerk']:9.3g}")
         real = s["real"]
         straight = f"{real['median_straightness']:8.3f}" if np.isfinite(real["median_straightness"]) else f"{'-':>8s}"
         blank = " " * 55
-        lines.append(f"{'real':9s} {blank} {real['median_peak_time']:7.2f} {straight} {real['median_jerk']:9.3g}")
+        lines.append(f"{'real':10s} {blank} {real['median_peak_time']:7.2f} {straight} {real['median_jerk']:9.3g}")
         return "\n".join(lines)
 
 
