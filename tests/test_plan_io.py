@@ -89,7 +89,7 @@ def with_constraint(i: int, **change: object) -> dict[str, object]:
     ({"joint_limits": [[1, 0]] * 4}, "joint_limits[0]: lower 1.0 > upper 0.0"),
     ({"joint_limits": "nao"}, "joint_limits: joint_limits 'nao' needs kernels in NAO joints"),
     ({"velocity_limits": [1, 1, 0, 1]}, "velocity_limits[2]: Input should be greater than 0"),
-    ({"objective": "fast"}, "objective: Input should be 'map', 'velocity' or 'mix'"),
+    ({"objective": "fast"}, "objective: Input should be 'map', 'velocity', 'mix' or 'warp'"),
     ({"frame_rate": True}, "frame_rate: Input should be a valid number, got true"),
     ({"duration": 2.0}, "Value error, give frame_rate or duration, not both"),
 ])
