@@ -187,8 +187,10 @@ def test_configurable_arm_joint_names() -> None:
         text = text.replace(old, new)
     m = parse_bvh(text, source="renamed.bvh")
     with pytest.raises(InputError, match="renamed.bvh.*arm joint missing"):
-        resolve_arm(m)
+        resolve_arm(m, "bandai")
     arm = ArmJoints("RShoulder", "RArm", "RForeArm", "RHand")
+    assert resolve_arm(m).joints == arm.joints  # found by the skeleton (tests/test_rigs.py: other rigs)
+    assert resolve_arm(m, "rshoulder,rarm,rforearm,rhand") == arm  # names given, case ignored
     np.testing.assert_allclose(arm_dof(m, arm), arm_dof(parse_bvh(SMALL.read_text())))
 
 
@@ -210,7 +212,7 @@ MALFORMED = {
 def test_malformed_bvh_gives_our_error_naming_file_and_problem(name: str) -> None:
     path = HERE / "malformed" / name
     with pytest.raises(InputError, match=MALFORMED[name]) as info:
-        read_arm_trial(str(path))
+        read_arm_trial(str(path), "bandai" if name == "missing_arm_joint.bvh" else None)
     assert name in str(info.value)
 
 

@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation
 
 from fpca.arrays import FloatArray
 from fpca.errors import InputError
-from fpca.io.arm import ArmJoints, resolve_arm
+from fpca.io.arm import ArmJoints, resolve_arm, shoulder_from_dof
 from fpca.io.bvh import POSITION_CHANNELS, ROTATION_CHANNELS, BvhMotion, Joint, Skeleton, write_bvh
 
 BENT_ELBOW = np.radians(10.0)  # frames bent less than this say little about the hinge axis
@@ -50,7 +50,8 @@ def motion_with_arm_dof(reference: BvhMotion, dof: ArrayLike, arm: ArmJoints | s
         Recording that supplies the skeleton and every channel other than the arm's rotations.
     dof : array, shape (n_frames, 4), rad
         Shoulder Euler angles (order ``arm.shoulder_order``) and elbow flexion, as :func:`fpca.io.arm.arm_dof`.
-    arm : ArmJoints, preset name or None (first preset found in the skeleton)
+    arm : ArmJoints (a left arm's with its ``mirror``), preset name, ``"S,U,F,H"`` or None (the right arm found
+        by the skeleton, :mod:`fpca.io.skeleton`)
     frame_time : float, seconds, optional
         Frame time of the result; the reference's when None.
     hinge_axis : array, shape (3,), optional
@@ -72,7 +73,7 @@ def motion_with_arm_dof(reference: BvhMotion, dof: ArrayLike, arm: ArmJoints | s
     axis = estimate_hinge_axis(reference, chain) if hinge_axis is None else _checked_axis(hinge_axis)
     base = resample_motion(reference, angles.shape[0])
     base = replace(base, frame_time=float(frame_time))
-    shoulder = Rotation.from_euler(chain.shoulder_order, angles[:, :3])
+    shoulder = shoulder_from_dof(angles[:, :3], chain)
     elbow = hinge_rotations(base, chain, angles[:, 3], axis)
     frames = np.array(base.frames)
     _set_rotation_channels(frames, base, chain.upper_arm, shoulder)

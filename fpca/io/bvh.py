@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import gzip
 import io
+import re
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -184,31 +186,81 @@ def global_rotations(motion: BvhMotion, joint: str) -> Rotation:
 
 # --------------------------------------------------------------------------------------------- reading
 
+# Limits of what the reader accepts (an InputError names the one exceeded); they bound its time and memory.
+MAX_FILE_BYTES = 64 * 2**20  # a file on disk, compressed or not
+MAX_TEXT_BYTES = 128 * 2**20  # the BVH text after decompression (a gzip bomb stops here)
+MAX_JOINTS = 1024
+MAX_DEPTH = 256  # nesting of JOINT blocks
+MAX_FRAMES = 1_000_000  # declared frame count (~2.3 h at 120 fps)
+MAX_ABS_VALUE = 1e9  # any offset or channel value (degrees or the file's length unit)
+MIN_FRAME_TIME = 1e-6  # s (1 MHz)
+MAX_FRAME_TIME = 60.0  # s
+
 
 def read_bvh(path: str | Path) -> BvhMotion:
-    """Read a ``.bvh`` or ``.bvh.gz`` file.
+    """Read a ``.bvh`` or ``.bvh.gz`` file (gzip is recognised by its magic bytes, whatever the name).
 
     Raises
     ------
     DataNotFoundError
         The file does not exist (an :class:`~fpca.errors.InputError` too).
     InputError
-        Naming the file and line for a malformed hierarchy, a missing MOTION section, a bad channel count,
-        a truncated or non-numeric frame.
+        Naming the file (and the line, for a problem in the text): a malformed hierarchy, a missing MOTION
+        section, a bad channel count, a truncated or non-numeric frame, a value out of range, or a limit
+        exceeded (:data:`MAX_FILE_BYTES`, :data:`MAX_TEXT_BYTES`, :data:`MAX_JOINTS`, :data:`MAX_DEPTH`,
+        :data:`MAX_FRAMES`, :data:`MAX_ABS_VALUE`).
     """
     path = Path(path)
+    return parse_bvh(_decoded(_file_bytes(path), path), source=str(path))
+
+
+def _file_bytes(path: Path) -> bytes:
+    """The file's bytes, at most :data:`MAX_FILE_BYTES` (more is an error), gunzipped when gzip."""
     try:
-        raw = path.read_bytes()
-        text = (gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw).decode("utf-8-sig")
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
     except FileNotFoundError:
         raise DataNotFoundError("file not found", source=path) from None
-    except (OSError, EOFError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read as BVH text ({exc})", source=path) from None
-    return parse_bvh(text, source=str(path))
+    except OSError as exc:
+        raise InputError(f"cannot read as BVH text ({exc.strerror or exc})", source=path) from None
+    if len(raw) > MAX_FILE_BYTES:
+        raise InputError(f"file larger than the limit of {MAX_FILE_BYTES} bytes", source=path)
+    return gunzip_bounded(raw, path) if raw[:2] == b"\x1f\x8b" else raw
+
+
+def gunzip_bounded(raw: bytes, source: str | Path, limit: int = MAX_TEXT_BYTES) -> bytes:
+    """Decompress gzip data (one or more members) to at most ``limit`` bytes; more is an error (a bomb)."""
+    out = bytearray()
+    data = raw
+    while data:
+        if data[:2] != b"\x1f\x8b":
+            raise InputError("cannot read as BVH text (bytes after the gzip data)", source=source)
+        inflater = zlib.decompressobj(wbits=31)
+        try:
+            out += inflater.decompress(data, limit - len(out) + 1)
+        except zlib.error as exc:
+            raise InputError(f"cannot read as BVH text (corrupt gzip: {exc})", source=source) from None
+        if len(out) > limit:
+            raise InputError(f"decompresses to more than the limit of {limit} bytes", source=source)
+        if not inflater.eof:
+            raise InputError("cannot read as BVH text (gzip data truncated)", source=source)
+        data = inflater.unused_data
+    return bytes(out)
+
+
+def _decoded(raw: bytes, source: str | Path) -> str:
+    if len(raw) > MAX_TEXT_BYTES:
+        raise InputError(f"text larger than the limit of {MAX_TEXT_BYTES} bytes", source=source)
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw.count(b"\n", 0, exc.start) + 1
+        raise InputError(f"cannot read as BVH text (not UTF-8: byte {raw[exc.start]:#04x})", source=source,
+                         line=line) from None
 
 
 def parse_bvh(text: str, source: str = "<string>") -> BvhMotion:
-    """Parse BVH text; see :func:`read_bvh`."""
+    """Parse BVH text; see :func:`read_bvh`. Every error names ``source`` and the line."""
     lines = text.splitlines()
     parser = _HierarchyParser(lines, source)
     skeleton, motion_line = parser.parse()
@@ -216,68 +268,101 @@ def parse_bvh(text: str, source: str = "<string>") -> BvhMotion:
     return BvhMotion(skeleton=skeleton, frames=frames, frame_time=frame_time, source=source)
 
 
+_COUNT = re.compile(r"[0-9]{1,3}")
+
+
 class _HierarchyParser:
-    """Recursive-descent parser of the HIERARCHY block, tracking line numbers for errors."""
+    """Recursive-descent parser of the HIERARCHY block, reading tokens lazily and tracking line numbers.
+
+    Tokens are produced only as the grammar asks for them, so a malformed hierarchy fails after a bounded
+    amount of work whatever follows it; nesting is bounded by :data:`MAX_DEPTH` and joints by
+    :data:`MAX_JOINTS`. A joint name is everything after ``ROOT`` / ``JOINT`` on its line up to ``{`` (names
+    with spaces, such as ``Bip01 R UpperArm``, are kept whole).
+    """
 
     def __init__(self, lines: list[str], source: str) -> None:
-        self.tokens: list[tuple[str, int]] = []
+        self.lines = lines
         self.source = source
         self.motion_line = -1
-        for n, line in enumerate(lines, start=1):
-            if line.strip().upper() == "MOTION":
-                self.motion_line = n
-                break
-            self.tokens.extend((tok, n) for tok in line.replace("{", " { ").replace("}", " } ").split())
-        self.pos = 0
+        self.line_no = 0  # lines consumed
+        self.pending: list[tuple[str, int]] = []
+        self.last_line = 1
         self.joints: list[Joint] = []
 
+    def _fill(self) -> bool:
+        """Tokens of the next non-empty line before MOTION; False at MOTION or the end."""
+        while not self.pending:
+            if self.motion_line >= 0 or self.line_no >= len(self.lines):
+                return False
+            line = self.lines[self.line_no]
+            self.line_no += 1
+            if line.strip().upper() == "MOTION":
+                self.motion_line = self.line_no
+                return False
+            self.pending = [(tok, self.line_no) for tok in line.replace("{", " { ").replace("}", " } ").split()]
+        return True
+
     def error(self, message: str, line: int | None = None) -> InputError:
-        if line is None:
-            line = self.tokens[min(self.pos, len(self.tokens) - 1)][1] if self.tokens else 1
-        return InputError(message, source=self.source, line=line)
+        return InputError(message, source=self.source, line=line if line is not None else self.last_line)
+
+    def peek(self) -> tuple[str, int] | None:
+        return self.pending[0] if self._fill() else None
 
     def next(self, what: str) -> tuple[str, int]:
-        if self.pos >= len(self.tokens):
-            last = self.tokens[-1][1] if self.tokens else 1
-            raise self.error(f"unexpected end of hierarchy while reading {what}", last)
-        tok = self.tokens[self.pos]
-        self.pos += 1
+        if not self._fill():
+            raise self.error(f"unexpected end of hierarchy while reading {what}")
+        tok = self.pending.pop(0)
+        self.last_line = tok[1]
         return tok
 
     def expect(self, word: str) -> int:
         tok, line = self.next(repr(word))
         if tok.upper() != word.upper():
-            raise self.error(f"expected {word!r}, found {tok!r}", line)
+            raise self.error(f"expected {word!r}, found {tok[:40]!r}", line)
         return line
 
     def number(self, what: str) -> float:
         tok, line = self.next(what)
         try:
-            return float(tok)
+            value = float(tok)
         except ValueError:
-            raise self.error(f"{what}: expected a number, found {tok!r}", line) from None
+            raise self.error(f"{what}: expected a number, found {tok[:40]!r}", line) from None
+        if not abs(value) <= MAX_ABS_VALUE:
+            raise self.error(f"{what}: {tok[:40]} is not a finite number within +-{MAX_ABS_VALUE:g}", line)
+        return value
 
     def parse(self) -> tuple[Skeleton, int]:
-        if not self.tokens:
+        if self.peek() is None and self.motion_line < 0:
             raise InputError("empty file: no HIERARCHY", source=self.source, line=1)
         self.expect("HIERARCHY")
         tok, line = self.next("ROOT")
         if tok.upper() != "ROOT":
-            raise self.error(f"expected 'ROOT', found {tok!r}", line)
-        self.joint(parent=-1)
-        if self.pos < len(self.tokens):
-            tok, line = self.tokens[self.pos]
-            raise self.error(f"unexpected {tok!r} after the root joint's closing brace", line)
+            raise self.error(f"expected 'ROOT', found {tok[:40]!r}", line)
+        self.joint(parent=-1, depth=0)
+        extra = self.peek()
+        if extra is not None:
+            raise self.error(f"unexpected {extra[0][:40]!r} after the root joint's closing brace", extra[1])
         if self.motion_line < 0:
-            raise InputError("no MOTION section (file truncated after the hierarchy?)", source=self.source)
+            raise self.error("no MOTION section (file truncated after the hierarchy?)", max(1, len(self.lines)))
         return Skeleton(tuple(self.joints)), self.motion_line
 
-    def joint(self, parent: int) -> None:
-        name, line = self.next("joint name")
-        if name in {"{", "}"}:
+    def joint_name(self) -> tuple[str, int]:
+        first, line = self.next("joint name")
+        if first in {"{", "}"}:
             raise self.error("joint without a name", line)
+        words = [first]
+        while self.pending and self.pending[0][1] == line and self.pending[0][0] not in {"{", "}"}:
+            words.append(self.pending.pop(0)[0])
+        return " ".join(words), line
+
+    def joint(self, parent: int, depth: int) -> None:
+        if depth >= MAX_DEPTH:
+            raise self.error(f"joints nested deeper than the limit of {MAX_DEPTH}")
+        if len(self.joints) >= MAX_JOINTS:
+            raise self.error(f"more than the limit of {MAX_JOINTS} joints")
+        name, line = self.joint_name()
         if any(j.name == name for j in self.joints):
-            raise self.error(f"duplicate joint name {name!r}", line)
+            raise self.error(f"duplicate joint name {name[:40]!r}", line)
         self.expect("{")
         self.expect("OFFSET")
         offset = (self.number("OFFSET x"), self.number("OFFSET y"), self.number("OFFSET z"))
@@ -285,40 +370,42 @@ class _HierarchyParser:
         index = len(self.joints)
         self.joints.append(Joint(name, parent, offset, channels))
         while True:
-            tok, line = self.next(f"the body of joint {name!r}")
+            tok, line = self.next(f"the body of joint {name[:40]!r}")
             key = tok.upper()
             if key == "}":
                 return
             if key == "JOINT":
-                self.joint(parent=index)
+                self.joint(parent=index, depth=depth + 1)
             elif key == "END":
                 self.expect("Site")
                 self.expect("{")
                 self.expect("OFFSET")
                 site = (self.number("End Site x"), self.number("End Site y"), self.number("End Site z"))
                 self.expect("}")
+                if self.joints[index].end_site is not None:
+                    raise self.error(f"joint {name[:40]!r} has a second End Site", line)
                 self.joints[index] = replace(self.joints[index], end_site=site)
             else:
-                raise self.error(f"unexpected {tok!r} in joint {name!r}", line)
+                raise self.error(f"unexpected {tok[:40]!r} in joint {name[:40]!r}", line)
 
     def channels(self, joint: str) -> tuple[str, ...]:
         line = self.expect("CHANNELS")
         count_tok, _ = self.next("channel count")
-        if not count_tok.isdigit():
-            raise self.error(f"joint {joint!r}: channel count must be an integer, found {count_tok!r}", line)
+        if not _COUNT.fullmatch(count_tok):
+            raise self.error(f"joint {joint[:40]!r}: channel count must be an integer, found {count_tok[:40]!r}",
+                             line)
         count = int(count_tok)
         names: list[str] = []
-        while self.pos < len(self.tokens) and self.tokens[self.pos][0] in VALID_CHANNELS:
-            names.append(self.tokens[self.pos][0])
-            self.pos += 1
+        while len(names) <= 6 and (tok := self.peek()) is not None and tok[0] in VALID_CHANNELS:
+            names.append(self.next("channel")[0])
         if len(names) != count:
             raise self.error(
-                f"joint {joint!r} declares {count} channels but lists {len(names)} ({' '.join(names)})", line
+                f"joint {joint[:40]!r} declares {count} channels but lists {len(names)} ({' '.join(names)})", line
             )
         if count not in (0, 3, 6):
-            raise self.error(f"joint {joint!r}: {count} channels; expected 3 or 6", line)
+            raise self.error(f"joint {joint[:40]!r}: {count} channels; expected 3 or 6", line)
         if sum(c in ROTATION_CHANNELS for c in names) not in (0, 3) or len(set(names)) != len(names):
-            raise self.error(f"joint {joint!r}: channels {names} are not 3 distinct rotations (+ positions)",
+            raise self.error(f"joint {joint[:40]!r}: channels {names} are not 3 distinct rotations (+ positions)",
                              line)
         return tuple(names)
 
@@ -330,8 +417,8 @@ def _channel_name(skeleton: Skeleton, column: int) -> str:
     return f"column {column}"
 
 
-def _parse_motion(lines: list[str], motion_line: int, skeleton: Skeleton, source: str) -> tuple[FloatArray, float]:
-    n_channels = skeleton.n_channels
+def _motion_header(lines: list[str], motion_line: int, source: str) -> tuple[int, float, int]:
+    """(frame count, frame time, 0-based index of the line after the header), checked against the limits."""
     idx = motion_line  # 0-based index of the line after MOTION
     header: dict[str, tuple[str, int]] = {}
     while idx < len(lines) and len(header) < 2:
@@ -343,45 +430,69 @@ def _parse_motion(lines: list[str], motion_line: int, skeleton: Skeleton, source
         header[key.strip().lower()] = (value.strip(), idx)
     if "frames" not in header or "frame time" not in header:
         raise InputError("MOTION section lacks 'Frames:' or 'Frame Time:'", source=source, line=motion_line)
+    text, line = header["frames"]
+    if not _FRAME_COUNT.fullmatch(text):
+        raise InputError(f"bad frame count {text[:40]!r}", source=source, line=line)
+    n_frames = int(text)
+    if not 1 <= n_frames <= MAX_FRAMES:
+        raise InputError(f"frame count {n_frames} outside 1..{MAX_FRAMES}", source=source, line=line)
+    text, line = header["frame time"]
     try:
-        n_frames = int(header["frames"][0])
+        frame_time = float(text)
     except ValueError:
-        raise InputError(f"bad frame count {header['frames'][0]!r}", source=source,
-                         line=header["frames"][1]) from None
-    try:
-        frame_time = float(header["frame time"][0])
-    except ValueError:
-        raise InputError(f"bad frame time {header['frame time'][0]!r}", source=source,
-                         line=header["frame time"][1]) from None
-    if not frame_time > 0:
-        raise InputError(f"frame time must be positive, got {frame_time}", source=source,
-                         line=header["frame time"][1])
-    rows = [(n, lines[n - 1]) for n in range(idx + 1, len(lines) + 1) if lines[n - 1].strip()]
+        raise InputError(f"bad frame time {text[:40]!r}", source=source, line=line) from None
+    if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:
+        raise InputError(f"frame time must be between {MIN_FRAME_TIME:g} and {MAX_FRAME_TIME:g} s, got {frame_time}",
+                         source=source, line=line)
+    return n_frames, frame_time, idx
+
+
+_FRAME_COUNT = re.compile(r"[0-9]{1,12}")
+
+
+def _parse_motion(lines: list[str], motion_line: int, skeleton: Skeleton, source: str) -> tuple[FloatArray, float]:
+    n_channels = skeleton.n_channels
+    n_frames, frame_time, idx = _motion_header(lines, motion_line, source)
+    rows: list[tuple[int, str]] = []
+    for n in range(idx + 1, len(lines) + 1):
+        if lines[n - 1].strip():
+            rows.append((n, lines[n - 1]))
+            if len(rows) == n_frames:
+                break
     if len(rows) < n_frames:
         raise InputError(f"truncated: header says {n_frames} frames, found {len(rows)}", source=source,
-                         line=len(lines))
-    rows = rows[:n_frames]
-    try:
-        data = np.loadtxt(io.StringIO("\n".join(r for _, r in rows)), dtype=np.float64, ndmin=2)
-    except ValueError:
-        data = None
-    if data is None or data.shape[1] != n_channels:
-        for n, r in rows:  # find the first bad line to name it
-            parts = r.split()
-            if len(parts) != n_channels:
-                raise InputError(f"frame has {len(parts)} values, the hierarchy declares {n_channels} channels",
-                                 source=source, line=n)
-            try:
-                [float(p) for p in parts]
-            except ValueError:
-                raise InputError(f"non-numeric value in frame: {r[:60]!r}", source=source, line=n) from None
-    assert data is not None
-    bad = ~np.isfinite(data)
+                         line=max(1, len(lines)))
+    if n_channels == 0:
+        raise InputError("the hierarchy declares no channels", source=source, line=motion_line)
+    data = _frame_values(rows, n_channels, source)
+    bad = ~(np.abs(data) <= MAX_ABS_VALUE)
     if bad.any():
         frame, col = np.argwhere(bad)[0]
-        raise InputError(f"non-finite value {data[frame, col]} in {_channel_name(skeleton, int(col))}",
-                         source=source, line=rows[frame][0])
+        what = "non-finite value" if not np.isfinite(data[frame, col]) else "value out of range"
+        raise InputError(f"{what} {data[frame, col]} in {_channel_name(skeleton, int(col))}", source=source,
+                         line=rows[frame][0])
     return data, frame_time
+
+
+def _frame_values(rows: list[tuple[int, str]], n_channels: int, source: str) -> FloatArray:
+    """The frame rows as an array (n_frames, n_channels); an error naming the first bad line."""
+    try:
+        data = np.loadtxt(io.StringIO("\n".join(r for _, r in rows)), dtype=np.float64, ndmin=2, comments=None)
+        if data.shape == (len(rows), n_channels):
+            return np.asarray(data, dtype=np.float64)
+    except ValueError:
+        pass
+    values = []
+    for n, r in rows:  # slow path: name the first bad line (or read what numpy would not, e.g. other digits)
+        parts = r.split()
+        if len(parts) != n_channels:
+            raise InputError(f"frame has {len(parts)} values, the hierarchy declares {n_channels} channels",
+                             source=source, line=n)
+        try:
+            values.append([float(p) for p in parts])
+        except ValueError:
+            raise InputError(f"non-numeric value in frame: {r[:60]!r}", source=source, line=n) from None
+    return np.asarray(values, dtype=np.float64).reshape(len(rows), n_channels)
 
 
 # --------------------------------------------------------------------------------------------- writing
@@ -408,8 +519,22 @@ def format_bvh(motion: BvhMotion, precision: int = 6) -> str:
     for r in (i for i, j in enumerate(sk.joints) if j.parent < 0):
         emit(r, 0)
     out += ["MOTION", f"Frames:\t{motion.n_frames}", f"Frame Time:\t{motion.frame_time:.7g}"]
-    out += [" ".join(_num(v, precision) for v in row) for row in motion.frames]
+    out += [" ".join(_num(v, precision) for v in row) for row in motion.frames[:, _depth_first_columns(sk)]]
     return "\n".join(out) + "\n"
+
+
+def _depth_first_columns(sk: Skeleton) -> list[int]:
+    """Frame columns in the order the hierarchy is written (depth first), whatever the joints' order."""
+    order: list[int] = []
+
+    def visit(i: int) -> None:
+        order.extend(range(sk.columns[i], sk.columns[i] + len(sk.joints[i].channels)))
+        for c in sk.children(i):
+            visit(c)
+
+    for r in (i for i, j in enumerate(sk.joints) if j.parent < 0):
+        visit(r)
+    return order
 
 
 def write_bvh(motion: BvhMotion, path: str | Path, precision: int = 6) -> Path:
