@@ -363,6 +363,8 @@ def find_arm(motion: BvhMotion, side: str = "right") -> ArmFinding:
                                 "and forearm); choose one with --arm SHOULDER,UPPER_ARM,FOREARM,HAND",
                                 source=motion.source)
     up = _up_vector(motion, pose, arms, legs)
+    if up is not None:  # legs hang down from their branch point (a neck and head can pass for a limb)
+        legs = [leg for leg in legs if (pose.positions[leg.hand] - pose.positions[leg.branch]) @ up < 0]
     forward = _forward_vector(motion, pose, legs, up)
     sides: dict[int, tuple[str | None, str]] = {}
     warnings: list[str] = []

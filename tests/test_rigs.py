@@ -1,0 +1,186 @@
+"""The arm is found in rigs of many kinds, extracted, and written back exactly (synthetic rigs, real Bandai).
+
+The rigs in ``tests/rigs/`` (``make_rigs.py`` wrote them) are one body dressed as six rig kinds: Bandai's
+names with 6 channels per joint, CMU's (clavicle as long as the forearm, inches), Mixamo's with the
+``mixamorig:`` namespace, a Biovision Collar/Shoulder/Elbow/Wrist rig ending at the wrist, a Z-up 3ds Max
+Biped with names containing spaces, and an OptiTrack-style rig in metres whose names say little. Each right
+arm raises with a hinge elbow, each left arm does its mirror image. The expected chains are the ones a user
+of the rig would name (independent of the search); the expected hand paths are the recorded ones.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fpca.datasets.bandai import list_bandai
+from fpca.errors import InputError
+from fpca.io.arm import BANDAI_LEFT, BANDAI_RIGHT, ArmJoints, ArmSelection, arm_dof, arm_trial, locate_arm
+from fpca.io.arm_export import motion_with_arm_dof
+from fpca.io.bvh import BvhMotion, forward_kinematics, read_bvh
+from fpca.io.rig_units import detect_unit
+from fpca.io.skeleton import ArmDetectionError, axis_name, name_tokens
+from fpca.planning.evaluation import hand_positions
+
+RIGS = Path(__file__).parent / "rigs"
+SIDE_SPELLINGS = {"right": {"S": "R", "Side": "Right"}, "left": {"S": "L", "Side": "Left"}}
+EXPECTED = {
+    "bandai": ("Shoulder_{S}", "UpperArm_{S}", "LowerArm_{S}", "Hand_{S}"),
+    "cmu": ("{Side}Shoulder", "{Side}Arm", "{Side}ForeArm", "{Side}Hand"),
+    "mixamo": ("mixamorig:{Side}Shoulder", "mixamorig:{Side}Arm", "mixamorig:{Side}ForeArm", "mixamorig:{Side}Hand"),
+    "collar": ("{Side}Collar", "{Side}Shoulder", "{Side}Elbow", "{Side}Wrist"),
+    "zup": ("Bip01 {S} Clavicle", "Bip01 {S} UpperArm", "Bip01 {S} Forearm", "Bip01 {S} Hand"),
+    "metres": ("{S}Shoulder", "{S}UArm", "{S}FArm", "{S}Hand"),
+}
+UP = {"bandai": "Y", "cmu": "Y", "mixamo": "Y", "collar": "Y", "zup": "Z", "metres": "Y"}
+UNIT = {"bandai": "cm", "cmu": "in", "mixamo": "cm", "collar": "cm", "zup": "cm", "metres": "m"}
+CM_PER = {"cm": 1.0, "in": 2.54, "m": 100.0}
+KINDS = sorted(EXPECTED)
+
+
+def expected_chain(kind: str, side: str) -> tuple[str, ...]:
+    return tuple(n.format(**SIDE_SPELLINGS[side]) for n in EXPECTED[kind])
+
+
+def rig(kind: str) -> BvhMotion:
+    return read_bvh(RIGS / f"{kind}.bvh")
+
+
+def hand_path(motion: BvhMotion, arm: ArmJoints) -> np.ndarray:
+    return forward_kinematics(motion, [arm.hand])[arm.hand]
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_arm_chain_is_found_on_every_rig_kind(kind: str, side: str) -> None:
+    location = locate_arm(rig(kind), ArmSelection(side=side))
+    assert location.joints.joints == expected_chain(kind, side)
+    assert location.joints.side == side and location.found_by == "geometry"
+    assert axis_name(location.finding.up) == UP[kind]  # type: ignore[union-attr]
+    assert location.warnings == ()
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_length_unit_is_detected_and_hand_paths_are_in_cm(kind: str) -> None:
+    motion = rig(kind)
+    trial = arm_trial(motion)
+    assert trial.meta["unit"] == UNIT[kind]
+    in_file_unit = hand_path(motion, trial.meta["arm"])  # type: ignore[arg-type]
+    np.testing.assert_allclose(hand_positions(trial), CM_PER[UNIT[kind]] * in_file_unit, rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("side", ["right", "left"])
+@pytest.mark.parametrize("kind", KINDS)
+def test_round_trip_dof_written_back_give_the_recorded_hand_path(kind: str, side: str) -> None:
+    motion = rig(kind)
+    trial = arm_trial(motion, side=side)
+    arm = trial.meta["arm"]
+    assert isinstance(arm, ArmJoints)
+    back = motion_with_arm_dof(motion, trial.data, arm)
+    recorded, written = hand_path(motion, arm), hand_path(back, arm)
+    arm_length = sum(np.linalg.norm(motion.local_translations(motion.skeleton.index(j))[0])
+                     for j in (arm.forearm, arm.hand))
+    assert np.max(np.linalg.norm(written - recorded, axis=1)) / arm_length < 1e-6
+    np.testing.assert_allclose(arm_dof(back, arm), trial.data, atol=1e-7)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_the_left_arm_is_mirrored_so_both_sides_mean_the_same(kind: str) -> None:
+    # every left arm does the mirror image of its right arm: mirrored, its DOF are the right arm's
+    motion = rig(kind)
+    np.testing.assert_allclose(arm_dof(motion, side="left"), arm_dof(motion, side="right"), atol=1e-7)
+
+
+def test_a_rig_with_two_plausible_right_arms_gets_the_one_line_ambiguity_error() -> None:
+    motion = rig("ambiguous")
+    with pytest.raises(ArmDetectionError) as info:
+        locate_arm(motion)
+    message = str(info.value)
+    assert "\n" not in message and "ambiguous.bvh" in message and "ambiguous right arm" in message
+    assert "R_Clavicle1>R_UpperArm1>R_Forearm1>R_Hand1" in message
+    assert "R_Clavicle2>R_UpperArm2>R_Forearm2>R_Hand2" in message
+    assert "--arm SHOULDER,UPPER_ARM,FOREARM,HAND" in message
+    chosen = locate_arm(motion, ArmSelection("R_Clavicle2,R_UpperArm2,R_Forearm2,R_Hand2"))
+    assert chosen.joints.hand == "R_Hand2" and chosen.found_by == "names"
+
+
+def test_an_arm_without_feet_or_side_names_names_the_candidates(tmp_path: Path) -> None:
+    text = (RIGS / "metres.bvh").read_text()
+    for side, word in (("R", "Dexter"), ("L", "Sinister")):  # no side in the names, no legs to tell forward
+        for part in ("Shoulder", "UArm", "FArm", "Hand"):
+            text = text.replace(f"{side}{part}", f"{word}{part}")
+    motion = read_bvh(_write(tmp_path / "nolegs.bvh", _without_legs(text)))
+    with pytest.raises(ArmDetectionError, match="cannot tell the right arm.*DexterShoulder.*SinisterShoulder.*--arm"):
+        locate_arm(motion)
+
+
+def _without_legs(text: str) -> str:
+    """The metres rig with its Thigh subtrees (and their channels) removed."""
+    motion_text = read_bvh_text(text)
+    keep = [i for i, j in enumerate(motion_text.skeleton.joints)
+            if not any("Thigh" in motion_text.skeleton.joints[k].name for k in motion_text.skeleton.chain(i))]
+    from fpca.io.bvh import Joint, Skeleton, format_bvh
+
+    sk = motion_text.skeleton
+    new_index = {old: new for new, old in enumerate(keep)}
+    joints = tuple(Joint(sk.joints[i].name, new_index.get(sk.joints[i].parent, -1), sk.joints[i].offset,
+                         sk.joints[i].channels, sk.joints[i].end_site) for i in keep)
+    cols = [sk.columns[i] + k for i in keep for k in range(len(sk.joints[i].channels))]
+    return format_bvh(BvhMotion(Skeleton(joints), motion_text.frames[:, cols], motion_text.frame_time), precision=9)
+
+
+def read_bvh_text(text: str) -> BvhMotion:
+    from fpca.io.bvh import parse_bvh
+
+    return parse_bvh(text)
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def test_explicit_names_ignore_namespace_and_case_and_are_checked() -> None:
+    motion = rig("mixamo")
+    chosen = locate_arm(motion, ArmSelection("rightshoulder,RIGHTARM,RightForeArm,righthand"))
+    assert chosen.joints.joints == expected_chain("mixamo", "right")
+    with pytest.raises(InputError, match="'mixamorig:RightHand' is not a child of 'mixamorig:RightArm'"):
+        locate_arm(motion, ArmSelection("RightShoulder,RightArm,RightHand,RightHandIndex1"))
+    with pytest.raises(InputError, match="arm joint 'Nope' not in the skeleton"):
+        locate_arm(motion, ArmSelection("RightShoulder,RightArm,RightForeArm,Nope"))
+    with pytest.raises(InputError, match="unknown arm preset 'kinect'"):
+        locate_arm(motion, ArmSelection("kinect"))
+
+
+def test_names_are_split_into_words_without_namespace() -> None:
+    assert name_tokens("mixamorig:RightForeArm") == ("right", "fore", "arm")
+    assert name_tokens("Bip01 R UpperArm") == ("bip", "01", "r", "upper", "arm")
+    assert name_tokens("upperarm_r") == ("upperarm", "r")
+
+
+def test_unit_from_the_arm_length() -> None:
+    # an adult arm (upper arm + forearm) is ~0.5 m: 50 cm, 0.5 m, 19.7 in, 500 mm
+    assert [detect_unit(x) for x in (46.6, 0.47, 19.7, 500.0, 8.45)] == ["cm", "m", "in", "mm", "in"]
+
+
+def test_every_real_bandai_recording_gives_the_preset_chains(data_root: Path) -> None:
+    files = [f.path for f in list_bandai(data_root, "raise-up-right-hand")]
+    files += [f.path for f in list_bandai(data_root, "wave-right-hand")][::5]
+    for path in files:
+        motion = read_bvh(path)
+        right, left = locate_arm(motion), locate_arm(motion, ArmSelection(side="left"))
+        assert right.joints == BANDAI_RIGHT and right.found_by == "geometry", path
+        assert left.joints.joints == BANDAI_LEFT.joints and left.joints.mirror == (-1.0, -1.0, -1.0), path
+        assert axis_name(right.finding.up) == "Y" and axis_name(right.finding.forward) == "Z"  # type: ignore[union-attr]
+
+
+def test_mirrored_left_arm_of_a_real_raise_starts_like_the_right(data_root: Path) -> None:
+    # both arms hang at the start of a raise: the mirrored left DOF are near the right's (the other
+    # reflections put them 60-180 deg apart)
+    starts = []
+    for f in list_bandai(data_root, "raise-up-right-hand", styles=["normal"]):
+        motion = read_bvh(f.path)
+        starts.append(arm_dof(motion, side="left")[0] - arm_dof(motion)[0])
+    assert np.degrees(np.median(np.abs(starts), axis=0)).max() < 10.0
