@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fpca.errors import DataNotFoundError, InputError
-from fpca.io.arm import ArmJoints, read_arm_trial
+from fpca.io.arm import ArmJoints, ArmSelection, read_arm_trial
 from fpca.motion import MotionSet
 
 BANDAI_FOLDER = "bandai-namco-2"
@@ -84,12 +84,18 @@ def list_bandai(root: str | Path | None = None, motion: str = "raise-up-right-ha
 
 def load_bandai(root: str | Path | None = None, motion: str = "raise-up-right-hand",
                 styles: Iterable[str] | None = None, arm: ArmJoints | str | None = None,
-                progress: bool = False) -> MotionSet:
-    """The arm's 4 DOF (rad) of every recording of a motion, labelled by style."""
+                progress: bool = False, selection: ArmSelection | None = None) -> MotionSet:
+    """The arm's 4 DOF (rad) of every recording of a motion, labelled by style.
+
+    ``arm`` names the chain (default: found by the skeleton: Bandai's ``Shoulder_R`` ... ``Hand_R``);
+    ``selection`` gives the chain, the side and the unit at once (it wins over ``arm``).
+    """
+    sel = selection or ArmSelection(arm)
     files = list_bandai(root, motion, styles)
     iterator: Iterable[BandaiFile] = files
     if progress:
         from tqdm import tqdm
 
         iterator = tqdm(files, desc=f"reading {motion}", unit="trial", leave=False)
-    return MotionSet(read_arm_trial(str(f.path), arm, label=f.style) for f in iterator)
+    return MotionSet(read_arm_trial(str(f.path), sel.arm, label=f.style, side=sel.side, unit=sel.unit)
+                     for f in iterator)

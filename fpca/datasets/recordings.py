@@ -9,9 +9,13 @@ from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from fpca.errors import DataNotFoundError, InputError
 from fpca.motion import MotionSet, Trial
+
+if TYPE_CHECKING:
+    from fpca.io.arm import ArmSelection
 
 RECORDING_SUFFIXES = (".bvh", ".bvh.gz", ".csv", ".mat")
 
@@ -38,8 +42,8 @@ def recording_files(path: Path) -> list[Path]:
     return files
 
 
-def read_recording(file: Path, label: str) -> list[Trial]:
-    """The trials of one file (one, except for a CyberGlove cell file)."""
+def read_recording(file: Path, label: str, arm: ArmSelection | None = None) -> list[Trial]:
+    """The trials of one file (one, except for a CyberGlove cell file); ``arm``: which arm of a BVH file."""
     from fpca.io.arm import read_arm_trial
     from fpca.io.glove_csv import read_glove_csv
     from fpca.io.west_mat import read_west_cell
@@ -49,21 +53,24 @@ def read_recording(file: Path, label: str) -> list[Trial]:
         return [read_glove_csv(file, label=label)]
     if name.endswith(".mat"):
         return list(read_west_cell(file))
-    return [read_arm_trial(str(file), label=label)]
+    if arm is None:
+        return [read_arm_trial(str(file), label=label)]
+    return [read_arm_trial(str(file), arm.arm, label=label, side=arm.side, unit=arm.unit)]
 
 
 def load_recordings(path: str | Path, progress: Callable[[Iterable[Path]], Iterable[Path]] | None = None,
-                    root: Path | None = None) -> MotionSet:
+                    root: Path | None = None, arm: ArmSelection | None = None) -> MotionSet:
     """Every recording under ``path`` as one MotionSet (all must share a DOF layout)."""
     path = Path(path)
     files = recording_files(path)
-    return load_files(files, root or path, progress)
+    return load_files(files, root or path, progress, arm)
 
 
 def load_files(files: Sequence[Path], root: Path,
-               progress: Callable[[Iterable[Path]], Iterable[Path]] | None = None) -> MotionSet:
+               progress: Callable[[Iterable[Path]], Iterable[Path]] | None = None,
+               arm: ArmSelection | None = None) -> MotionSet:
     iterator: Iterable[Path] = progress(files) if progress else files
     trials: list[Trial] = []
     for f in iterator:
-        trials.extend(read_recording(f, label_for(f, root)))
+        trials.extend(read_recording(f, label_for(f, root), arm))
     return MotionSet(trials)

@@ -14,11 +14,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from fpca.errors import InputError
-from service.cli.options import non_negative, positive, positive_or_none, show_progress
+from service.cli.options import add_arm_options, arm_selection, non_negative, positive, positive_or_none, show_progress
 from service.cli.sources import load_motion_set
 
 if TYPE_CHECKING:
     from fpca.analysis import AnalysisConfig, AnalysisReport
+    from fpca.io.arm import ArmSelection
     from fpca.motion import MotionSet
 
 
@@ -35,6 +36,7 @@ class AnalyzeOptions:
     rerun: Path | None = None
     json: bool = False
     progress: bool = False
+    arm: ArmSelection | None = None
 
     @classmethod
     def from_args(cls, ns: argparse.Namespace) -> AnalyzeOptions:
@@ -50,7 +52,7 @@ class AnalyzeOptions:
         return cls(source=ns.source, config=config, motion=ns.motion,
                    styles=tuple(ns.styles) if ns.styles else None, data=ns.data,
                    out=Path(ns.out) if ns.out else None, rerun=Path(ns.rerun) if ns.rerun else None,
-                   json=ns.json, progress=ns.progress)
+                   json=ns.json, progress=ns.progress, arm=arm_selection(ns))
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -74,6 +76,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     a.add_argument("--seed", type=int, default=0)
     a.add_argument("--rerun", metavar="FILE.rrd", help="also write a Rerun recording of every step")
     a.add_argument("--json", action="store_true", help="machine-readable output")
+    add_arm_options(a)
     a.add_argument("--progress", action="store_true", help="show progress even when not on a terminal")
     a.set_defaults(run=lambda ns: run(AnalyzeOptions.from_args(ns)))
 
@@ -81,7 +84,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run(opts: AnalyzeOptions) -> int:
     progress = show_progress(opts.progress, opts.json)
     ms, info = load_motion_set(opts.source, motion=opts.motion, styles=opts.styles, data=opts.data,
-                               progress=progress)
+                               progress=progress, arm=opts.arm)
     return analyze_and_report(ms, info, opts.config, out=opts.out, rerun=opts.rerun, as_json=opts.json,
                               progress=progress)
 

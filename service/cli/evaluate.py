@@ -12,10 +12,11 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from fpca.errors import InputError
-from service.cli.options import fraction, non_negative, positive, show_progress
+from service.cli.options import add_arm_options, arm_selection, fraction, non_negative, positive, show_progress
 from service.cli.sources import load_motion_set
 
 if TYPE_CHECKING:
+    from fpca.io.arm import ArmSelection
     from fpca.motion import MotionSet
     from fpca.planning.evaluation import EvaluationReport
 
@@ -37,6 +38,7 @@ class EvaluateOptions:
     out: Path | None = None
     json: bool = False
     progress: bool = False
+    arm: ArmSelection | None = None
 
     @classmethod
     def from_args(cls, ns: argparse.Namespace) -> EvaluateOptions:
@@ -48,7 +50,7 @@ class EvaluateOptions:
                    n_harmonics=positive(ns.n_harmonics, "--n-harmonics"),
                    local_variance=non_negative(ns.local_variance, "--local-variance"),
                    score_bounds=ns.score_bounds, out=Path(ns.out) if ns.out else None, json=ns.json,
-                   progress=ns.progress)
+                   progress=ns.progress, arm=arm_selection(ns))
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -66,6 +68,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     e.add_argument("--score-bounds", action="store_true", help="keep plans inside the class's score region")
     e.add_argument("--out", help="write evaluation.json and side-by-side BVH files here")
     e.add_argument("--json", action="store_true")
+    add_arm_options(e)
     e.add_argument("--progress", action="store_true")
     e.set_defaults(run=lambda ns: run(EvaluateOptions.from_args(ns)))
 
@@ -74,10 +77,11 @@ def run(opts: EvaluateOptions) -> int:
     from fpca.planning.evaluation import EvaluationConfig, evaluate, holdout_split
 
     progress = show_progress(opts.progress, opts.json)
-    train, _ = load_motion_set(opts.train, motion=opts.motion, styles=opts.styles, data=opts.data, progress=progress)
+    train, _ = load_motion_set(opts.train, motion=opts.motion, styles=opts.styles, data=opts.data, progress=progress,
+                               arm=opts.arm)
     if opts.test:
         test, _ = load_motion_set(opts.test, motion=opts.motion, styles=opts.styles, data=opts.data,
-                                  progress=progress)
+                                  progress=progress, arm=opts.arm)
     else:
         train, test = holdout_split(train, opts.holdout, opts.seed)
     config = EvaluationConfig(n_harmonics=opts.n_harmonics, score_bounds=opts.score_bounds,

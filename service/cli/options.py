@@ -6,11 +6,15 @@ helpers raise the one-line errors (``--frame-rate must be > 0, got 0``) while do
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 from fpca.errors import InputError
+
+if TYPE_CHECKING:
+    from fpca.io.arm import ArmSelection
 
 _N = TypeVar("_N", int, float)
 
@@ -47,3 +51,21 @@ def fraction(value: float | None, flag: str) -> float | None:
 def show_progress(requested: bool, machine_output: bool) -> bool:
     """Progress on stderr: when asked for, or by default on a terminal unless the output is JSON."""
     return requested or (not machine_output and sys.stderr.isatty())
+
+
+def add_arm_options(parser: argparse.ArgumentParser) -> None:
+    """``--arm``, ``--side`` and ``--unit``: which arm of a BVH recording, and its length unit."""
+    parser.add_argument("--arm", metavar="SHOULDER,UPPER_ARM,FOREARM,HAND",
+                        help="the arm's joints, or a preset (bandai, cmu, bandai-left, cmu-right, ...); "
+                             "default: found by the skeleton (fpca inspect shows what it finds)")
+    parser.add_argument("--side", choices=["right", "left"], default="right",
+                        help="which arm (default right, as in the thesis; a left arm is mirrored)")
+    parser.add_argument("--unit", choices=["mm", "cm", "m", "in"],
+                        help="length unit of the recordings (default: detected from the arm's size)")
+
+
+def arm_selection(ns: argparse.Namespace) -> ArmSelection:
+    """The arm options of a command as the readers take them."""
+    from fpca.io.arm import ArmSelection
+
+    return ArmSelection(arm=ns.arm, side=ns.side, unit=ns.unit)
