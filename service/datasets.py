@@ -15,6 +15,8 @@ from typing import Any
 
 from fpca.datasets.recordings import is_recording_name, label_for, load_files, read_recording
 from fpca.errors import FpcaError
+from fpca.io.arm import ArmSelection
+from fpca.io.skeleton import ArmDetectionError
 from fpca.motion import MotionSet
 from service.settings import Settings
 
@@ -67,6 +69,8 @@ def check_upload(files: Sequence[tuple[str, bytes]], settings: Settings) -> list
             path.write_bytes(data)
             try:
                 read_recording(path, label_for(path, Path(tmp)))
+            except ArmDetectionError:
+                pass  # a readable file whose arm the build must be told (options.arm)
             except FpcaError as exc:
                 message = str(exc).replace(str(path), base)
                 raise DatasetError(422, "invalid_request", f"not a readable recording: {message}",
@@ -81,7 +85,8 @@ def is_server_side(spec: str) -> bool:
 
 
 def load_server_side(spec: str, settings: Settings, styles: Sequence[str] | None, motion: str,
-                     progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None) -> MotionSet:
+                     progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None,
+                     arm: ArmSelection | None = None) -> MotionSet:
     """A server-side dataset from the data root: ``bandai-namco-2[/<motion>]`` or ``west``."""
     from fpca.datasets.bandai import list_bandai
     from fpca.datasets.location import data_root
@@ -95,11 +100,12 @@ def load_server_side(spec: str, settings: Settings, styles: Sequence[str] | None
     files = [f.path for f in list_bandai(root, sub or motion, styles)]
     if not files:
         raise DatasetError(404, "not_found", f"no recordings of {spec!r} under {root}", field="dataset")
-    return load_files(files, root, progress)
+    return load_files(files, root, progress, arm)
 
 
 def load_uploaded(files: list[dict[str, Any]], blob_path: Callable[[str], Path], styles: Sequence[str] | None,
-                  progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None) -> MotionSet:
+                  progress: Callable[[Iterable[Any]], Iterable[Any]] | None = None,
+                  arm: ArmSelection | None = None) -> MotionSet:
     """An uploaded dataset: its blobs under their original names (links in a temporary folder)."""
     with tempfile.TemporaryDirectory(prefix="fpca-build-") as tmp:
         links = []
@@ -107,7 +113,7 @@ def load_uploaded(files: list[dict[str, Any]], blob_path: Callable[[str], Path],
             link = Path(tmp) / f["name"]
             link.symlink_to(blob_path(f["sha256"]))
             links.append(link)
-        ms = load_files(links, Path(tmp), progress)
+        ms = load_files(links, Path(tmp), progress, arm)
     if styles:
         chosen = MotionSet(t for t in ms if t.label in set(styles))
         return chosen

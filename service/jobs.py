@@ -131,11 +131,18 @@ def _read_dataset(spec: dict[str, Any], options: BuildOptions,
     if spec.get("files") is not None:
         files = spec["files"]
         paths = {f["sha256"]: Path(f["path"]) for f in files}
-        ms = load_uploaded(files, lambda sha: paths[sha], options.styles, reading)
+        ms = load_uploaded(files, lambda sha: paths[sha], options.styles, reading, _arm(options))
         return ms, files_digest((f["name"], f["sha256"]) for f in files)
     settings = Settings(data=spec.get("data_root"), host="127.0.0.1", token=None)
-    ms = load_server_side(spec["dataset"], settings, options.styles, options.motion, reading)
+    ms = load_server_side(spec["dataset"], settings, options.styles, options.motion, reading, _arm(options))
     return ms, _files_digest(Path(t.source) for t in ms)
+
+
+def _arm(options: BuildOptions) -> Any:
+    """Which arm of BVH recordings the build reads (``ArmSelection``; None for the default right arm)."""
+    from fpca.io.arm import ArmSelection
+
+    return None if options.arm is None and options.side == "right" else ArmSelection(options.arm, options.side)
 
 
 def run_build(job_id: str, spec: dict[str, Any], send: Send) -> None:

@@ -210,6 +210,11 @@ class BuildOptions(WireModel):
     styles: list[Name] | None = Field(default=None, description="only these classes")
     report: bool = Field(default=True, description="also compute the analysis report and its recording")
     seed: Annotated[int, Field(strict=True, ge=0)] = 0
+    arm: Annotated[str, StringConstraints(pattern=r"^[^,]{1,100}(,[^,]{1,100}){3}$|^[a-z-]{1,20}$")] | None = Field(
+        default=None, description="BVH arm joints `SHOULDER,UPPER_ARM,FOREARM,HAND` or a preset (`bandai`, `cmu`, "
+                                  "`bandai-left`, ...); default: found by the skeleton")
+    side: Literal["right", "left"] = Field(default="right", description="which arm of BVH recordings (a left arm "
+                                                                         "is mirrored)")
 
 
 class BuildRequestIn(WireModel):

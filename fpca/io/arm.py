@@ -139,7 +139,8 @@ def _named_arm(motion: BvhMotion, arm: ArmJoints | str, side: str) -> ArmJoints:
             if len(parts) != 4 or not all(parts):
                 raise InputError(f"--arm needs 4 joint names SHOULDER,UPPER_ARM,FOREARM,HAND, got {arm!r}",
                                  field="arm")
-            chain = ArmJoints(*[_match_joint(sk, p, motion.source) for p in parts], side=side)  # type: ignore[misc]
+            s, u, f, h = (_match_joint(sk, p, motion.source) for p in parts)
+            chain = ArmJoints(s, u, f, h, side=side)
         else:
             preset = key.lower() if key.lower() in ARM_PRESETS else f"{key.lower()}-{side}"
             if preset not in ARM_PRESETS:
@@ -169,8 +170,8 @@ def locate_arm(motion: BvhMotion, selection: ArmSelection | None = None) -> ArmL
         finding = find_arm(motion, sel.side)
         sk = motion.skeleton
         limb = finding.limb
-        chain = ArmJoints(*(sk.joints[i].name for i in (limb.shoulder, limb.upper_arm, limb.forearm, limb.hand)),
-                          side=sel.side)  # type: ignore[misc]
+        chain = ArmJoints(sk.joints[limb.shoulder].name, sk.joints[limb.upper_arm].name,
+                          sk.joints[limb.forearm].name, sk.joints[limb.hand].name, side=sel.side)
         location = ArmLocation(chain, finding.found_by, finding.reasons, finding.warnings, finding)
     else:
         side = sel.arm.side if isinstance(sel.arm, ArmJoints) else sel.side
@@ -189,8 +190,8 @@ def _left_mirror(motion: BvhMotion, chain: ArmJoints, finding: ArmFinding | None
 
     sk = motion.skeleton
     idx = [sk.index(n) for n in chain.joints]
-    left = finding.limb if finding is not None else Limb(*idx, branch=sk.joints[idx[0]].parent, upper_length=0.0,
-                                                          forearm_length=0.0)
+    left = finding.limb if finding is not None else Limb(idx[0], idx[1], idx[2], idx[3], sk.joints[idx[0]].parent,
+                                                          0.0, 0.0)
     right = finding.counterpart if finding is not None else None
     if right is None:
         try:

@@ -430,20 +430,20 @@ def _motion_header(lines: list[str], motion_line: int, source: str) -> tuple[int
         header[key.strip().lower()] = (value.strip(), idx)
     if "frames" not in header or "frame time" not in header:
         raise InputError("MOTION section lacks 'Frames:' or 'Frame Time:'", source=source, line=motion_line)
-    text, line = header["frames"]
-    if not _FRAME_COUNT.fullmatch(text):
-        raise InputError(f"bad frame count {text[:40]!r}", source=source, line=line)
-    n_frames = int(text)
+    count_text, count_line = header["frames"]
+    if not _FRAME_COUNT.fullmatch(count_text):
+        raise InputError(f"bad frame count {count_text[:40]!r}", source=source, line=count_line)
+    n_frames = int(count_text)
     if not 1 <= n_frames <= MAX_FRAMES:
-        raise InputError(f"frame count {n_frames} outside 1..{MAX_FRAMES}", source=source, line=line)
-    text, line = header["frame time"]
+        raise InputError(f"frame count {n_frames} outside 1..{MAX_FRAMES}", source=source, line=count_line)
+    time_text, time_line = header["frame time"]
     try:
-        frame_time = float(text)
+        frame_time = float(time_text)
     except ValueError:
-        raise InputError(f"bad frame time {text[:40]!r}", source=source, line=line) from None
+        raise InputError(f"bad frame time {time_text[:40]!r}", source=source, line=time_line) from None
     if not MIN_FRAME_TIME <= frame_time <= MAX_FRAME_TIME:
         raise InputError(f"frame time must be between {MIN_FRAME_TIME:g} and {MAX_FRAME_TIME:g} s, got {frame_time}",
-                         source=source, line=line)
+                         source=source, line=time_line)
     return n_frames, frame_time, idx
 
 
