@@ -211,11 +211,18 @@ def read_bvh(path: str | Path) -> BvhMotion:
         :data:`MAX_FRAMES`, :data:`MAX_ABS_VALUE`).
     """
     path = Path(path)
-    return parse_bvh(_decoded(_file_bytes(path), path), source=str(path))
+    return parse_bvh_bytes(_file_bytes(path), source=str(path))
+
+
+def parse_bvh_bytes(raw: bytes, source: str = "<bytes>") -> BvhMotion:
+    """Parse BVH file content (plain or gzip); the checks and errors of :func:`read_bvh` after the file is read."""
+    if raw[:2] == b"\x1f\x8b":
+        raw = gunzip_bounded(raw, source)
+    return parse_bvh(_decoded(raw, source), source=source)
 
 
 def _file_bytes(path: Path) -> bytes:
-    """The file's bytes, at most :data:`MAX_FILE_BYTES` (more is an error), gunzipped when gzip."""
+    """The file's bytes, at most :data:`MAX_FILE_BYTES` (more is an error)."""
     try:
         with path.open("rb") as fh:
             raw = fh.read(MAX_FILE_BYTES + 1)
@@ -225,7 +232,7 @@ def _file_bytes(path: Path) -> bytes:
         raise InputError(f"cannot read as BVH text ({exc.strerror or exc})", source=path) from None
     if len(raw) > MAX_FILE_BYTES:
         raise InputError(f"file larger than the limit of {MAX_FILE_BYTES} bytes", source=path)
-    return gunzip_bounded(raw, path) if raw[:2] == b"\x1f\x8b" else raw
+    return raw
 
 
 def gunzip_bounded(raw: bytes, source: str | Path, limit: int = MAX_TEXT_BYTES) -> bytes:
