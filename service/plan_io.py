@@ -5,12 +5,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fpca.errors import InputError
 from fpca.io.atomic import atomic_write_text
 from fpca.planning.constraints import PlanResult
+
+if TYPE_CHECKING:
+    from fpca.io.arm import ArmSelection
 
 OUTPUT_SUFFIXES = (".json", ".csv", ".bvh", ".bvh.gz")
 
@@ -24,9 +28,10 @@ def result_csv(result: PlanResult) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_result(result: PlanResult, path: str | Path, reference: str | Path | None = None) -> Path:
+def write_result(result: PlanResult, path: str | Path, reference: str | Path | None = None,
+                 arm: ArmSelection | None = None) -> Path:
     """Write a plan atomically as .json, .csv or .bvh[.gz] (the arm motion written into the skeleton of the
-    ``reference`` BVH file); the suffix decides."""
+    ``reference`` BVH file, into its ``arm``: by default the right arm found by the skeleton); the suffix decides."""
     path = Path(path)
     if path.name.endswith((".bvh", ".bvh.gz")):
         from fpca.io.arm_export import write_arm_bvh
@@ -35,7 +40,7 @@ def write_result(result: PlanResult, path: str | Path, reference: str | Path | N
         if reference is None:
             raise InputError("a .bvh output needs --reference BVH (the skeleton to write the arm motion into)",
                              source=path)
-        return write_arm_bvh(path, read_bvh(reference), result.trajectory, frame_time=1.0 / result.frame_rate)
+        return write_arm_bvh(path, read_bvh(reference), result.trajectory, arm, frame_time=1.0 / result.frame_rate)
     if path.suffix == ".csv":
         return atomic_write_text(path, result_csv(result))
     if path.suffix == ".json":

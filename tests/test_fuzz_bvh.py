@@ -95,8 +95,9 @@ def mutated(draw: st.DrawFn) -> bytes:
             tokens[k] = draw(st.sampled_from(ODD_NUMBERS))
             text = " ".join(tokens)
         elif kind == "channels":
-            text = text.replace("CHANNELS ", f"CHANNELS {draw(st.sampled_from(['0', '1', '2', '4', '7', '999', '-3']))} ",
-                                1).replace("CHANNELS 3 ", "CHANNELS 6 ", draw(st.integers(0, 1)))
+            lie = draw(st.sampled_from(["0", "1", "2", "4", "7", "999", "-3"]))
+            text = text.replace("CHANNELS ", f"CHANNELS {lie} ", 1).replace("CHANNELS 3 ", "CHANNELS 6 ",
+                                                                            draw(st.integers(0, 1)))
         elif kind == "frames":
             count = draw(st.sampled_from(["0", "-1", "10000000", str(10**12), str(10**30), "1e3", "7", "99"]))
             text = "\n".join(f"Frames: {count}" if line.startswith("Frames") else line for line in lines)
@@ -231,7 +232,8 @@ def test_a_gzip_bomb_stops_at_the_decompressed_limit_in_bounded_memory(tmp_path:
     assert path.stat().st_size < 2**20  # a ~1000:1 bomb
     tracemalloc.start()
     try:
-        with pytest.raises(InputError, match=f"bomb.bvh.gz: decompresses to more than the limit of {bvh.MAX_TEXT_BYTES}"):
+        with pytest.raises(InputError, match=f"bomb.bvh.gz: decompresses to more than the limit of {bvh.MAX_TEXT_BYTES}"
+                                             " bytes"):
             read_bvh(path)
         _, peak = tracemalloc.get_traced_memory()
     finally:

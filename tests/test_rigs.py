@@ -177,10 +177,30 @@ def test_every_real_bandai_recording_gives_the_preset_chains(data_root: Path) ->
 
 
 def test_mirrored_left_arm_of_a_real_raise_starts_like_the_right(data_root: Path) -> None:
-    # both arms hang at the start of a raise: the mirrored left DOF are near the right's (the other
-    # reflections put them 60-180 deg apart)
+    # both arms hang at the start of a raise: the mirrored left DOF are near the right's (medians 1.7-4.7 deg;
+    # the other three reflections put one shoulder angle 82-144 deg off)
     starts = []
     for f in list_bandai(data_root, "raise-up-right-hand", styles=["normal"]):
         motion = read_bvh(f.path)
         starts.append(arm_dof(motion, side="left")[0] - arm_dof(motion)[0])
     assert np.degrees(np.median(np.abs(starts), axis=0)).max() < 10.0
+
+
+def test_a_build_reads_the_arm_and_side_its_options_name(tmp_path: Path) -> None:
+    from service.datasets import check_upload, load_uploaded
+    from service.jobs import _arm
+    from service.schemas import BuildOptions
+    from service.settings import Settings
+
+    raw = (RIGS / "ambiguous.bvh").read_bytes()
+    settings = Settings(home=tmp_path, host="127.0.0.1", token=None)
+    assert check_upload([("ambiguous.bvh", raw)], settings) == [("ambiguous.bvh", raw)]  # its arm is chosen later
+    options = BuildOptions.model_validate({"arm": "L_Clavicle2,L_UpperArm2,L_Forearm2,L_Hand2", "side": "left"})
+    files = [{"name": "ambiguous.bvh", "sha256": "0" * 64}]
+    ms = load_uploaded(files, lambda _sha: RIGS / "ambiguous.bvh", None, None, _arm(options))
+    assert ms.dof_names == ("shoulder_x_left", "shoulder_y_left", "shoulder_z_left", "elbow_flexion_left")
+    assert ms[0].meta["arm"].hand == "L_Hand2"  # type: ignore[union-attr]
+    with pytest.raises(InputError, match="ambiguous right arm"):
+        load_uploaded(files, lambda _sha: RIGS / "ambiguous.bvh", None, None, _arm(BuildOptions()))
+    with pytest.raises(ValueError, match="side"):
+        BuildOptions.model_validate({"side": "middle"})

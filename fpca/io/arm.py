@@ -203,9 +203,10 @@ def _left_mirror(motion: BvhMotion, chain: ArmJoints, finding: ArmFinding | None
     return mirror_reflection(motion, left, right)
 
 
-def resolve_arm(motion: BvhMotion, arm: ArmJoints | str | None = None, side: str = "right") -> ArmJoints:
-    """The arm chain to use: given (ArmJoints, a preset name, ``"S,U,F,H"``), or found by the skeleton."""
-    return locate_arm(motion, ArmSelection(arm, side)).joints
+def resolve_arm(motion: BvhMotion, arm: ArmJoints | str | ArmSelection | None = None,
+                side: str = "right") -> ArmJoints:
+    """The arm chain to use: given (ArmJoints, a preset name, ``"S,U,F,H"``, a selection), or found by the skeleton."""
+    return locate_arm(motion, arm if isinstance(arm, ArmSelection) else ArmSelection(arm, side)).joints
 
 
 def _mirrored(rot: Rotation, mirror: tuple[float, float, float] | None) -> Rotation:

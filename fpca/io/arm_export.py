@@ -28,7 +28,7 @@ from scipy.spatial.transform import Rotation
 
 from fpca.arrays import FloatArray
 from fpca.errors import InputError
-from fpca.io.arm import ArmJoints, resolve_arm, shoulder_from_dof
+from fpca.io.arm import ArmJoints, ArmSelection, resolve_arm, shoulder_from_dof
 from fpca.io.bvh import POSITION_CHANNELS, ROTATION_CHANNELS, BvhMotion, Joint, Skeleton, write_bvh
 
 BENT_ELBOW = np.radians(10.0)  # frames bent less than this say little about the hinge axis
@@ -40,7 +40,7 @@ SCENE_CHANNELS = POSITION_CHANNELS + ("Zrotation", "Xrotation", "Yrotation")
 # --------------------------------------------------------------------------------------------- one arm motion
 
 
-def motion_with_arm_dof(reference: BvhMotion, dof: ArrayLike, arm: ArmJoints | str | None = None, *,
+def motion_with_arm_dof(reference: BvhMotion, dof: ArrayLike, arm: ArmJoints | str | ArmSelection | None = None, *,
                         frame_time: float | None = None, hinge_axis: ArrayLike | None = None) -> BvhMotion:
     """A motion on the reference's skeleton whose arm follows the given 4 DOF.
 
@@ -81,7 +81,8 @@ def motion_with_arm_dof(reference: BvhMotion, dof: ArrayLike, arm: ArmJoints | s
     return base.with_frames(frames)
 
 
-def write_arm_bvh(path: str | Path, reference: BvhMotion, dof: ArrayLike, arm: ArmJoints | str | None = None, *,
+def write_arm_bvh(path: str | Path, reference: BvhMotion, dof: ArrayLike,
+                  arm: ArmJoints | str | ArmSelection | None = None, *,
                   frame_time: float | None = None, hinge_axis: ArrayLike | None = None,
                   precision: int = 8) -> Path:
     """Write :func:`motion_with_arm_dof` to ``path`` (``.bvh`` or ``.bvh.gz``) atomically.
@@ -123,7 +124,7 @@ def arm_segments(motion: BvhMotion, arm: ArmJoints) -> tuple[FloatArray, FloatAr
     return upper, hand, forearm
 
 
-def estimate_hinge_axis(reference: BvhMotion, arm: ArmJoints | str | None = None) -> FloatArray:
+def estimate_hinge_axis(reference: BvhMotion, arm: ArmJoints | str | ArmSelection | None = None) -> FloatArray:
     """The elbow's mean bending axis in the upper arm's frame, shape (3,), unit length.
 
     Mean over frames bent more than 10 deg of the normalised ``upper x forearm``, made perpendicular to the

@@ -19,9 +19,10 @@ from typing import TYPE_CHECKING, Any
 
 from fpca.errors import FpcaError, InputError
 from fpca.io.text_file import read_json
-from service.cli.options import flag_error, positive_or_none
+from service.cli.options import add_arm_options, arm_selection, flag_error, positive_or_none
 
 if TYPE_CHECKING:
+    from fpca.io.arm import ArmSelection
     from fpca.kernel_set import KernelSet
     from fpca.planning import PlanRequest
     from service.handlers import ServiceError
@@ -64,6 +65,7 @@ class PlanOptions:
     reference: Path | None = None
     json: bool = False
     remote: str | None = None
+    arm: ArmSelection | None = None  # which arm of --reference a .bvh output is written into
 
     @classmethod
     def from_args(cls, ns: argparse.Namespace) -> PlanOptions:
@@ -84,7 +86,8 @@ class PlanOptions:
                    via=tuple(parse_via(v) for v in ns.via or ()), zero_velocity=ns.zero_velocity,
                    degrees=ns.degrees, objective=ns.objective or "map", score_bounds=bool(ns.score_bounds),
                    joint_limits=ns.joint_limits, out=Path(ns.out) if ns.out else None,
-                   reference=Path(ns.reference) if ns.reference else None, json=ns.json, remote=ns.remote)
+                   reference=Path(ns.reference) if ns.reference else None, json=ns.json, remote=ns.remote,
+                   arm=arm_selection(ns))
 
 
 def parse_pose(text: str, flag: str) -> Pose:
@@ -151,6 +154,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     pl.add_argument("--joint-limits", help="JSON file of [lower, upper] pairs, or 'nao'")
     pl.add_argument("--out", help="output .json, .csv or .bvh (with --reference)")
     pl.add_argument("--reference", help="BVH whose skeleton a .bvh output uses")
+    add_arm_options(pl)
     pl.add_argument("--json", action="store_true")
     pl.add_argument("--remote", metavar="URL", help="plan on a running service (e.g. http://127.0.0.1:8000; "
                     "$FPCA_URL) instead of a local kernel set")
@@ -171,7 +175,7 @@ def run(opts: PlanOptions) -> int:
         label, request = request_from_flags(opts, ks)
     result = Planner(ks[label]).plan(request)
     if opts.out is not None:
-        write_result(result, opts.out, opts.reference)
+        write_result(result, opts.out, opts.reference, opts.arm)
     if opts.json or opts.out is None:
         print(json.dumps(result.to_dict()))
     else:
