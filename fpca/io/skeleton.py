@@ -150,42 +150,72 @@ def is_leg_name(name: str) -> bool:
 # ------------------------------------------------------------------------------------------------- geometry
 
 
-def _first_frame_pose(motion: BvhMotion) -> _Pose:
-    """World positions and rotations of every joint in the first frame, end sites, segment lengths, body size.
+@dataclass(frozen=True)
+class _PosePlan:
+    """What the first-frame pose needs from a skeleton: where its channels go, by Euler order, and its levels."""
 
-    The local rotations of all joints with one Euler order are made in one call (the search runs on every file
-    read); the chain products are plain 3x3 matrix products.
-    """
-    sk = motion.skeleton
-    row = motion.frames[0]
-    n = len(sk.joints)
-    local_r = np.tile(np.eye(3), (n, 1, 1))
-    local_t = np.array([j.offset for j in sk.joints], dtype=np.float64).reshape(n, 3)
+    offsets: FloatArray  # (n, 3)
+    position_at: tuple[tuple[int, ...], tuple[int, ...], tuple[int, ...]]  # joint, axis, column of position channels
+    orders: tuple[tuple[str, tuple[int, ...], FloatArray], ...]  # Euler order, its joints, their columns (m, 3)
+    parents: tuple[int, ...]
+    ends: tuple[tuple[int, FloatArray], ...]
+    levels: tuple[tuple[list[int], list[int]], ...]  # per depth below the roots: (joints, their parents)
+
+
+def _pose_plan(sk: Skeleton) -> _PosePlan:
+    joints_at, axes_at, cols_at = [], [], []
     by_order: dict[str, tuple[list[int], list[list[int]]]] = {}
     for i, j in enumerate(sk.joints):
         start = sk.columns[i]
-        cols = [start + k for k, c in enumerate(j.channels) if c not in POSITION_CHANNELS]
+        cols = []
         for k, c in enumerate(j.channels):
             if c in POSITION_CHANNELS:
-                local_t[i, POSITION_CHANNELS.index(c)] = row[start + k]
+                joints_at.append(i)
+                axes_at.append(POSITION_CHANNELS.index(c))
+                cols_at.append(start + k)
+            else:
+                cols.append(start + k)
         if cols:
             order = "".join(j.channels[c - start][0] for c in cols)
             joints, columns = by_order.setdefault(order, ([], []))
             joints.append(i)
             columns.append(cols)
-    for order, (joints, columns) in by_order.items():
-        local_r[joints] = Rotation.from_euler(order, row[np.asarray(columns)], degrees=True).as_matrix()
-    pos, rots, segments = np.zeros((n, 3)), np.zeros((n, 3, 3)), np.zeros(n)
-    for i, j in enumerate(sk.joints):
-        p = j.parent
-        if p < 0:
-            pos[i], rots[i] = local_t[i], local_r[i]
-        else:
-            pos[i] = pos[p] + rots[p] @ local_t[i]
-            rots[i] = rots[p] @ local_r[i]
+    offsets = np.array([j.offset for j in sk.joints], dtype=np.float64).reshape(len(sk.joints), 3)
+    depth: list[int] = []
+    for j in sk.joints:
+        depth.append(0 if j.parent < 0 else depth[j.parent] + 1)
+    levels = tuple(([i for i, d in enumerate(depth) if d == level],
+                    [sk.joints[i].parent for i, d in enumerate(depth) if d == level])
+                   for level in range(1, max(depth) + 1))
+    return _PosePlan(offsets, (tuple(joints_at), tuple(axes_at), tuple(cols_at)),
+                     tuple((o, tuple(js), np.asarray(cs)) for o, (js, cs) in by_order.items()),
+                     tuple(j.parent for j in sk.joints),
+                     tuple((i, np.asarray(j.end_site)) for i, j in enumerate(sk.joints) if j.end_site is not None),
+                     levels)
+
+
+def _first_frame_pose(motion: BvhMotion) -> _Pose:
+    """World positions and rotations of every joint in the first frame, end sites, segment lengths, body size.
+
+    The local rotations of all joints with one Euler order are made in one call and the chain products level by
+    level (the search runs on every file read).
+    """
+    plan = _pose_plan(motion.skeleton)
+    row = motion.frames[0]
+    n = len(plan.parents)
+    local_r = np.tile(np.eye(3), (n, 1, 1))
+    local_t = plan.offsets.copy()
+    joints_at, axes_at, cols_at = plan.position_at
+    local_t[list(joints_at), list(axes_at)] = row[list(cols_at)]
+    for order, same_order, columns in plan.orders:
+        local_r[list(same_order)] = Rotation.from_euler(order, row[columns], degrees=True).as_matrix()
+    pos, rots = local_t.copy(), local_r.copy()  # roots: their own; below, level by level
+    for level, parents in plan.levels:
+        pos[level] = pos[parents] + np.einsum("nij,nj->ni", rots[parents], local_t[level])
+        rots[level] = rots[parents] @ local_r[level]
     segments = np.linalg.norm(local_t, axis=1)
-    segments[[i for i, j in enumerate(sk.joints) if j.parent < 0]] = 0.0
-    tips = {i: pos[i] + rots[i] @ np.asarray(j.end_site) for i, j in enumerate(sk.joints) if j.end_site is not None}
+    segments[[i for i, p in enumerate(plan.parents) if p < 0]] = 0.0
+    tips = {i: pos[i] + rots[i] @ end for i, end in plan.ends}
     points = np.vstack([pos, *tips.values()]) if tips else pos
     size = float(np.max(np.ptp(points, axis=0)))
     return _Pose(pos, rots, segments, tips, size if size > 0 and math.isfinite(size) else 1.0)
