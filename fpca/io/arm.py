@@ -260,8 +260,7 @@ def choose_shoulder_order(rotations: Iterable[Rotation]) -> str:
 
 def arm_dof(motion: BvhMotion, arm: ArmJoints | str | None = None, side: str = "right") -> FloatArray:
     """The 4 arm DOF per frame, shape (n_frames, 4), rad: shoulder Euler angles (unwrapped), elbow flexion."""
-    chain = arm if isinstance(arm, ArmJoints) and (arm.side == "right" or arm.mirror is not None) \
-        else resolve_arm(motion, arm, side)
+    chain = resolve_arm(motion, arm, side)
     shoulder = euler_unwrapped(shoulder_rotations(motion, chain), chain.shoulder_order)
     return np.column_stack([shoulder, elbow_flexion(motion, chain)])
 
