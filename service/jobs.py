@@ -158,7 +158,7 @@ def run_build(job_id: str, spec: dict[str, Any], send: Send) -> None:
     progress, lap, stages = _progress_sender(job_id, send)
     ms, dataset_digest = _read_dataset(spec, options, progress, 0.6)
     lap("reading")
-    config = BuildConfig(n_harmonics=options.n_harmonics, n_basis=options.n_basis)
+    config = BuildConfig(n_harmonics=options.n_harmonics, n_basis=options.n_basis, phase=options.phase)
     kernel_set = build_kernel_set(ms, config, lambda stage, f: progress(stage, 0.6 + 0.35 * f))
     lap("kernels")
     provenance = {"dataset": spec["dataset"], "dataset_digest": dataset_digest, "options": options.model_dump(),

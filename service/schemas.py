@@ -218,6 +218,9 @@ class BuildOptions(WireModel):
                                   "`bandai-left`, ...); default: found by the skeleton")
     side: Literal["right", "left"] = Field(default="right", description="which arm of BVH recordings (a left arm "
                                                                          "is mirrored)")
+    phase: bool = Field(default=False, description="also learn amplitude-phase kernels (objective `warp`): landmark "
+                                                   "registration of every trial, about 4x the build time; the "
+                                                   "default objective `map` does not need them")
 
 
 class BuildRequestIn(WireModel):
