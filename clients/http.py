@@ -9,6 +9,10 @@
 Every method returns the wire models of ``service.schemas``; every failure raises :class:`FpcaApiError`
 (``status`` the HTTP status, ``body`` the service's error body; status 0 and code ``unavailable`` when the
 service cannot be reached). Kernel sets are referenced as ``name`` (the latest version) or ``name@3``.
+
+Several replicas: pass their base URLs (a list, or comma-separated); a call that got no answer goes to the next
+one. Calls that change nothing (reads, plans, classifications) are retried by the client's
+:class:`~clients.retry.RetryPolicy` when no service answered; uploads, builds and cancels are sent once.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ import httpx
 from pydantic import BaseModel
 
 from clients.errors import FpcaApiError
+from clients.retry import DEFAULT_RETRY, NO_RETRY, RetryPolicy, no_answer
 from service.schemas import (
     API_PREFIX,
     ClassifyResultOut,
@@ -74,20 +79,40 @@ def _frames_list(frames: Any) -> list[list[float]]:
 class FpcaClient:
     """The HTTP API. ``token`` is sent as ``Authorization: Bearer`` (needed for uploads, builds and cancel when
     the service has ``FPCA_TOKEN``). ``timeout`` (s) bounds connecting and each read; builds are jobs, so no
-    call waits for one except :meth:`wait`. Use as a context manager, or call :meth:`close`."""
+    call waits for one except :meth:`wait`. ``base_url``: one URL, or several replicas' (a list or comma
+    separated), tried in turn when one does not answer; ``retry`` bounds the retries of idempotent calls. Use as
+    a context manager, or call :meth:`close`."""
 
-    def __init__(self, base_url: str = "http://127.0.0.1:8000", token: str | None = None, timeout: float = 30.0,
-                 *, transport: httpx.BaseTransport | None = None) -> None:
-        self.base_url = base_url.rstrip("/")
+    def __init__(self, base_url: str | Sequence[str] = "http://127.0.0.1:8000", token: str | None = None,
+                 timeout: float = 30.0, *, transport: httpx.BaseTransport | None = None,
+                 retry: RetryPolicy = DEFAULT_RETRY) -> None:
+        urls = base_url.split(",") if isinstance(base_url, str) else list(base_url)
+        self.base_urls = [u.strip().rstrip("/") for u in urls if u.strip()]
+        if not self.base_urls:
+            raise ValueError("FpcaClient needs a base URL")
         self.timeout = timeout
+        self.retry = retry
         headers = {"Accept": "application/json", "User-Agent": "fpca-clients"}
         if token:
             headers["Authorization"] = f"Bearer {token}"
-        self._http = httpx.Client(base_url=self.base_url, headers=headers, timeout=timeout, transport=transport)
+        self._clients = [httpx.Client(base_url=u, headers=headers, timeout=timeout, transport=transport)
+                         for u in self.base_urls]
+        self._current = 0
+        self.retried = 0  # attempts beyond the first, over the client's life (benchmarks and tests read it)
+
+    @property
+    def base_url(self) -> str:
+        """The replica the next call goes to."""
+        return self.base_urls[self._current]
+
+    @property
+    def _http(self) -> httpx.Client:
+        return self._clients[self._current]
 
     # ------------------------------------------------------------------ lifecycle
     def close(self) -> None:
-        self._http.close()
+        for client in self._clients:
+            client.close()
 
     def __enter__(self) -> FpcaClient:
         return self
@@ -105,20 +130,31 @@ class FpcaClient:
                                         f"{type(exc).__name__}: {exc or 'no detail'}); is `fpca serve` running "
                                         f"there?")
 
-    def _send(self, method: str, path: str, **kwargs: Any) -> httpx.Response:
-        try:
-            response = self._http.request(method, path, **kwargs)
-        except httpx.TransportError as exc:
-            raise self._unreachable(exc, path) from None
-        if response.status_code >= 400:
+    def _send(self, method: str, path: str, *, idempotent: bool = False, ok: tuple[int, ...] = (),
+              **kwargs: Any) -> httpx.Response:
+        """One call; an ``idempotent`` one is retried (on the next replica) while no service answers it.
+        Statuses >= 400 raise FpcaApiError unless listed in ``ok``."""
+
+        def attempt(k: int) -> httpx.Response:
+            if k:
+                self.retried += 1
+                self._current = (self._current + 1) % len(self._clients)  # try another replica
+            try:
+                return self._http.request(method, path, **kwargs)
+            except httpx.TransportError as exc:
+                raise self._unreachable(exc, path) from None
+
+        response = (self.retry if idempotent else NO_RETRY).call(attempt, no_answer)
+        if response.status_code >= 400 and response.status_code not in ok:
             raise FpcaApiError.from_payload(response.status_code, response.content)
         return response
 
     def _get(self, model: type[M], path: str) -> M:
-        return model.model_validate_json(self._send("GET", path).content)
+        return model.model_validate_json(self._send("GET", path, idempotent=True).content)
 
-    def _post_json(self, path: str, body: bytes) -> httpx.Response:
-        return self._send("POST", path, content=body, headers={"Content-Type": "application/json"})
+    def _post_json(self, path: str, body: bytes, *, idempotent: bool = False) -> httpx.Response:
+        return self._send("POST", path, content=body, headers={"Content-Type": "application/json"},
+                          idempotent=idempotent)
 
     # ------------------------------------------------------------------ health
     def health(self) -> Health:
@@ -126,12 +162,7 @@ class FpcaClient:
 
     def ready(self) -> Ready:
         """Readiness; a service that is up but not ready (503) still answers with its ``Ready`` body."""
-        try:
-            response = self._http.get(f"{API_PREFIX}/ready")
-        except httpx.TransportError as exc:
-            raise self._unreachable(exc, f"{API_PREFIX}/ready") from None
-        if response.status_code not in (200, 503):
-            raise FpcaApiError.from_payload(response.status_code, response.content)
+        response = self._send("GET", f"{API_PREFIX}/ready", idempotent=True, ok=(503,))
         return Ready.model_validate_json(response.content)
 
     # ------------------------------------------------------------------ kernel sets
@@ -148,28 +179,28 @@ class FpcaClient:
 
     def download(self, ref: str) -> bytes:
         """The kernel set file (``fpca.kernel_set.KernelSet.from_bytes`` reads it)."""
-        return self._send("GET", f"{_version_path(ref)}/kernel-set.npz").content
+        return self._send("GET", f"{_version_path(ref)}/kernel-set.npz", idempotent=True).content
 
     def analysis_recording(self, ref: str) -> bytes:
         """The build's Rerun recording (404 ``not_found`` until the build's report is done)."""
-        return self._send("GET", f"{_version_path(ref)}/analysis.rrd").content
+        return self._send("GET", f"{_version_path(ref)}/analysis.rrd", idempotent=True).content
 
     def recording(self, url_or_sha: str) -> bytes:
         """A plan's Rerun recording: the ``recording`` of a plan asked with ``"record": true``."""
         path = url_or_sha if url_or_sha.startswith("/") else f"{API_PREFIX}/recordings/{url_or_sha}"
-        return self._send("GET", path).content
+        return self._send("GET", path, idempotent=True).content
 
     # ------------------------------------------------------------------ plan and classify
     def plan(self, ref: str, request: PlanRequestIn | dict[str, Any]) -> PlanResultOut:
         """Plan against ``ref`` (``name`` or ``name@version``)."""
-        response = self._post_json(f"{_version_path(ref)}/plan", _request_json(request))
+        response = self._post_json(f"{_version_path(ref)}/plan", _request_json(request), idempotent=True)
         return PlanResultOut.model_validate_json(response.content)
 
     def classify(self, ref: str, frames: Any, units: str = "rad") -> ClassifyResultOut:
         """The class of one trial: ``frames`` (n_frames x n_dof, a nested list or an array) in the kernel set's
         DOF order."""
         body = json.dumps({"frames": _frames_list(frames), "units": units}, allow_nan=False).encode()
-        response = self._post_json(f"{_version_path(ref)}/classify", body)
+        response = self._post_json(f"{_version_path(ref)}/classify", body, idempotent=True)
         return ClassifyResultOut.model_validate_json(response.content)
 
     # ------------------------------------------------------------------ datasets

@@ -12,7 +12,10 @@ Keys (``service/zenoh_node.py``): ``fpca/v1/plan/{name}/{version|latest}``, ``fp
 
 Each query takes the first good reply (with several replicas, one may answer with an error beside a good
 answer); an error reply raises :class:`FpcaApiError` with the HTTP status the body carries; no reply at all
-raises ``FpcaApiError`` with status 0 and code ``unavailable``. Subscription callbacks run on one thread of
+raises ``FpcaApiError`` with status 0 and code ``unavailable``. Every query changes nothing, so a query that no
+service answered (no reply within the timeout, an error made by Zenoh rather than by a service) is retried by
+the client's :class:`~clients.retry.RetryPolicy`; behind a router the retry reaches a replica that is still
+there. An error the service sent (404, 422, ...) is final. Subscription callbacks run on one thread of
 this client (not Zenoh's), in order, so a callback may itself call :meth:`FpcaZenohClient.plan`.
 """
 
@@ -31,6 +34,7 @@ import zenoh
 from pydantic import BaseModel
 
 from clients.errors import FpcaApiError
+from clients.retry import DEFAULT_RETRY, RetryPolicy, no_answer
 from service.schemas import (
     ClassifyResultOut,
     JobOut,
@@ -78,6 +82,12 @@ def _request_json(request: BaseModel | dict[str, Any]) -> bytes:
     return json.dumps(request, allow_nan=False).encode()
 
 
+def _nobody_answered(exc: FpcaApiError) -> bool:
+    """No reply, or an error reply without the ``status`` every service error carries (Zenoh's own, e.g. a
+    replica that vanished while answering)."""
+    return no_answer(exc) or exc.body.status is None
+
+
 class Subscription:
     """A live subscription; :meth:`close` ends it (the client's close ends them all)."""
 
@@ -104,13 +114,16 @@ class Subscription:
 class FpcaZenohClient:
     """The service on Zenoh. ``connect``: the endpoint(s) of the service or of a router (a string, comma
     separated, or a list); ``mode``: ``client`` (through that endpoint only) or ``peer``; ``timeout``: seconds a
-    query waits for its replies. Opening in client mode fails at once (``unavailable``) when nothing listens."""
+    query waits for its replies (each attempt); ``retry``: how queries nobody answered are retried. Opening in
+    client mode fails at once (``unavailable``) when nothing listens."""
 
     def __init__(self, connect: str | Sequence[str] = "tcp/127.0.0.1:7447", mode: str = "client",
-                 timeout: float = 5.0, *, listen: str | Sequence[str] = ()) -> None:
+                 timeout: float = 5.0, *, listen: str | Sequence[str] = (), retry: RetryPolicy = DEFAULT_RETRY) -> None:
         self.endpoints = _endpoints(connect)
         self.mode = mode
         self.timeout = timeout
+        self.retry = retry
+        self.retried = 0  # attempts beyond the first, over the client's life (benchmarks and tests read it)
         try:
             self.session: Any = zenoh.open(zenoh_config(mode, self.endpoints, _endpoints(listen)))
         except zenoh.ZError as exc:
@@ -170,7 +183,15 @@ class FpcaZenohClient:
             return found
 
     def _query(self, key: str, payload: bytes | None = None, *, reuse: bool = False) -> bytes:
-        """The payload of the first good reply to ``key``; FpcaApiError for an error reply or none."""
+        """The payload of the first good reply to ``key``; FpcaApiError for a service's error reply, or for none
+        after the retries."""
+        def attempt(k: int) -> bytes:
+            self.retried += k > 0
+            return self._query_once(key, payload, reuse=reuse)
+
+        return self.retry.call(attempt, _nobody_answered)
+
+    def _query_once(self, key: str, payload: bytes | None, *, reuse: bool) -> bytes:
         try:
             if reuse:
                 replies = self._querier(key).get(payload=payload, encoding=JSON if payload is not None else None)

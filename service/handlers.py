@@ -212,8 +212,10 @@ class Service:
         def load() -> KernelSet:
             try:
                 data = self.store.get_blob(row.blob)
-            except StoreError as exc:
-                raise ServiceError(500, "internal", f"{row.name}@{row.version}: {exc}") from None
+            except StoreError as exc:  # refused, never served: the other versions keep working
+                raise ServiceError(500, "corrupt", f"{row.name}@{row.version} cannot be served from this replica's "
+                                                   f"store: {exc}; `fpca store check` lists the damage",
+                                   field="version") from None
             ks = KernelSet.from_bytes(data, source=f"{row.name}@{row.version}")
             if ks.digest != row.digest:
                 raise ServiceError(500, "internal", f"{row.name}@{row.version}: stored kernels do not match their "
@@ -327,6 +329,7 @@ class Service:
         """Store uploaded recordings (each checked to be a readable recording) as one dataset."""
         from service.datasets import DatasetError, check_upload
 
+        self.require_primary()  # a mirror builds nothing, so a dataset uploaded there could never be used
         try:
             records = check_upload(files, self.settings)
         except DatasetError as exc:
@@ -383,7 +386,9 @@ class Service:
 
     def require_primary(self) -> None:
         if self.settings.role != "primary":
-            raise ServiceError(409, "conflict", "this replica is a mirror: send builds to the primary")
+            where = self.settings.primary or "the replica whose /v1/ready says role primary (FPCA_PRIMARY unset)"
+            raise ServiceError(409, "conflict", f"this replica is a mirror: it copies the primary's versions; send "
+                                                f"uploads and builds to the primary, {where}", field="role")
 
 
 def class_label(ks: KernelSet, label: str | None) -> str:

@@ -4,7 +4,8 @@
 recordings root for server-side datasets (as the CLI reads it), ``FPCA_HOST`` / ``FPCA_PORT`` the HTTP bind
 (127.0.0.1:8000), ``FPCA_ZENOH_MODE`` (peer | client | router), ``FPCA_ZENOH_LISTEN`` / ``FPCA_ZENOH_CONNECT``
 (comma-separated endpoints; ``none`` disables Zenoh), ``FPCA_TOKEN`` (bearer token that mutating calls then
-require; required to bind a non-loopback address), ``FPCA_ROLE`` (primary | mirror), upload limits,
+require; required to bind a non-loopback address), ``FPCA_ROLE`` (primary | mirror), ``FPCA_PRIMARY`` (where
+the primary answers, named in a mirror's 409 to a build), upload limits,
 ``FPCA_RERUN_LIVE`` (``HOST:PORT`` of the live Rerun gRPC stream on loopback, default 127.0.0.1:9877; ``none``
 disables it).
 """
@@ -51,6 +52,7 @@ class Settings(BaseSettings):
     rerun_live: str = Field(default="127.0.0.1:9877", description="live Rerun stream HOST:PORT (loopback) or none")
     token: str | None = None
     role: Literal["primary", "mirror"] = "primary"
+    primary: str = Field(default="", description="the primary's address (e.g. its HTTP URL), named by a mirror")
     default_kernel_set: str = "default"
     default_dataset: str = "bandai-namco-2/raise-up-right-hand"
     build_default: bool = Field(default=True, description="build the default kernel set on first start")

@@ -348,6 +348,34 @@ class Store:
             problems.append(f"{len(leftovers)} half-written blob(s) in {self.tmp_dir}")
         return problems
 
+    # ------------------------------------------------------------------ replication (mirrors)
+    def insert_version(self, name: str, version: int, digest: str, blob: str, provenance: dict[str, Any],
+                       summary: dict[str, Any], created_at: str) -> bool:
+        """A version the primary numbered, copied as it is (a mirror's store); False if it was already here.
+
+        Raises StoreError when ``name@version`` is here with another digest (versions never change: that would be
+        two primaries, or a store copied between them) or when the blob is not stored yet."""
+        with self.transaction() as db:
+            found = db.execute("SELECT digest FROM versions WHERE name = ? AND version = ?", (name, version)).fetchone()
+            if found is not None:
+                if found["digest"] != digest:
+                    raise StoreError(f"{name}@{version} is here with digest {found['digest'][:12]}, the primary "
+                                     f"announced {digest[:12]}: versions never change")
+                return False
+            if db.execute("SELECT 1 FROM blobs WHERE sha256 = ?", (blob,)).fetchone() is None:
+                raise StoreError(f"blob {blob[:12]} of {name}@{version} is not stored")
+            db.execute("INSERT INTO names(name, next_version) VALUES (?, ?) ON CONFLICT(name) DO UPDATE SET "
+                       "next_version = MAX(next_version, excluded.next_version)", (name, version + 1))
+            db.execute("INSERT INTO versions(name, version, digest, blob, created_at, provenance, summary) "
+                       "VALUES (?, ?, ?, ?, ?, ?, ?)",
+                       (name, version, digest, blob, created_at, json.dumps(provenance), json.dumps(summary)))
+        return True
+
+    def version_refs(self) -> list[tuple[str, int, str]]:
+        """Every (name, version, digest) held, in name and version order."""
+        rows = self._db().execute("SELECT name, version, digest FROM versions ORDER BY name, version").fetchall()
+        return [(r["name"], int(r["version"]), r["digest"]) for r in rows]
+
 
 def check_store(home: str | Path) -> list[str]:
     """``fpca store check``: the problems of the store in ``home`` (see :meth:`Store.check`)."""

@@ -56,6 +56,7 @@ class ZenohNode:
         self._declared: list[Any] = []
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="fpca-zenoh")
         self._unsubscribe: Callable[[], None] | None = None
+        self._replicator: Any = None
 
     def open(self) -> None:
         s = self.service.settings
@@ -72,10 +73,18 @@ class ZenohNode:
         ]
         self._unsubscribe = self.service.subscribe(self._on_event)
         self.service.zenoh_up = True
+        if s.role == "mirror":  # copy the primary's versions (service/replication.py)
+            from service.replication import Replicator
+
+            self._replicator = Replicator(self.service, self.session)
+            self._replicator.start()
         log.info("zenoh %s node %s listening on %s", s.zenoh_mode, s.node_id, ", ".join(s.endpoints("listen")))
 
     def close(self) -> None:
         self.service.zenoh_up = False
+        if self._replicator is not None:
+            self._replicator.close()
+            self._replicator = None
         if self._unsubscribe is not None:
             self._unsubscribe()
         self._pool.shutdown(wait=True, cancel_futures=True)

@@ -27,6 +27,7 @@ def ready(svc: ServiceDep) -> Response:
     except Exception as exc:  # noqa: BLE001 - readiness reports, never raises
         store_ok = False
         problems.append(f"store: {exc}")
+    problems += [f"store check: {p}" for p in svc.store_problems]  # corrupt versions are refused, others served
     zenoh_ok = svc.zenoh_up or not svc.settings.zenoh_enabled
     if not zenoh_ok:
         problems.append("zenoh session is not open")
