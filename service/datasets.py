@@ -8,6 +8,7 @@ the size and count limits (413).
 
 from __future__ import annotations
 
+import errno
 import tempfile
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path, PurePosixPath
@@ -64,7 +65,13 @@ def check_upload(files: Sequence[tuple[str, bytes]], settings: Settings) -> list
                 raise DatasetError(422, "invalid_request", f"{base}: sent twice", field="files")
             seen.add(base)
             path = Path(tmp) / base
-            path.write_bytes(data)
+            try:
+                path.write_bytes(data)
+            except OSError as exc:  # a full disk or a file-size limit: refused, nothing kept
+                if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+                    raise DatasetError(507, "storage_full", f"{base}: no room to check it ({exc.strerror})",
+                                       field="files") from None
+                raise
             try:
                 read_recording(path, label_for(path, Path(tmp)))
             except FpcaError as exc:

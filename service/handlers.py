@@ -44,7 +44,7 @@ from service.schemas import (
     VersionList,
 )
 from service.settings import Settings
-from service.store import Store, StoreError, VersionRow
+from service.store import Store, StoreError, StoreFull, VersionRow
 
 if TYPE_CHECKING:
     from service.jobs import JobManager
@@ -121,6 +121,13 @@ def from_fpca_error(exc: FpcaError) -> ServiceError:
     if isinstance(exc, InputError):
         return invalid(exc.reason, field=exc.field)
     return invalid(str(exc))
+
+
+def from_store_error(exc: StoreError) -> ServiceError:
+    """A store failure on the wire: 507 ``storage_full`` (nothing was written), else 500 ``corrupt``."""
+    if isinstance(exc, StoreFull):
+        return ServiceError(507, "storage_full", str(exc))
+    return ServiceError(500, "corrupt", f"{exc}; `fpca store check` lists the damage")
 
 
 def ref_of(row: VersionRow) -> KernelSetRef:
@@ -218,7 +225,7 @@ class Service:
                                    field="version") from None
             ks = KernelSet.from_bytes(data, source=f"{row.name}@{row.version}")
             if ks.digest != row.digest:
-                raise ServiceError(500, "internal", f"{row.name}@{row.version}: stored kernels do not match their "
+                raise ServiceError(500, "corrupt", f"{row.name}@{row.version}: stored kernels do not match their "
                                                     f"digest {row.digest[:12]}")
             return ks
 
@@ -253,7 +260,10 @@ class Service:
 
     def kernel_set_bytes(self, name: str, version: str | int | None = None) -> tuple[VersionRow, bytes]:
         row = self.resolve(name, version)
-        return row, self.store.get_blob(row.blob)
+        try:
+            return row, self.store.get_blob(row.blob)
+        except StoreError as exc:  # a corrupt blob is refused, never sent
+            raise from_store_error(exc) from None
 
     def artifact_bytes(self, name: str, version: str | int | None, kind: str) -> bytes:
         row = self.resolve(name, version)

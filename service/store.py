@@ -14,6 +14,7 @@ content, see :class:`fpca.kernel_set.KernelSet`) is recorded beside its blob's f
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
 import os
@@ -51,6 +52,13 @@ ACTIVE_STATES = ("queued", "running")
 
 class StoreError(Exception):
     """The store cannot do what was asked (a missing blob, a digest that does not verify)."""
+
+
+class StoreFull(StoreError):
+    """No room to write: the disk is full or a file-size limit is reached (nothing half-written stays)."""
+
+
+_FULL_ERRNOS = {errno.ENOSPC, errno.EFBIG, errno.EDQUOT}
 
 
 def now() -> str:
@@ -121,13 +129,23 @@ class Store:
         """One write transaction (serialised within the process; SQLite serialises across processes)."""
         with self._write_lock:
             db = self._db()
-            db.execute("BEGIN IMMEDIATE")
             try:
-                yield db
-            except BaseException:
-                db.execute("ROLLBACK")
+                db.execute("BEGIN IMMEDIATE")
+                try:
+                    yield db
+                except BaseException:
+                    if db.in_transaction:  # SQLite may have rolled back itself (SQLITE_FULL)
+                        db.execute("ROLLBACK")
+                    raise
+                db.execute("COMMIT")
+            except sqlite3.OperationalError as exc:
+                # a full disk shows as SQLITE_FULL, or as SQLITE_IOERR when the WAL cannot grow (EFBIG, ENOSPC)
+                if "full" in str(exc) or "disk I/O error" in str(exc):
+                    if db.in_transaction:
+                        db.execute("ROLLBACK")
+                    raise StoreFull(f"the store in {self.home} cannot be written: it is full or its disk failed "
+                                    f"({exc}); nothing was recorded") from None
                 raise
-            db.execute("COMMIT")
 
     def close(self) -> None:
         db = getattr(self._local, "db", None)
@@ -154,12 +172,19 @@ class Store:
         if not path.exists():
             path.parent.mkdir(exist_ok=True)
             tmp = self.tmp_dir / f"{sha}.{uuid.uuid4().hex}"
-            with open(tmp, "wb") as f:
-                f.write(data)
-                f.flush()
-                os.fsync(f.fileno())
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
+            try:
+                with open(tmp, "wb") as f:
+                    f.write(data)
+                    f.flush()
+                    os.fsync(f.fileno())
+                os.chmod(tmp, 0o644)
+                os.replace(tmp, path)
+            except OSError as exc:
+                tmp.unlink(missing_ok=True)
+                if exc.errno in _FULL_ERRNOS:
+                    raise StoreFull(f"no room for a blob of {len(data)} bytes in {self.blob_dir} ({exc.strerror}); "
+                                    "nothing was written") from None
+                raise
             _fsync_dir(path.parent)
         with self.transaction() as db:
             db.execute("INSERT OR IGNORE INTO blobs(sha256, size, kind, created_at) VALUES (?, ?, ?, ?)",

@@ -28,8 +28,9 @@ from typing import Any
 
 import zenoh
 
-from service.handlers import Service, ServiceError
+from service.handlers import Service, ServiceError, from_store_error
 from service.schemas import API_PREFIX
+from service.store import StoreError
 
 log = logging.getLogger("fpca.zenoh")
 ROOT = "fpca/v1"
@@ -135,6 +136,10 @@ class ZenohNode:
         except ServiceError as exc:
             query.reply_err(exc.json_bytes(with_status=True), encoding=JSON)
             outcome = str(exc.status)
+        except StoreError as exc:  # a full disk, a corrupt blob: refused with its reason
+            error = from_store_error(exc)
+            query.reply_err(error.json_bytes(with_status=True), encoding=JSON)
+            outcome = str(error.status)
         except Exception as exc:  # noqa: BLE001 - a client must always get a reply
             log.exception("zenoh %s failed", key)
             error = ServiceError(500, "internal", f"unexpected {type(exc).__name__}; see the service log")

@@ -132,11 +132,13 @@ class ServiceProcess:
 
 
 def start(home: Path, data_root: Path | None, extra_env: Mapping[str, str] | None = None, *,
-          ready_timeout: float = 120.0, attempts: int = 3) -> ServiceProcess:
+          ready_timeout: float = 120.0, attempts: int = 3,
+          preexec: Callable[[], None] | None = None) -> ServiceProcess:
     """Start ``fpca serve`` bound to 127.0.0.1 on free ports (HTTP and Zenoh) with store ``home`` and data
     root ``data_root``; returns once ``/v1/ready`` answers 200. ``extra_env`` adds or overrides ``FPCA_*``
     settings (``FPCA_TOKEN``, ``FPCA_BUILD_DEFAULT=false``, ...). Retries on other ports when one was taken
-    between choosing it and binding it."""
+    between choosing it and binding it. ``preexec`` runs in the child before ``fpca serve`` (e.g. a file-size
+    limit: a full disk)."""
     home = Path(home)
     home.mkdir(parents=True, exist_ok=True)
     failure = ""
@@ -156,7 +158,7 @@ def start(home: Path, data_root: Path | None, extra_env: Mapping[str, str] | Non
         with open(log_path, "wb") as log:
             process = subprocess.Popen([sys.executable, "-m", "service.cli", "serve"], cwd=PROJECT_ROOT, env=env,
                                        stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                                       start_new_session=True)
+                                       start_new_session=True, preexec_fn=preexec)
         svc = ServiceProcess(base_url=f"http://127.0.0.1:{http_port}", zenoh_endpoint=endpoint,
                              live_url=f"rerun+http://127.0.0.1:{live_port}/proxy", process=process,
                              home=home, log_path=log_path, env=env)

@@ -10,8 +10,9 @@ from fastapi.responses import Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
-from service.handlers import ServiceError, field_path
+from service.handlers import ServiceError, field_path, from_store_error
 from service.schemas import ErrorBody
+from service.store import StoreError
 
 log = logging.getLogger("fpca.service")
 ERROR_RESPONSES: dict[int | str, dict[str, object]] = {
@@ -49,6 +50,11 @@ def install(app: FastAPI) -> None:
     async def _service_error(_: Request, exc: ServiceError) -> Response:
         headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
         return Response(exc.json_bytes(), status_code=exc.status, media_type="application/json", headers=headers)
+
+    @app.exception_handler(StoreError)
+    async def _store_error(_: Request, exc: StoreError) -> Response:  # a full disk (507), a corrupt blob (500)
+        error = from_store_error(exc)
+        return Response(error.json_bytes(), status_code=error.status, media_type="application/json")
 
     @app.exception_handler(RequestValidationError)
     async def _validation(_: Request, exc: RequestValidationError) -> Response:
