@@ -154,6 +154,9 @@ class KernelSet:
             header = json.loads(bytes(arrays.pop("header")).decode())
         except (ValueError, KeyError, OSError, EOFError, json.JSONDecodeError, zipfile.BadZipFile,
                 zlib.error) as exc:
+            if "allow_pickle" in str(exc):  # numpy refused an object array: it would run a pickle
+                raise InputError("refused: the file holds object arrays (Python pickles), which are never loaded; "
+                                 "a kernel set holds numeric arrays only", source=source) from None
             raise InputError(f"not a kernel set file, or a truncated one ({type(exc).__name__}: {exc})",
                              source=source) from None
         if not isinstance(header, dict) or header.get("format") not in READABLE_FORMATS:

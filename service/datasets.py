@@ -3,13 +3,18 @@
 A build's ``dataset`` is an uploaded dataset id (``ds-...``) or a server-side dataset ``<folder>/<motion>``
 (``bandai-namco-2/raise-up-right-hand``) or ``west``. Uploads are checked file by file before they are
 stored: each must be a recording the readers accept (a clear 422 naming the file and line otherwise), within
-the size and count limits (413).
+the size and count limits (413), and compressed content (``.bvh.gz``, zlib-compressed MAT variables) is
+inflated in bounded steps first, so a gzip bomb is a 413 after at most ``max_upload_inflated_bytes``. A
+server-side dataset never leaves the data root: ``.`` and ``..`` are refused, and every file, symlinks
+resolved, must lie under the root.
 """
 
 from __future__ import annotations
 
 import errno
+import struct
 import tempfile
+import zlib
 from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path, PurePosixPath
 from typing import Any
@@ -61,6 +66,7 @@ def check_upload(files: Sequence[tuple[str, bytes]], settings: Settings) -> list
             if not is_recording_name(base):
                 raise DatasetError(422, "invalid_request", f"{base}: not a recording (accepted: .bvh, .bvh.gz, "
                                                            ".csv, .mat)", field="files")
+            _check_inflated_size(base, data, settings.max_upload_inflated_bytes)
             if base in seen:
                 raise DatasetError(422, "invalid_request", f"{base}: sent twice", field="files")
             seen.add(base)
@@ -83,6 +89,71 @@ def check_upload(files: Sequence[tuple[str, bytes]], settings: Settings) -> list
     return out
 
 
+_CHUNK = 1 << 16
+_MAT_COMPRESSED = 15  # miCOMPRESSED: a zlib stream holding one variable
+
+
+def _inflated_size(stream: bytes, limit: int, wbits: int) -> int:
+    """Bytes ``stream`` inflates to, counted in bounded steps; stops just past ``limit`` (a bomb is never
+    inflated whole). Unreadable streams count as 0: the reader reports them."""
+    inflater = zlib.decompressobj(wbits)
+    total = 0
+    pending = stream
+    try:
+        while pending and total <= limit:
+            total += len(inflater.decompress(pending, _CHUNK))
+            pending = inflater.unconsumed_tail
+            if inflater.eof and inflater.unused_data and wbits == 47:  # another gzip member follows
+                pending, inflater = inflater.unused_data, zlib.decompressobj(wbits)
+    except zlib.error:
+        return total
+    return total
+
+
+def _mat_inflated_size(data: bytes, limit: int) -> int:
+    """The inflated size of a MAT v5 file's compressed variables (walking the element tags after the
+    128-byte header)."""
+    if len(data) < 128 or data[126:128] not in (b"IM", b"MI"):
+        return 0  # not MAT v5 (v4, v7.3/HDF5 or not a MAT file): the reader decides
+    order = "<" if data[126:128] == b"IM" else ">"
+    total, pos = 0, 128
+    while pos + 8 <= len(data) and total <= limit:
+        kind, size = struct.unpack(f"{order}II", data[pos:pos + 8])
+        if kind == _MAT_COMPRESSED:
+            total += _inflated_size(data[pos + 8:pos + 8 + size], limit - total, 15)
+        pos += 8 + size + (-size % 8 if kind != _MAT_COMPRESSED else 0)
+    return total
+
+
+def _check_inflated_size(name: str, data: bytes, limit: int) -> None:
+    lower = name.lower()
+    if lower.endswith(".gz") or data[:2] == b"\x1f\x8b":
+        inflated = _inflated_size(data, limit, 47)
+    elif lower.endswith(".mat"):
+        inflated = _mat_inflated_size(data, limit)
+    else:
+        return
+    if inflated > limit:
+        raise DatasetError(413, "too_large", f"{name}: inflates to more than {limit} bytes (at most "
+                                             f"{limit} decompressed per file)", field="files")
+
+
+def check_server_side(spec: str) -> None:
+    """A server-side dataset reference names folders inside the data root: no ``.`` or ``..`` segment."""
+    if any(part in {".", ".."} for part in spec.split("/")):
+        raise DatasetError(422, "invalid_request", f"dataset {spec!r}: '.' and '..' are not dataset names",
+                           field="dataset")
+
+
+def _inside(path: Path, root: Path) -> Path:
+    """``path`` with symlinks resolved, refused when it lies outside ``root``."""
+    resolved = path.resolve()
+    if not resolved.is_relative_to(root.resolve()):
+        raise DatasetError(422, "invalid_request", f"{path.name}: resolves outside the data root ({root})",
+                           field="dataset")
+    return resolved
+
+
 def is_server_side(spec: str) -> bool:
     return spec.split("/", 1)[0] in SERVER_SIDE
 
@@ -94,12 +165,15 @@ def load_server_side(spec: str, settings: Settings, styles: Sequence[str] | None
     from fpca.datasets.location import data_root
     from fpca.datasets.west import load_west
 
+    check_server_side(spec)
     folder, _, sub = spec.partition("/")
     if folder in {"west", "west-cyberglove"}:
-        ms = load_west(data_root(settings.data, dataset="west-cyberglove"))
+        west = data_root(settings.data, dataset="west-cyberglove")
+        _inside(west / "west-cyberglove", west)
+        ms = load_west(west)
         return ms if not styles else MotionSet(t for t in ms if t.label in set(styles))
     root = data_root(settings.data, dataset="bandai-namco-2")
-    files = [f.path for f in list_bandai(root, sub or motion, styles)]
+    files = [_inside(f.path, root) for f in list_bandai(root, sub or motion, styles)]
     if not files:
         raise DatasetError(404, "not_found", f"no recordings of {spec!r} under {root}", field="dataset")
     return load_files(files, root, progress)

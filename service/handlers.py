@@ -382,7 +382,12 @@ class Service:
 
     def _check_server_side(self, dataset: str) -> None:
         from fpca.datasets.location import data_root
+        from service.datasets import DatasetError, check_server_side
 
+        try:
+            check_server_side(dataset)
+        except DatasetError as exc:
+            raise ServiceError(exc.status, exc.code, str(exc), field=exc.field) from None
         folder = "west-cyberglove" if dataset.startswith("west") else "bandai-namco-2"
         try:
             data_root(self.settings.data, dataset=folder)

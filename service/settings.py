@@ -59,6 +59,7 @@ class Settings(BaseSettings):
     max_upload_bytes: int = Field(default=200 * 1024 * 1024, ge=1, description="total bytes per upload")
     max_upload_file_bytes: int = Field(default=20 * 1024 * 1024, ge=1)
     max_upload_files: int = Field(default=2000, ge=1)
+    max_upload_inflated_bytes: int = Field(default=100 * 1024 * 1024, ge=1, description="decompressed, per file")
     max_body_bytes: int = Field(default=4 * 1024 * 1024, ge=1, description="JSON request bodies")
     node_id: str = ""
 
