@@ -22,6 +22,10 @@ from fpca.motion import MIN_FRAMES, Trial
 if TYPE_CHECKING:  # calibration reads its recordings with read_glove_csv
     from fpca.io.calibration import GloveCalibration
 
+#: Most frames a recording may have once on its fixed grid (~2.8 h at 100 Hz): a clock whose span or spacing lies
+#: (a stray 1e9 s stamp, samples 1 ns apart) would otherwise ask for a grid of billions of frames.
+MAX_FRAMES = 1_000_000
+
 #: Header names (lower-cased, letters only: "Time [s]" -> "times") taken as the time column, in seconds.
 TIME_COLUMN_NAMES = frozenset(
     {"t", "ts", "time", "times", "timestamp", "timestamps", "sec", "secs", "seconds"}
@@ -104,6 +108,7 @@ def read_glove_csv(
     else:
         table.check_times_increase(time_index, unit=" s")
         times = table.values[:, time_index]
+        _check_grid_size(times, frame_rate, table.source)
         data, rate, resampled = to_fixed_rate(times, data, frame_rate)
         t0 = float(times[0])
     meta: dict[str, object] = {
@@ -113,6 +118,20 @@ def read_glove_csv(
     }
     trial = Trial(data, names, units, rate, label=label, source=table.source, meta=meta)
     return trial if calibration is None else calibration.apply(trial)
+
+
+def _check_grid_size(times: np.ndarray, frame_rate: float | None, source: str) -> None:
+    """InputError when the fixed grid of ``times`` (s, increasing) would exceed :data:`MAX_FRAMES` frames."""
+    with np.errstate(over="ignore", divide="ignore"):
+        span = float(times[-1] - times[0])
+        rate = float(frame_rate) if frame_rate is not None else float(1.0 / np.median(np.diff(times)))
+        n_frames = span * rate + 1.0
+    if not (np.isfinite(span) and np.isfinite(rate)):
+        raise InputError(f"the time column spans {span:g} s at {rate:g} Hz: not a clock this reader can grid",
+                         source=source, field="time")
+    if n_frames > MAX_FRAMES:
+        raise InputError(f"{span:g} s at {rate:g} Hz would make {n_frames:.3g} frames; at most {MAX_FRAMES} "
+                         "(does the time column lie, or is it not in seconds?)", source=source, field="time")
 
 
 def _time_column_index(table: CsvTable, time_column: str | int | None) -> int | None:

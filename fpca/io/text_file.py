@@ -27,6 +27,8 @@ def parse_json(text: str, source: str | Path) -> Any:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(f"not valid JSON: {exc.msg}", source=source, line=exc.lineno) from None
+    except RecursionError:  # [[[[... deeper than Python's stack
+        raise InputError("JSON nested too deeply to read", source=source) from None
 
 
 def read_json(path: str | Path) -> Any:

@@ -174,6 +174,8 @@ def _west_cells(path: Path, n_columns: int) -> list[list[FloatArray]]:
 
 def _west_entry(entry: object, path: Path, s: int, o: int, n_columns: int) -> FloatArray:
     where = f"cell({s},{o})"
+    if np.iscomplexobj(entry):  # a cast would silently drop the imaginary part
+        raise InputError(f"{where} is a complex matrix: glove samples are real", source=path, field=where)
     try:
         values = np.asarray(entry, dtype=np.float64)
     except (TypeError, ValueError):
