@@ -203,8 +203,10 @@ class Service:
         number: int | None
         if version is None or version == "latest":
             number = None
-        elif isinstance(version, int) or (isinstance(version, str) and version.isdigit()):
+        elif isinstance(version, int) or (isinstance(version, str) and version.isascii() and version.isdigit()):
             number = int(version)
+            if number >= 2**63:  # beyond SQLite's integers (a Zenoh key has no length limit): no such version
+                raise not_found(f"kernel set {name!r} has no version {str(version)[:20]}...", field="version")
         else:
             raise invalid(f"version must be a number or 'latest', got {version!r}", field="version")
         row = self.store.version(name, number)

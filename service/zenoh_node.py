@@ -130,6 +130,9 @@ class ZenohNode:
         payload = query.payload.to_bytes() if query.payload is not None else b""
         outcome = "500"
         try:
+            limit = self.service.settings.max_body_bytes
+            if len(payload) > limit:  # as over HTTP: a payload this big is refused before it is parsed
+                raise ServiceError(413, "too_large", f"payload of {len(payload)} bytes; at most {limit}")
             reply = handler(parts, payload)
             query.reply(query.key_expr, reply, encoding=JSON)
             outcome = "ok"

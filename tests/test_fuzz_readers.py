@@ -14,6 +14,7 @@ and memory are too; the limits the readers enforce are stated in docs/RELIABILIT
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 from pathlib import Path
@@ -131,10 +132,8 @@ def csv_mutations(draw: st.DrawFn, seed: str) -> str:
             scale = draw(st.sampled_from([1e-300, 1e-12, 1e-6, 1e6, 1e12, 1e300]))
             for m in range(1, len(lines)):
                 row = lines[m].split(",")
-                try:
+                with contextlib.suppress(ValueError):  # a cell already made non-numeric stays so
                     row[0] = repr(float(row[0]) * (scale if m == len(lines) - 1 or draw(st.booleans()) else 1.0))
-                except ValueError:
-                    pass
                 lines[m] = ",".join(row)
         elif op == "delimiter":
             lines = [line.replace(",", draw(st.sampled_from([";", "\t", " ", "|"]))) for line in lines]

@@ -174,10 +174,13 @@ def _west_cells(path: Path, n_columns: int) -> list[list[FloatArray]]:
 
 def _west_entry(entry: object, path: Path, s: int, o: int, n_columns: int) -> FloatArray:
     where = f"cell({s},{o})"
-    if np.iscomplexobj(entry):  # a cast would silently drop the imaginary part
-        raise InputError(f"{where} is a complex matrix: glove samples are real", source=path, field=where)
     try:
-        values = np.asarray(entry, dtype=np.float64)
+        raw = np.asarray(entry)
+        if np.iscomplexobj(raw):  # a cast would silently drop the imaginary part
+            raise InputError(f"{where} is a complex matrix: glove samples are real", source=path, field=where)
+        values = np.asarray(raw, dtype=np.float64)
+    except InputError:
+        raise
     except (TypeError, ValueError):
         raise InputError(f"{where} is not a numeric matrix", source=path, field=where) from None
     if n_columns == 1 and values.ndim == 1:
