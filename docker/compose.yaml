@@ -2,7 +2,8 @@
 #   cp docker/fpca.env.example docker/fpca.env     # then put a token in it (see the file)
 #   docker compose -f docker/compose.yaml up -d --build
 # HTTP API on http://127.0.0.1:8000 (docs at /docs), Zenoh for robots at tcp/<this host>:7447.
-# A read-only mirror replica as well:  docker compose -f docker/compose.yaml --profile mirror up -d
+# Two read-only mirror replicas as well:  docker compose -f docker/compose.yaml --profile mirror up -d
+# (three replicas behind one router: robots reach whichever answers; see README "Replicas" and docs/RELIABILITY.md)
 # Relative paths below are relative to this file's folder (docker/).
 name: fpca
 
@@ -64,13 +65,14 @@ services:
 
   # A second replica that answers plans and classifications, fetches versions from the primary by digest, and
   # answers builds with 409 naming the primary. Off unless started with `--profile mirror`.
-  fpca-mirror:
+  fpca-mirror: &fpca-mirror
     profiles: ["mirror"]
     build: *fpca-build   # the same image (a cached rebuild), so compose never tries to pull it
     image: fpca-kernels:latest
     env_file: fpca.env
     environment:
       FPCA_ROLE: mirror
+      FPCA_PRIMARY: http://127.0.0.1:8000   # named in the 409 a build sent to a mirror gets
       FPCA_BUILD_DEFAULT: "false"   # version numbers and builds belong to the primary
       FPCA_ZENOH_MODE: client
       FPCA_ZENOH_CONNECT: tcp/zenoh-router:7447
@@ -89,6 +91,16 @@ services:
     restart: unless-stopped
     init: true
 
+  # A third replica: the same mirror with its own store and host port.
+  fpca-mirror-2:
+    <<: *fpca-mirror
+    ports:
+      - "127.0.0.1:8002:8000"
+    volumes:
+      - fpca-mirror-2-home:/var/lib/fpca
+      - *fpca-data
+
 volumes:
   fpca-home:
   fpca-mirror-home:
+  fpca-mirror-2-home:

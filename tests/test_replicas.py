@@ -157,18 +157,25 @@ def test_killing_the_primary_mid_traffic_loses_no_request(cluster: Cluster) -> N
         for svc in cluster.replicas:
             assert plan_on(svc, 1, cluster.request) is not None
 
-        def kill_a(i: int) -> None:
-            if i == KILL_AFTER:
-                cluster.a.kill()  # SIGKILL to A's process group, while the HTTP thread is mid-traffic too
-                zenoh_traffic.kill_at = i
-                http_traffic.kill_at = len(http_traffic.latencies)
-                killed.set()
+        go = threading.Event()
 
+        def kill_a() -> None:  # from its own thread, so requests are in flight on both transports
+            go.wait(600)
+            time.sleep(0.002)
+            cluster.a.kill()  # SIGKILL to A's process group
+            zenoh_traffic.kill_at = len(zenoh_traffic.latencies)
+            http_traffic.kill_at = len(http_traffic.latencies)
+            killed.set()
+
+        killer = threading.Thread(target=kill_a, daemon=True)
+        killer.start()
         http = threading.Thread(target=_send, args=(N_HTTP, lambda: api.plan("default@1", cluster.request),
                                                     http_traffic), daemon=True)
         http.start()
-        _send(N_ZENOH, lambda: robot.plan("default@1", cluster.request), zenoh_traffic, kill_a)
+        _send(N_ZENOH, lambda: robot.plan("default@1", cluster.request), zenoh_traffic,
+              lambda i: go.set() if i == KILL_AFTER else None)
         http.join(timeout=600)
+        killer.join(timeout=60)
         zenoh_traffic.retried, http_traffic.retried = robot.retried, api.retried
     assert killed.is_set() and not cluster.a.alive()
     assert not http.is_alive()
@@ -176,4 +183,5 @@ def test_killing_the_primary_mid_traffic_loses_no_request(cluster: Cluster) -> N
     print(_summary("http over [A, B, C]", http_traffic, N_HTTP))
     assert zenoh_traffic.failures == [] and len(zenoh_traffic.latencies) == N_ZENOH
     assert http_traffic.failures == [] and len(http_traffic.latencies) == N_HTTP
+    assert http_traffic.kill_at is not None and http_traffic.kill_at < N_HTTP  # A died mid-traffic on HTTP too
     assert http_traffic.retried >= 1  # the HTTP client started on A: it must have moved to a mirror

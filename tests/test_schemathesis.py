@@ -1,12 +1,16 @@
-"""Schemathesis against the running service: every check, seeded, over 500 generated cases, no failure.
+"""Schemathesis against the running service: every check, seeded, at least 2000 generated cases in all phases
+(examples, coverage, fuzzing, and stateful sequences that follow the OpenAPI links upload -> build -> job and
+build -> plan), no failure.
 
 The store is filled before the service starts (a kernel set of two real Bandai styles, built in this process)
-so generated plans and classifications reach the planner; the configuration (tests/schemathesis.toml) says
-which documented answers count as accepting schema-valid data, and why.
+so generated plans and classifications reach the planner; every third upload carries real recordings
+(tests/schemathesis_hooks.py) so stateful sequences build and plan; the configuration (tests/schemathesis.toml)
+says which documented answers count as accepting schema-valid data, and why.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import subprocess
 import sys
@@ -15,7 +19,7 @@ from pathlib import Path
 from service_process import PROJECT_ROOT, start_with_kernel_set
 
 TOKEN = "schemathesis-token"
-MIN_CASES = 500
+MIN_CASES = 2000
 
 
 def test_schemathesis_finds_no_failure(tmp_path: Path, data_root: Path) -> None:
@@ -23,9 +27,11 @@ def test_schemathesis_finds_no_failure(tmp_path: Path, data_root: Path) -> None:
     try:
         run = subprocess.run(
             [sys.executable, "-m", "schemathesis.cli", "--config-file", str(PROJECT_ROOT / "tests/schemathesis.toml"),
-             "--no-color", "run", f"{svc.base_url}/openapi.json", "--checks", "all", "--max-examples", "30",
+             "--no-color", "run", f"{svc.base_url}/openapi.json", "--checks", "all", "--max-examples", "60",
              "--seed", "1", "--workers", "1", "-H", f"Authorization: Bearer {TOKEN}", "--request-timeout", "60"],
-            capture_output=True, text=True, timeout=900, cwd=PROJECT_ROOT)
+            capture_output=True, text=True, timeout=2400, cwd=PROJECT_ROOT,
+            env={**os.environ, "SCHEMATHESIS_HOOKS": "schemathesis_hooks",
+                 "PYTHONPATH": os.pathsep.join([str(PROJECT_ROOT / "tests"), str(PROJECT_ROOT)])})
     finally:
         svc.stop()
     out = run.stdout + run.stderr
@@ -34,4 +40,6 @@ def test_schemathesis_finds_no_failure(tmp_path: Path, data_root: Path) -> None:
     assert counted is not None, out[-3000:]
     generated, passed = map(int, counted.groups())
     assert generated >= MIN_CASES and passed == generated, counted.group(0)
+    print(f"\nschemathesis: {counted.group(0)}")
+    print("\n".join(line for line in out.splitlines() if "Stateful" in line or "scenario" in line.lower())[:2000])
     assert "Internal Server Error" not in svc.log()

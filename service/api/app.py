@@ -107,5 +107,8 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
         for name, definition in body.pop("$defs", {}).items():
             components.setdefault(name, definition)
         components[model.__name__] = body
+    from service.api.links import add_links
+
+    add_links(schema)
     app.openapi_schema = schema
     return schema

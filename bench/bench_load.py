@@ -1,0 +1,223 @@
+"""Load benchmark: plan requests from several client processes over HTTP and Zenoh, for a bounded time, while
+kernel-set builds run; throughput, median, p99, max and errors (targets: zero errors, p99 < 20 ms).
+
+Run ``python bench/bench_load.py [--duration S] [--http-clients N] [--zenoh-clients N] [--json]``. It fills a
+fresh store with ``default@1`` (kernels of the real Bandai normal and elderly raises, built in this process),
+starts ``fpca serve`` on free loopback ports (no default build), then runs the same client processes twice:
+
+1. quiet: ``--duration`` seconds with no job running (the baseline of this run);
+2. loaded: ``--duration`` seconds while builds of all 371 raises run back to back (each POST
+   ``/v1/kernel-sets/load/builds`` with the report, so the build worker and the report worker both compute).
+
+Each client is its own process (spawned) with its own connection: HTTP clients use one stdlib keep-alive
+connection (POST ``.../plan``), Zenoh clients a client-mode session with a declared querier; every request is
+the thesis task of a random real ``normal`` trial (``bench_service.thesis_requests``). An error is any non-200
+answer, error reply, missing reply or exception. Absolute times move a lot on a shared 2-core machine: read
+the loaded figures against the quiet ones of the same run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_service import (  # noqa: E402 - the sibling benchmark's server and transports, reused
+    DATASET,
+    PLAN_KEY,
+    PLAN_PATH,
+    TERMINAL,
+    Http,
+    Server,
+    ZenohQuery,
+    thesis_requests,
+    wait_for,
+    zenoh_session,
+)
+
+TARGET_P99_MS = 20.0
+LOAD_SET = "load"
+
+
+def client_main(transport: str, port: int, endpoint: str, requests: list[bytes], duration: float,
+                start_at: float, out: Any) -> None:
+    """One client process: send plans back to back from ``start_at`` (time.time) for ``duration`` s."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+    latencies: list[float] = []
+    errors: list[str] = []
+    if transport == "http":
+        http = Http(port, timeout=30)
+
+        def send(body: bytes) -> None:
+            status, data = http.call("POST", PLAN_PATH, body)
+            if status != 200:
+                raise RuntimeError(f"HTTP {status}: {data[:200]!r}")
+    else:
+        session = zenoh_session(endpoint)
+        query = ZenohQuery(session, PLAN_KEY, timeout=10.0)
+
+        def send(body: bytes) -> None:
+            query.get(body)
+
+    for body in requests[:5]:  # warm the connection and the planner
+        send(body)
+    while time.time() < start_at:
+        time.sleep(0.001)
+    end = start_at + duration
+    i = 0
+    while time.time() < end:
+        body = requests[i % len(requests)]
+        i += 1
+        t0 = time.perf_counter()
+        try:
+            send(body)
+        except Exception as exc:  # noqa: BLE001 - every failure counts as an error
+            errors.append(f"{type(exc).__name__}: {exc}"[:200])
+        latencies.append(time.perf_counter() - t0)
+    out.put({"transport": transport, "latencies": latencies, "errors": errors})
+    if transport != "http":
+        query.close()
+        session.close()
+
+
+def run_clients(server: Server, requests: list[bytes], n_http: int, n_zenoh: int, duration: float,
+                during: Any = None) -> dict[str, dict[str, Any]]:
+    ctx = mp.get_context("spawn")
+    out = ctx.Queue()
+    start_at = time.time() + 8.0  # every client connected and warm before the window opens
+    procs = [ctx.Process(target=client_main, args=(kind, server.port, server.endpoint, requests, duration, start_at,
+                                                   out))
+             for kind in ["http"] * n_http + ["zenoh"] * n_zenoh]
+    for p in procs:
+        p.start()
+    if during is not None:
+        during(start_at, duration)
+    results = [out.get(timeout=duration + 300) for _ in procs]
+    for p in procs:
+        p.join(30)
+    by_kind: dict[str, dict[str, Any]] = {}
+    for kind in ("http", "zenoh"):
+        mine = [r for r in results if r["transport"] == kind]
+        if not mine:
+            continue
+        lat = np.concatenate([np.asarray(r["latencies"]) for r in mine]) * 1e3
+        errors = [e for r in mine for e in r["errors"]]
+        by_kind[kind] = {"clients": len(mine), "requests": int(lat.size), "throughput_per_s": lat.size / duration,
+                         "median_ms": float(np.median(lat)), "p99_ms": float(np.percentile(lat, 99)),
+                         "max_ms": float(lat.max()), "errors": len(errors), "first_errors": errors[:3]}
+    return by_kind
+
+
+def keep_building(server: Server, start_at: float, duration: float, log: list[dict[str, Any]]) -> threading.Thread:
+    """A thread that keeps one build of the 371 raises (with its report) running through the window."""
+
+    def loop() -> None:
+        http = Http(server.port, timeout=60)
+        while time.time() < start_at - 3.0:
+            time.sleep(0.05)
+        while time.time() < start_at + duration:
+            t0 = time.time()
+            status, body = http.json("POST", f"/v1/kernel-sets/{LOAD_SET}/builds", {"dataset": DATASET})
+            if status != 202:
+                log.append({"error": f"build POST {status}: {body}"})
+                return
+            job_url = body["job"]["url"]
+            while True:
+                status, job = http.json("GET", job_url)
+                if job["state"] in TERMINAL:
+                    break
+                time.sleep(0.2)
+            log.append({"state": job["state"], "started": t0 - start_at, "seconds": time.time() - t0})
+        http.close()
+
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    return thread
+
+
+def seed_store(home: Path, data: str | None) -> None:
+    from fpca.datasets.bandai import load_bandai
+    from fpca.kernel_build import build_kernel_set
+    from service.handlers import Service
+    from service.settings import Settings
+    from service.store import Store
+
+    store = Store(home)
+    try:
+        ks = build_kernel_set(load_bandai(data, styles=["normal", "elderly"]))
+        Service(Settings(home=home), store).create_version("default", ks, {"dataset": "bench_load: normal, elderly"})
+    finally:
+        store.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=20.0, help="seconds per phase (default 20)")
+    ap.add_argument("--http-clients", type=int, default=2)
+    ap.add_argument("--zenoh-clients", type=int, default=2)
+    ap.add_argument("--data", default=os.environ.get("FPCA_DATA"))
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+    from fpca.datasets.location import data_root
+
+    data = str(data_root(args.data))
+    requests = [json.dumps(r).encode() for r in thesis_requests(data, 200, (60, 75, 90), seed=7)]
+    with tempfile.TemporaryDirectory(prefix="fpca-bench-load-") as tmp:
+        home = Path(tmp) / "home"
+        seed_store(home, data)
+        os.environ["FPCA_BUILD_DEFAULT"] = "false"
+        os.environ["FPCA_RERUN_LIVE"] = "none"
+        server = Server(home, data)
+        server.start()
+        try:
+            wait_for(lambda: Http(server.port, timeout=5).call("GET", "/v1/ready")[0] == 200, 180, "ready", server)
+            quiet = run_clients(server, requests, args.http_clients, args.zenoh_clients, args.duration)
+            builds: list[dict[str, Any]] = []
+            threads: list[threading.Thread] = []
+            loaded = run_clients(server, requests, args.http_clients, args.zenoh_clients, args.duration,
+                                 during=lambda s, d: threads.append(keep_building(server, s, d, builds)))
+            for t in threads:
+                t.join(900)
+        finally:
+            server.stop()
+    report = {"duration_s": args.duration, "quiet": quiet, "during_builds": loaded, "builds": builds,
+              "target_p99_ms": TARGET_P99_MS}
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    ran = ", ".join(f"{b.get('state')} in {b.get('seconds', 0):.1f} s" for b in builds) or "none"
+    print(f"load: {args.http_clients} HTTP + {args.zenoh_clients} Zenoh client processes, {args.duration:g} s per "
+          f"phase; builds of the 371 raises during the second: {ran}")
+    print(f"{'phase':<14}{'transport':<10}{'requests':>9}{'req/s':>9}{'median ms':>11}{'p99 ms':>9}{'max ms':>9}"
+          f"{'errors':>8}  p99 target {TARGET_P99_MS:g} ms")
+    for phase, results in (("quiet", quiet), ("during builds", loaded)):
+        for kind, r in results.items():
+            verdict = "met" if r["p99_ms"] < TARGET_P99_MS and r["errors"] == 0 else "MISSED"
+            print(f"{phase:<14}{kind:<10}{r['requests']:>9}{r['throughput_per_s']:>9.0f}{r['median_ms']:>11.2f}"
+                  f"{r['p99_ms']:>9.2f}{r['max_ms']:>9.1f}{r['errors']:>8}  {verdict}")
+            for e in r["first_errors"]:
+                print(f"    error: {e}")
+    for kind in loaded:
+        if kind in quiet:
+            print(f"{kind}: p99 during builds / quiet = {loaded[kind]['p99_ms'] / quiet[kind]['p99_ms']:.2f}, "
+                  f"throughput {loaded[kind]['throughput_per_s'] / quiet[kind]['throughput_per_s']:.2f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,30 @@
+"""Schemathesis hooks (SCHEMATHESIS_HOOKS=schemathesis_hooks, tests/ on the path) for tests/test_schemathesis.py.
+
+Generated multipart bodies are random bytes under the field's name, which the service rightly refuses (422: not
+a recording). So that stateful sequences reach a build and a plan, every third upload carries real recordings
+instead: six Bandai raises (three normal, three elderly) from ``$FPCA_DATA``. The other uploads stay generated.
+"""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+from typing import Any
+
+import schemathesis
+
+from fpca.datasets.bandai import list_bandai
+from fpca.datasets.location import data_root
+
+_FILES = [f.path for style in ("normal", "elderly") for f in list_bandai(data_root(), styles=[style])[:3]]
+_uploads = itertools.count()
+
+
+def _real_files() -> list[tuple[str, tuple[str, bytes, str]]]:
+    return [("files", (p.name, Path(p).read_bytes(), "application/gzip")) for p in _FILES]
+
+
+@schemathesis.hook
+def before_call(context: Any, case: Any, kwargs: dict[str, Any]) -> None:
+    if case.operation.path == "/v1/datasets" and case.method.upper() == "POST" and next(_uploads) % 3 == 0:
+        kwargs["files"] = _real_files()
