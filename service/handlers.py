@@ -293,12 +293,14 @@ class Service:
         plan_request = wire_plan_request(request, ks)
         try:
             result = planner.plan(plan_request)
+            if self.on_plan is not None:
+                self.on_plan(result.solve_time_s)
+            recording = self._record_plan(result, row, label) if request.record else None
+            return plan_json(result, request.objective, row, label, recording)
         except FpcaError as exc:
             raise from_fpca_error(exc) from None
-        if self.on_plan is not None:
-            self.on_plan(result.solve_time_s)
-        recording = self._record_plan(result, row, label) if request.record else None
-        return plan_json(result, request.objective, row, label, recording)
+        except (OverflowError, FloatingPointError, ZeroDivisionError):  # the request's numbers (schemathesis found)
+            raise non_finite_plan() from None
 
     def _record_plan(self, result: PlanResult, row: VersionRow, label: str) -> str:
         from service.recording import plan_recording_bytes
@@ -477,12 +479,17 @@ def _nao_limits(dof_names: tuple[str, ...]) -> np.ndarray:
     return np.asarray(NAO_RIGHT.limits)
 
 
+def non_finite_plan() -> ServiceError:
+    return ServiceError(422, "infeasible", "no finite plan for these numbers: the weights, duration, frame rate or "
+                                           "limits are too large (or too small) to plan with")
+
+
 def plan_json(result: PlanResult, objective: str, row: VersionRow, label: str, recording: str | None = None) -> bytes:
     """The ``PlanResultOut`` document of a plan, serialised directly (the hot path of every plan: orjson writes
     the arrays without a Python float per value; measured 0.07 ms vs 1.8 ms for json.dumps of the lists)."""
     arrays = (result.trajectory, result.velocities, result.accelerations)
     if not all(np.isfinite(a).all() for a in arrays):  # orjson would write NaN as null
-        raise ServiceError(500, "internal", "the plan has non-finite values")
+        raise non_finite_plan()  # the request's own numbers did it (weights near 1e308, a duration of 1e202 s)
     doc = {
         "trajectory": arrays[0], "velocities": arrays[1], "accelerations": arrays[2],
         "times": np.arange(result.n_frames) / result.frame_rate, "dof_names": list(result.dof_names),

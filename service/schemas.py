@@ -80,7 +80,8 @@ class PlanRequestIn(WireModel):
     """A plan request: the task's constraints, limits and the objective, for one motion class."""
 
     label: Name | None = Field(default=None, alias="class", description="motion class (default: the only one)")
-    n_frames: Annotated[int, Field(strict=True, ge=2, le=100_000)]
+    # at most 10,000 frames (5.5 min at 30 fps): 81,927 frames took 15.6 s to plan under load (schemathesis)
+    n_frames: Annotated[int, Field(strict=True, ge=2, le=10_000)]
     frame_rate: Positive | None = Field(default=None, description="Hz; or give duration")
     duration: Positive | None = Field(default=None, description="seconds from first to last frame")
     objective: Objective = Field(default="map", description="map (default: the held-out winner), velocity "

@@ -1,8 +1,9 @@
 """Schemathesis hooks (SCHEMATHESIS_HOOKS=schemathesis_hooks, tests/ on the path) for tests/test_schemathesis.py.
 
 Generated multipart bodies are random bytes under the field's name, which the service rightly refuses (422: not
-a recording). So that stateful sequences reach a build and a plan, every third upload carries real recordings
-instead: six Bandai raises (three normal, three elderly) from ``$FPCA_DATA``. The other uploads stay generated.
+a recording). So that stateful sequences reach a build and a plan, every third positive upload (a generated body
+that is valid by the schema) carries real recordings instead: six Bandai raises (three normal, three elderly)
+from ``$FPCA_DATA``. Negative cases (no body, wrong types) and the other uploads stay as generated.
 """
 
 from __future__ import annotations
@@ -26,5 +27,10 @@ def _real_files() -> list[tuple[str, tuple[str, bytes, str]]]:
 
 @schemathesis.hook
 def before_call(context: Any, case: Any, kwargs: dict[str, Any]) -> None:
-    if case.operation.path == "/v1/datasets" and case.method.upper() == "POST" and next(_uploads) % 3 == 0:
+    if case.operation.path != "/v1/datasets" or case.method.upper() != "POST" or not isinstance(case.body, dict):
+        return
+    meta = getattr(case, "_meta", None)
+    if meta is not None and meta.generation.mode.is_negative:
+        return
+    if next(_uploads) % 3 == 0:
         kwargs["files"] = _real_files()

@@ -196,3 +196,12 @@ def test_zenoh_oversized_payloads_are_413_and_the_node_keeps_answering(session: 
     assert oks == [] and [(e["status"], e["code"]) for e in errors] == [(413, "too_large")]
     oks, errors = replies(session, "fpca/v1/plan/default/latest", json.dumps(good).encode())
     assert errors == [] and len(PlanResultOut.model_validate_json(oks[0]).trajectory) == good["n_frames"]
+
+
+def test_numbers_too_large_to_plan_with_are_a_422_not_a_500(service: Service) -> None:
+    """Found by schemathesis (seed 1): weights near 1e308 and a duration of 6e202 s gave a non-finite plan, a 500."""
+    body = {"class": "normal", "n_frames": 3844, "objective": "velocity", "duration": 6.267050816171292e+202,
+            "weights": [1.1655693170937204e+16, 5.851175738224493e+307]}
+    with pytest.raises(ServiceError) as caught:
+        service.plan("default", "latest", json.dumps(body).encode())
+    assert (caught.value.status, caught.value.body.code) == (422, "infeasible")

@@ -27,7 +27,7 @@ def test_schemathesis_finds_no_failure(tmp_path: Path, data_root: Path) -> None:
     try:
         run = subprocess.run(
             [sys.executable, "-m", "schemathesis.cli", "--config-file", str(PROJECT_ROOT / "tests/schemathesis.toml"),
-             "--no-color", "run", f"{svc.base_url}/openapi.json", "--checks", "all", "--max-examples", "60",
+             "--no-color", "run", f"{svc.base_url}/openapi.json", "--checks", "all", "--max-examples", "150",
              "--seed", "1", "--workers", "1", "-H", f"Authorization: Bearer {TOKEN}", "--request-timeout", "60"],
             capture_output=True, text=True, timeout=2400, cwd=PROJECT_ROOT,
             env={**os.environ, "SCHEMATHESIS_HOOKS": "schemathesis_hooks",
@@ -35,11 +35,11 @@ def test_schemathesis_finds_no_failure(tmp_path: Path, data_root: Path) -> None:
     finally:
         svc.stop()
     out = run.stdout + run.stderr
+    print("\n" + "\n".join(line for line in out.splitlines()
+                            if re.search(r"passed|failed|Scenarios|API Links|generated|\(in [0-9.]+s\)", line)))
     assert run.returncode == 0, out[-6000:]
     counted = re.search(r"(\d+) generated, (\d+) passed", out)
     assert counted is not None, out[-3000:]
     generated, passed = map(int, counted.groups())
     assert generated >= MIN_CASES and passed == generated, counted.group(0)
-    print(f"\nschemathesis: {counted.group(0)}")
-    print("\n".join(line for line in out.splitlines() if "Stateful" in line or "scenario" in line.lower())[:2000])
     assert "Internal Server Error" not in svc.log()
