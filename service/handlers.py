@@ -45,7 +45,7 @@ from service.schemas import (
     VersionList,
 )
 from service.settings import Settings
-from service.store import Store, StoreError, VersionRow
+from service.store import Store, StoreError, StoreFull, VersionRow
 
 if TYPE_CHECKING:
     from service.jobs import JobManager
@@ -124,6 +124,13 @@ def from_fpca_error(exc: FpcaError) -> ServiceError:
     return invalid(str(exc))
 
 
+def from_store_error(exc: StoreError) -> ServiceError:
+    """A store failure on the wire: 507 ``storage_full`` (nothing was written), else 500 ``corrupt``."""
+    if isinstance(exc, StoreFull):
+        return ServiceError(507, "storage_full", str(exc))
+    return ServiceError(500, "corrupt", f"{exc}; `fpca store check` lists the damage")
+
+
 def ref_of(row: VersionRow) -> KernelSetRef:
     return KernelSetRef(name=row.name, version=row.version, digest=row.digest)
 
@@ -197,8 +204,10 @@ class Service:
         number: int | None
         if version is None or version == "latest":
             number = None
-        elif isinstance(version, int) or (isinstance(version, str) and version.isdigit()):
+        elif isinstance(version, int) or (isinstance(version, str) and version.isascii() and version.isdigit()):
             number = int(version)
+            if number >= 2**63:  # beyond SQLite's integers (a Zenoh key has no length limit): no such version
+                raise not_found(f"kernel set {name!r} has no version {str(version)[:20]}...", field="version")
         else:
             raise invalid(f"version must be a number or 'latest', got {version!r}", field="version")
         row = self.store.version(name, number)
@@ -213,11 +222,13 @@ class Service:
         def load() -> KernelSet:
             try:
                 data = self.store.get_blob(row.blob)
-            except StoreError as exc:
-                raise ServiceError(500, "internal", f"{row.name}@{row.version}: {exc}") from None
+            except StoreError as exc:  # refused, never served: the other versions keep working
+                raise ServiceError(500, "corrupt", f"{row.name}@{row.version} cannot be served from this replica's "
+                                                   f"store: {exc}; `fpca store check` lists the damage",
+                                   field="version") from None
             ks = KernelSet.from_bytes(data, source=f"{row.name}@{row.version}")
             if ks.digest != row.digest:
-                raise ServiceError(500, "internal", f"{row.name}@{row.version}: stored kernels do not match their "
+                raise ServiceError(500, "corrupt", f"{row.name}@{row.version}: stored kernels do not match their "
                                                     f"digest {row.digest[:12]}")
             return ks
 
@@ -252,7 +263,10 @@ class Service:
 
     def kernel_set_bytes(self, name: str, version: str | int | None = None) -> tuple[VersionRow, bytes]:
         row = self.resolve(name, version)
-        return row, self.store.get_blob(row.blob)
+        try:
+            return row, self.store.get_blob(row.blob)
+        except StoreError as exc:  # a corrupt blob is refused, never sent
+            raise from_store_error(exc) from None
 
     def artifact_bytes(self, name: str, version: str | int | None, kind: str) -> bytes:
         row = self.resolve(name, version)
@@ -280,12 +294,14 @@ class Service:
         plan_request = wire_plan_request(request, ks)
         try:
             result = planner.plan(plan_request)
+            if self.on_plan is not None:
+                self.on_plan(result.solve_time_s)
+            recording = self._record_plan(result, row, label) if request.record else None
+            return plan_json(result, request.objective, row, label, recording)
         except FpcaError as exc:
             raise from_fpca_error(exc) from None
-        if self.on_plan is not None:
-            self.on_plan(result.solve_time_s)
-        recording = self._record_plan(result, row, label) if request.record else None
-        return plan_json(result, request.objective, row, label, recording)
+        except (OverflowError, FloatingPointError, ZeroDivisionError):  # the request's numbers (schemathesis found)
+            raise non_finite_plan() from None
 
     def _record_plan(self, result: PlanResult, row: VersionRow, label: str) -> str:
         from service.recording import plan_recording_bytes
@@ -328,6 +344,7 @@ class Service:
         """Store uploaded recordings (each checked to be a readable recording) as one dataset."""
         from service.datasets import DatasetError, check_upload
 
+        self.require_primary()  # a mirror builds nothing, so a dataset uploaded there could never be used
         try:
             records = check_upload(files, self.settings)
         except DatasetError as exc:
@@ -373,7 +390,12 @@ class Service:
 
     def _check_server_side(self, dataset: str) -> None:
         from fpca.datasets.location import data_root
+        from service.datasets import DatasetError, check_server_side
 
+        try:
+            check_server_side(dataset)
+        except DatasetError as exc:
+            raise ServiceError(exc.status, exc.code, str(exc), field=exc.field) from None
         folder = "west-cyberglove" if dataset.startswith("west") else "bandai-namco-2"
         try:
             data_root(self.settings.data, dataset=folder)
@@ -387,7 +409,9 @@ class Service:
 
     def require_primary(self) -> None:
         if self.settings.role != "primary":
-            raise ServiceError(409, "conflict", "this replica is a mirror: send builds to the primary")
+            where = self.settings.primary or "the replica whose /v1/ready says role primary (FPCA_PRIMARY unset)"
+            raise ServiceError(409, "conflict", f"this replica is a mirror: it copies the primary's versions; send "
+                                                f"uploads and builds to the primary, {where}", field="role")
 
 
 def class_label(ks: KernelSet, label: str | None) -> str:
@@ -459,12 +483,17 @@ def _nao_limits(dof_names: tuple[str, ...]) -> np.ndarray:
     return np.asarray(NAO_RIGHT.limits)
 
 
+def non_finite_plan() -> ServiceError:
+    return ServiceError(422, "infeasible", "no finite plan for these numbers: the weights, duration, frame rate or "
+                                           "limits are too large (or too small) to plan with")
+
+
 def plan_json(result: PlanResult, objective: str, row: VersionRow, label: str, recording: str | None = None) -> bytes:
     """The ``PlanResultOut`` document of a plan, serialised directly (the hot path of every plan: orjson writes
     the arrays without a Python float per value; measured 0.07 ms vs 1.8 ms for json.dumps of the lists)."""
     arrays = (result.trajectory, result.velocities, result.accelerations)
     if not all(np.isfinite(a).all() for a in arrays):  # orjson would write NaN as null
-        raise ServiceError(500, "internal", "the plan has non-finite values")
+        raise non_finite_plan()  # the request's own numbers did it (weights near 1e308, a duration of 1e202 s)
     doc = {
         "trajectory": arrays[0], "velocities": arrays[1], "accelerations": arrays[2],
         "times": np.arange(result.n_frames) / result.frame_rate, "dof_names": list(result.dof_names),

@@ -28,8 +28,9 @@ from typing import Any
 
 import zenoh
 
-from service.handlers import Service, ServiceError
+from service.handlers import Service, ServiceError, from_store_error
 from service.schemas import API_PREFIX
+from service.store import StoreError
 
 log = logging.getLogger("fpca.zenoh")
 ROOT = "fpca/v1"
@@ -57,6 +58,7 @@ class ZenohNode:
         self._pool = ThreadPoolExecutor(max_workers=2, thread_name_prefix="fpca-zenoh")
         self._unsubscribe: Callable[[], None] | None = None
         self._ingest: Any = None  # live ingest (service/ingest)
+        self._replicator: Any = None  # a mirror's copier of the primary's versions (service/replication.py)
 
     def open(self) -> None:
         s = self.service.settings
@@ -76,10 +78,18 @@ class ZenohNode:
 
         self._ingest = IngestNode(self.service, self.session)
         self.service.zenoh_up = True
+        if s.role == "mirror":  # copy the primary's versions (service/replication.py)
+            from service.replication import Replicator
+
+            self._replicator = Replicator(self.service, self.session)
+            self._replicator.start()
         log.info("zenoh %s node %s listening on %s", s.zenoh_mode, s.node_id, ", ".join(s.endpoints("listen")))
 
     def close(self) -> None:
         self.service.zenoh_up = False
+        if self._replicator is not None:
+            self._replicator.close()
+            self._replicator = None
         if self._unsubscribe is not None:
             self._unsubscribe()
         if self._ingest is not None:
@@ -127,12 +137,19 @@ class ZenohNode:
         payload = query.payload.to_bytes() if query.payload is not None else b""
         outcome = "500"
         try:
+            limit = self.service.settings.max_body_bytes
+            if len(payload) > limit:  # as over HTTP: a payload this big is refused before it is parsed
+                raise ServiceError(413, "too_large", f"payload of {len(payload)} bytes; at most {limit}")
             reply = handler(parts, payload)
             query.reply(query.key_expr, reply, encoding=JSON)
             outcome = "ok"
         except ServiceError as exc:
             query.reply_err(exc.json_bytes(with_status=True), encoding=JSON)
             outcome = str(exc.status)
+        except StoreError as exc:  # a full disk, a corrupt blob: refused with its reason
+            error = from_store_error(exc)
+            query.reply_err(error.json_bytes(with_status=True), encoding=JSON)
+            outcome = str(error.status)
         except Exception as exc:  # noqa: BLE001 - a client must always get a reply
             log.exception("zenoh %s failed", key)
             error = ServiceError(500, "internal", f"unexpected {type(exc).__name__}; see the service log")
