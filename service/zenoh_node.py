@@ -74,9 +74,10 @@ class ZenohNode:
             self.session.liveliness().declare_token(f"{ROOT}/nodes/{s.node_id}"),
         ]
         self._unsubscribe = self.service.subscribe(self._on_event)
-        from service.ingest.node import IngestNode
+        if s.role == "primary":  # trials are stored where builds run; a mirror would keep a second copy
+            from service.ingest.node import IngestNode
 
-        self._ingest = IngestNode(self.service, self.session)
+            self._ingest = IngestNode(self.service, self.session)
         self.service.zenoh_up = True
         if s.role == "mirror":  # copy the primary's versions (service/replication.py)
             from service.replication import Replicator

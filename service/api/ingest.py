@@ -43,6 +43,7 @@ def trial(dataset: DatasetArg, trial: TrialArg, svc: ServiceDep,
              responses={k: ERROR_RESPONSES[k] for k in (400, 401, 403, 409, 413, 422)},
              summary="a whole trial in one request (the stream's start document and its frames); classified")
 def post_trial(dataset: DatasetArg, doc: IngestTrialIn, svc: ServiceDep) -> Response:
+    svc.require_primary()  # trials are stored where builds run
     out = recorder_of(svc).post_trial(dataset, doc.model_dump(by_alias=True, exclude_unset=True))
     return Response(out.model_dump_json(by_alias=True), status_code=201, media_type="application/json",
                     headers={"Location": f"/v1/datasets/{dataset}/trials/{out.trial}"})
@@ -52,6 +53,7 @@ def post_trial(dataset: DatasetArg, doc: IngestTrialIn, svc: ServiceDep) -> Resp
              responses={k: ERROR_RESPONSES[k] for k in (401, 403, 404, 409)},
              summary="freeze an ingest dataset: no new trials; content-addressed id and digest of its complete trials")
 def seal(dataset: DatasetArg, svc: ServiceDep) -> IngestDatasetOut:
+    svc.require_primary()
     found = recorder_of(svc).storage.dataset(dataset)
     if found is None:
         raise not_found(f"no ingest dataset {dataset!r}", field="dataset")
