@@ -5,6 +5,7 @@ from __future__ import annotations
 import gzip
 from pathlib import Path
 
+import bvhio  # a declared test dependency (the peers extra): missing, the tests fail instead of skipping
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -48,8 +49,15 @@ def test_bvh_and_bvh_gz_give_identical_arrays(raise_files: list[Path], tmp_path:
 
 def test_bandai_skeleton_and_motion_are_parsed_fully(raise_files: list[Path]) -> None:
     m = read_bvh(raise_files[0])
-    assert len(m.skeleton.joints) == 22 and m.skeleton.n_channels == 132
-    assert m.frames.shape == (m.n_frames, 132)
+    text = gzip.decompress(raise_files[0].read_bytes()).decode()
+    header, motion = text.split("MOTION", 1)
+    declared = sum(int(line.split()[1]) for line in header.splitlines() if line.strip().startswith("CHANNELS"))
+    n_frames = int(next(line for line in motion.splitlines() if line.startswith("Frames:")).split()[1])
+    rows = [line for line in motion.splitlines()[3:] if line.strip()]
+    assert len(m.skeleton.joints) == 22 and m.skeleton.n_channels == declared == 132
+    assert m.n_frames == n_frames == len(rows) and m.frames.shape == (n_frames, 132)
+    np.testing.assert_allclose(m.frames[[0, -1]], [[float(v) for v in rows[i].split()] for i in (0, -1)], rtol=0,
+                               atol=1e-12)
     assert m.frame_rate == pytest.approx(30.0, rel=1e-5)
     assert m.skeleton.joints[m.skeleton.index("UpperArm_R")].rotation_order == "ZXY"
     assert m.skeleton.chain(m.skeleton.index("Hand_R"))[-5:] == tuple(
@@ -80,7 +88,6 @@ def test_z_up_skeleton_is_detected() -> None:
 
 
 def test_our_joint_rotations_and_positions_agree_with_bvhio(raise_files: list[Path], tmp_path: Path) -> None:
-    bvhio = pytest.importorskip("bvhio")
     for gz in raise_files[:: len(raise_files) // 4][:4]:
         plain = tmp_path / gz.name.removesuffix(".gz")
         plain.write_bytes(gzip.decompress(gz.read_bytes()))
@@ -189,7 +196,14 @@ def test_configurable_arm_joint_names() -> None:
     with pytest.raises(InputError, match="renamed.bvh.*arm joint missing"):
         resolve_arm(m)
     arm = ArmJoints("RShoulder", "RArm", "RForeArm", "RHand")
-    np.testing.assert_allclose(arm_dof(m, arm), arm_dof(parse_bvh(SMALL.read_text())))
+    renamed = arm_dof(m, arm)
+    np.testing.assert_allclose(renamed, arm_dof(parse_bvh(SMALL.read_text())))
+    # and those are the arm's angles: the elbow's is the angle between the segments' positions
+    pos = forward_kinematics(m, ["RArm", "RForeArm", "RHand"])
+    upper, fore = pos["RForeArm"] - pos["RArm"], pos["RHand"] - pos["RForeArm"]
+    cos = np.einsum("ij,ij->i", upper, fore) / np.linalg.norm(upper, axis=1) / np.linalg.norm(fore, axis=1)
+    np.testing.assert_allclose(renamed[:, 3], np.arccos(np.clip(cos, -1, 1)), atol=1e-7)
+    assert np.ptp(renamed, axis=0).min() > 0.01  # every DOF moves in the small file
 
 
 MALFORMED = {

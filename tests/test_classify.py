@@ -309,3 +309,52 @@ def test_precomputed_featurizer_selects_rows() -> None:
     X_train, X_test = precomputed_featurizer(X)([0, 2], [5])
     np.testing.assert_array_equal(X_train, X[[0, 2]])
     np.testing.assert_array_equal(X_test, X[[5]])
+
+
+# ------------------------------------------------------------------------------------------------
+# labels in any order
+
+
+def _interleaved(seed: int = 5) -> tuple[np.ndarray, list[str], dict[str, int]]:
+    """Separated blobs of unequal sizes with shuffled trial order and class names whose sorted order is not
+    their first-seen order (so a class index mixed up with a class code shows)."""
+    rng = np.random.default_rng(seed)
+    names, sizes = ["zeta", "alpha", "mu", "beta"], [9, 5, 12, 7]
+    centres = rng.normal(0.0, 12.0, (4, 3))
+    X = np.vstack([c + rng.normal(0.0, 1.0, (n, 3)) for c, n in zip(centres, sizes, strict=True)])
+    y = [name for name, n in zip(names, sizes, strict=True) for _ in range(n)]
+    order = rng.permutation(len(y))
+    return X[order], [y[i] for i in order], dict(zip(names, sizes, strict=True))
+
+
+def test_recognition_is_right_whatever_the_label_order() -> None:
+    X, y, sizes = _interleaved()
+    first_seen = list(dict.fromkeys(y))
+    assert first_seen != sorted(first_seen) and first_seen != list(sizes)  # neither sorted nor as built
+    seen, unseen, kfold = evaluate_recognition(X, y, seed=0)
+    assert seen.accuracy_mean == 1.0 and kfold.accuracy_mean == 1.0
+    assert seen.classes == kfold.classes == tuple(dict.fromkeys(y))
+    # k-fold tests every trial once: each class's row of the confusion holds exactly its own trials, on the
+    # diagonal
+    for i, c in enumerate(kfold.classes):
+        assert kfold.confusion[i].sum() == sizes[c] == kfold.confusion[i, i], c
+        assert kfold.per_class_accuracy[c] == 1.0
+    assert unseen.confusion.sum() == len(y)
+    for i, c in enumerate(unseen.classes):
+        assert unseen.confusion[i].sum() == sizes[c]
+
+
+def test_renaming_and_reordering_classes_changes_nothing_but_the_names() -> None:
+    X, y, _ = _interleaved()
+    rename = {"zeta": "a", "alpha": "b", "mu": "c", "beta": "d"}
+    base = kfold_recognition(X, y, seed=1)
+    renamed = kfold_recognition(X, [rename[c] for c in y], seed=1)
+    assert renamed.accuracies == base.accuracies
+    np.testing.assert_array_equal(renamed.confusion, base.confusion)
+    assert renamed.classes == tuple(rename[c] for c in base.classes)
+    # integer labels that are not 0..n-1 in first-seen order: the predictions are still mapped to the right class
+    codes = {"zeta": 3, "alpha": 0, "mu": 2, "beta": 1}
+    coded = seen_class_recognition(X, [codes[c] for c in y], seed=0)
+    assert coded.accuracy_mean == 1.0
+    assert coded.classes == tuple(codes[c] for c in dict.fromkeys(y))
+    assert np.trace(coded.confusion) == coded.confusion.sum()

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import gzip
 import json
 from pathlib import Path
 
+import bvhio  # a declared test dependency (the peers extra)
 import numpy as np
 import pytest
 
@@ -26,12 +28,62 @@ def test_holdout_split_is_per_class_and_disjoint(split) -> None:  # type: ignore
     assert test.labels.count("elderly") == round(0.3 * 36) and test.labels.count("feminine") == round(0.3 * 55)
 
 
-def test_reach_task_takes_the_frame_of_maximal_hand_height(split) -> None:  # type: ignore[no-untyped-def]
-    trial = split[1][0]
-    task = reach_task(trial)
-    assert task.frames[0] == 0 and task.frames[2] == trial.n_frames - 1
-    np.testing.assert_array_equal(task.poses, trial.data[list(task.frames)])
-    assert [c.kind for c in task.constraints].count("velocity") == 3
+def _bvhio_hand(path: str, tmp_path: Path) -> np.ndarray:
+    """The right hand's world positions (n_frames, 3), cm, by bvhio (an independent BVH reader)."""
+    plain = tmp_path / Path(path).name.removesuffix(".gz")
+    plain.write_bytes(gzip.decompress(Path(path).read_bytes()))
+    hierarchy = bvhio.readAsHierarchy(str(plain))
+    hand = hierarchy.filter("Hand_R")[0]
+    out = []
+    for f in range(len(hand.Keyframes)):
+        hierarchy.loadPose(f)
+        out.append([hand.PositionWorld.x, hand.PositionWorld.y, hand.PositionWorld.z])
+    return np.array(out)
+
+
+def _forearm_length_cm(path: str) -> float:
+    """|OFFSET| of Hand_R in the file: the forearm's length (cm, the Bandai files' unit)."""
+    lines = gzip.decompress(Path(path).read_bytes()).decode().splitlines()
+    at = next(i for i, line in enumerate(lines) if line.split()[-1:] == ["Hand_R"])
+    offset = next(line for line in lines[at:] if line.strip().startswith("OFFSET"))
+    return float(np.linalg.norm([float(v) for v in offset.split()[1:4]]))
+
+
+def test_reach_task_takes_the_frame_of_maximal_hand_height(split, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Bandai is Y-up: the via frame is where the hand (by bvhio) is highest in Y, on trials whose frame of
+    maximal X (or Z) is another one."""
+    checked = 0
+    for trial in split[1].trials[:4]:
+        hand = _bvhio_hand(trial.source, tmp_path)
+        task = reach_task(trial)
+        assert task.frames == (0, min(max(int(np.argmax(hand[:, 1])), 1), trial.n_frames - 2), trial.n_frames - 1)
+        np.testing.assert_array_equal(task.poses, trial.data[list(task.frames)])
+        assert [c.kind for c in task.constraints].count("velocity") == 3
+        checked += int(np.argmax(hand[:, 0]) != task.frames[1] != np.argmax(hand[:, 2]))
+    assert checked >= 3
+
+
+def test_hand_error_is_in_cm(split, monkeypatch: pytest.MonkeyPatch) -> None:  # type: ignore[no-untyped-def]
+    """A plan that is the recorded motion with the elbow bent 0.2 rad more moves the hand on a circle about
+    the elbow: by the chord 2 L sin(0.1) on every frame, L the forearm's length in the file (22.3 cm), so the
+    hand RMSE is that chord in cm (4.45), not in mm or m."""
+    import fpca.planning.evaluation as evaluation
+
+    train, test = split
+    trial = test.subset([0])[0]
+    bend = np.array([0.0, 0.0, 0.0, 0.2])
+    original = evaluation.baseline
+
+    def bent_linear(name, frames, poses, n, derivative=0, frame_rate=None):  # type: ignore[no-untyped-def]
+        if name != "linear":
+            return original(name, frames, poses, n, derivative=derivative, frame_rate=frame_rate)
+        return trial.data + bend if derivative == 0 else np.zeros_like(trial.data)
+
+    monkeypatch.setattr(evaluation, "baseline", bent_linear)
+    report = evaluate(train.of_class(trial.label), test.subset([0]), EvaluationConfig(peers=False))
+    expected = 2 * _forearm_length_cm(trial.source) * np.sin(0.1)
+    assert report.trials[0].hand_rmse_cm["linear"] == pytest.approx(expected, rel=1e-6)
+    assert report.summary()["linear"]["median_hand_rmse_cm"] == pytest.approx(expected, rel=1e-6)
 
 
 def test_planners_meet_the_task_and_beat_the_polynomials(split) -> None:  # type: ignore[no-untyped-def]

@@ -79,6 +79,44 @@ def test_score_region_and_sampling_stay_inside_it(kernels: MotionKernels) -> Non
         kernels.sample("clumsy", 1)
 
 
+def _clipped_normal_moments(mu: np.ndarray, sd: np.ndarray, lo: np.ndarray, hi: np.ndarray
+                            ) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and variance of clip(N(mu, sd^2), lo, hi), by the normal distribution's formulas (scipy.stats)."""
+    from scipy.stats import norm
+
+    a, b = (lo - mu) / sd, (hi - mu) / sd
+    mass = norm.cdf(b) - norm.cdf(a)
+    # inside: the truncated normal's first two moments times its mass; the clipped tails sit on lo and hi
+    m1_in = mu * mass - sd * (norm.pdf(b) - norm.pdf(a))
+    m2_in = (mu**2 + sd**2) * mass - 2 * mu * sd * (norm.pdf(b) - norm.pdf(a)) - sd**2 * (b * norm.pdf(b)
+                                                                                         - a * norm.pdf(a))
+    m1 = m1_in + lo * norm.cdf(a) + hi * norm.sf(b)
+    m2 = m2_in + lo**2 * norm.cdf(a) + hi**2 * norm.sf(b)
+    return m1, m2 - m1**2
+
+
+def test_sampled_scores_have_the_moments_of_their_distribution(kernels: MotionKernels) -> None:
+    """Gaussian sampling draws score s_kl from N(centroid, eigenvalue_kl) clipped to the score box; uniform
+    sampling is uniform in the box. With n = 4000 draws the sample mean is within 5 standard errors
+    (sd / sqrt(n)) and the sample variance within 5 standard errors (var * sqrt(2 / n), ~11 %) of the exact
+    moments, for every one of the 40 scores (a false alarm has probability < 1e-5)."""
+    ck, n = kernels.classes_["normal"], 4000
+    lo, hi = ck.score_min, ck.score_max
+    sd = np.sqrt(ck.eigenvalues)
+    g = kernels.sample_scores("normal", n, rng=3, method="gaussian")
+    mean, var = _clipped_normal_moments(ck.centroid, sd, lo, hi)
+    assert np.all(np.abs(g.mean(axis=0) - mean) <= 5 * sd / np.sqrt(n))
+    assert np.all(np.abs(g.var(axis=0, ddof=1) / var - 1) <= 5 * np.sqrt(2 / n))
+    # the box clips little: the variance is most of the eigenvalue (sd as variance would give 0.02-0.12)
+    assert np.all(var / ck.eigenvalues > 0.6)
+    u = kernels.sample_scores("normal", n, rng=4, method="uniform")
+    u_sd = (hi - lo) / np.sqrt(12)
+    assert np.all(np.abs(u.mean(axis=0) - (lo + hi) / 2) <= 5 * u_sd / np.sqrt(n))
+    assert np.all(np.abs(u.var(axis=0, ddof=1) / u_sd**2 - 1) <= 5 * np.sqrt(0.8 / n))  # uniform: var(s^2) = 0.8 var^2
+    with pytest.raises(InputError, match="unknown sampling method 'beta'"):
+        kernels.sample_scores("normal", 1, method="beta")
+
+
 def test_class_mean_trajectory_is_the_mean_of_its_recovered_trials(kernels: MotionKernels) -> None:
     ck = kernels.classes_["feminine"]
     recovered = ck.trajectories(ck.scores, kernels.grid_)

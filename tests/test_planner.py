@@ -21,6 +21,13 @@ LIMIT_TOL = 1e-9  # joint limits on every frame, rad
 
 
 @pytest.fixture(scope="module")
+def trials(data_root: Path) -> np.ndarray:
+    """The 67 real 'normal' raises at 75 frames, (n_trials, 75, 4) rad."""
+    ms = load_bandai(data_root, "raise-up-right-hand", styles=("normal",))
+    return np.stack([t.data for t in length_normalise(ms, 75)])
+
+
+@pytest.fixture(scope="module")
 def kernels(data_root: Path) -> ClassKernels:
     ms = load_bandai(data_root, "raise-up-right-hand", styles=("normal",))
     return MotionKernels(n_harmonics=20, n_basis=30, n_frames=75).fit(length_normalise(ms, 75)).classes_["normal"]
@@ -137,11 +144,14 @@ def test_velocity_limits_are_met_on_every_frame(planner: Planner, kernels: Class
 
 def test_gaussian_prior_plan_equals_closed_form_gaussian_conditioning(planner: Planner, kernels: ClassKernels) -> None:
     """With position constraints only, the most likely scores under N(c, Sigma) that meet them are the
-    Gaussian conditioning of the scores (the ProMP equivalence), computed here without the planner."""
+    Gaussian conditioning of the scores (the ProMP equivalence), computed here without the planner, for a
+    covariance made up here (not the planner's own prior)."""
     n = 75
     t = np.linspace(0, 1, n)
     c = kernels.centroid.reshape(-1)
-    sigma = score_prior(kernels)
+    rng = np.random.default_rng(11)
+    root = rng.normal(size=(c.size, c.size)) * 0.3 + np.diag(rng.uniform(0.5, 2.0, c.size))
+    sigma = root @ root.T * np.mean(kernels.eigenvalues)
     base = kernels.trajectories(c.reshape(kernels.centroid.shape), t)
     # Columns of the linear map scores -> trajectory, by evaluating unit changes of each score.
     basis = np.stack([kernels.trajectories((c + e).reshape(kernels.centroid.shape), t) - base
@@ -151,15 +161,89 @@ def test_gaussian_prior_plan_equals_closed_form_gaussian_conditioning(planner: P
     A = basis[frames].reshape(-1, c.size)
     b = x[frames].reshape(-1) - base[frames].reshape(-1)
     w_conditioned = c + sigma @ A.T @ np.linalg.solve(A @ sigma @ A.T, b)
-    result = planner.plan(PlanRequest(n, tuple(position(x[f], f) for f in frames), frame_rate=30.0, objective="map",
-                                      score_bounds=False))
+    request = PlanRequest(n, tuple(position(x[f], f) for f in frames), frame_rate=30.0, objective="map",
+                          score_bounds=False)
+    result = Planner(kernels, covariance=sigma).plan(request)
     np.testing.assert_allclose(result.weights.reshape(-1), w_conditioned, atol=1e-8 * np.abs(w_conditioned).max())
     np.testing.assert_allclose(result.trajectory, base + basis @ (w_conditioned - c), atol=1e-8)
+    # The default prior is score_prior's (checked by hand in test_prior.py) with its default shrinkage.
+    default = planner.plan(request)
+    np.testing.assert_allclose(default.weights, Planner(kernels, covariance=score_prior(kernels, 0.1, 0.1))
+                               .plan(request).weights, atol=1e-10)
+    assert not np.allclose(default.weights, Planner(kernels, covariance=score_prior(kernels, 0.0, 0.1))
+                           .plan(request).weights, atol=1e-6)
 
 
-def test_mean_trajectory_is_the_unconstrained_plan(planner: Planner) -> None:
-    result = planner.plan(PlanRequest(50, (), frame_rate=30.0, score_bounds=False, objective="map"))
-    np.testing.assert_allclose(result.trajectory, planner.mean_trajectory(50), atol=1e-12)
+def test_the_unconstrained_plan_is_the_class_mean_motion(planner: Planner, kernels: ClassKernels,
+                                                          trials: np.ndarray) -> None:
+    """No constraints: the most likely scores are the class centroid, and the motion is the mean of the class's
+    trials (up to the smoothing of the curves: measured 0.002 rad)."""
+    result = planner.plan(PlanRequest(75, (), frame_rate=30.0, score_bounds=False, objective="map"))
+    np.testing.assert_allclose(result.weights, kernels.scores.mean(axis=0), atol=1e-12)
+    np.testing.assert_allclose(result.trajectory, trials.mean(axis=0), atol=0.01)
+    np.testing.assert_allclose(planner.mean_trajectory(75), trials.mean(axis=0), atol=0.01)
+    assert result.method == "closed-form" and result.residuals == ()
+
+
+def _energies(result, kernels: ClassKernels, mean: np.ndarray) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+    """(velocity-shape energy: squared frame differences of the deviation from the mean motion; prior energy:
+    the Mahalanobis norm of the scores' deviation from the centroid under score_prior)."""
+    deviation = result.trajectory - mean
+    dw = (result.weights - kernels.centroid).reshape(-1)
+    return float(np.sum(np.diff(deviation, axis=0) ** 2)), float(dw @ np.linalg.solve(score_prior(kernels), dw))
+
+
+def test_mix_weights_trade_velocity_shape_against_likelihood(planner: Planner, kernels: ClassKernels) -> None:
+    """``mix`` minimises w_v * (velocity shape) + w_p * (prior): the ends are the two pure objectives, only the
+    ratio counts, and a larger prior weight gives a more likely plan with a worse velocity shape."""
+    _, x, _ = _sampled(kernels, 80, seed=9)
+    zero = np.zeros(4)
+    base = PlanRequest(80, (position(x[0], 0), position(x[30], 30), position(x[-1], 79), velocity(zero, 0)),
+                       frame_rate=30.0, score_bounds=False)
+
+    def plan(objective: str, weights: tuple[float, float] = (1.0, 1.0)):  # type: ignore[no-untyped-def]
+        return planner.plan(PlanRequest(**{**base.__dict__, "objective": objective, "weights": weights}))
+
+    np.testing.assert_allclose(plan("mix", (1.0, 0.0)).trajectory, plan("velocity").trajectory, atol=1e-9)
+    np.testing.assert_allclose(plan("mix", (0.0, 1.0)).trajectory, plan("map").trajectory, atol=1e-9)
+    np.testing.assert_allclose(plan("mix", (2.0, 20.0)).trajectory, plan("mix", (1.0, 10.0)).trajectory, atol=1e-9)
+    mean = planner.mean_trajectory(80)
+    energies = [_energies(plan("mix", (1.0, p)), kernels, mean) for p in (0.01, 0.1, 1.0, 10.0, 100.0)]
+    velocity_energy, prior_energy = np.array(energies).T
+    assert np.all(np.diff(velocity_energy) > 0), velocity_energy
+    assert np.all(np.diff(prior_energy) < 0), prior_energy
+    v_only, p_only = _energies(plan("velocity"), kernels, mean), _energies(plan("map"), kernels, mean)
+    assert v_only[0] <= velocity_energy.min() and p_only[1] <= prior_energy.min()
+    for r in (plan("mix", (1.0, 10.0)), plan("velocity"), plan("map")):
+        _assert_constraints_met(r, base)
+
+
+@pytest.mark.parametrize("solver", ["active-set", "piqp"])
+def test_joint_limits_hold_on_unconstrained_frames_including_the_last(kernels: ClassKernels, solver: str,
+                                                                      monkeypatch: pytest.MonkeyPatch) -> None:
+    """The end is left free; the free plan leaves the limit on the last frame only: the plan must move it back."""
+    if solver == "piqp":
+        monkeypatch.setattr("fpca.planning.planner.dual_active_set", lambda *args, **kwargs: None)
+    planner = Planner(kernels)
+    n, checked = 80, 0
+    for seed in range(8):
+        _, x, v_tau = _sampled(kernels, n, seed)
+        cons = (position(x[0], 0, "start"), position(x[40], 40, "mid"), velocity(v_tau[40] / ((n - 1) / 30), 40))
+        free = planner.plan(PlanRequest(n, cons, frame_rate=30.0, score_bounds=False)).trajectory
+        for d in range(4):
+            before = free[:-1, d]
+            if free[-1, d] >= before.min():  # the last frame is not this joint's lowest
+                continue
+            limits = np.column_stack([free.min(axis=0) - 1.0, free.max(axis=0) + 1.0])
+            limits[d, 0] = (free[-1, d] + before.min()) / 2  # only the last frame is below it
+            request = PlanRequest(n, cons, frame_rate=30.0, score_bounds=False, joint_limits=limits, limit_stride=7)
+            result = planner.plan(request)
+            assert result.method == solver
+            _assert_constraints_met(result, request)
+            _assert_within(result.trajectory, limits)
+            assert result.trajectory[-1, d] == pytest.approx(limits[d, 0], abs=1e-6)  # active on the last frame
+            checked += 1
+    assert checked >= 3
 
 
 # ------------------------------------------------------------------------------------------- errors
