@@ -39,3 +39,28 @@ def west_dir(data_root: Path) -> Path:
 @pytest.fixture(scope="session")
 def bandai_dir(data_root: Path) -> Path:
     return data_root / "bandai-namco-2"
+
+
+# No silent skips: every test dependency is declared (pyproject's dev extra), so a skip means one is missing
+# (`importorskip`, a missing CLI) and the run must say so by failing, not shrink quietly (CI would stay green).
+_NO_SKIP = "skipped, which this suite does not allow (a declared test dependency is missing?): "
+
+
+def _skip_reason(longrepr: object) -> str:
+    return str(longrepr[2]) if isinstance(longrepr, tuple) and len(longrepr) == 3 else str(longrepr)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]):  # type: ignore[no-untyped-def]
+    report = (yield).get_result()
+    if report.skipped and not hasattr(report, "wasxfail"):
+        report.outcome = "failed"
+        report.longrepr = _NO_SKIP + _skip_reason(report.longrepr)
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_make_collect_report(collector: pytest.Collector):  # type: ignore[no-untyped-def]
+    report = (yield).get_result()
+    if report.skipped:
+        report.outcome = "failed"
+        report.longrepr = _NO_SKIP + _skip_reason(report.longrepr)

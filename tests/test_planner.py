@@ -70,6 +70,12 @@ def test_plan_meets_start_via_end_position_velocity_and_acceleration(planner: Pl
         assert len(result.residuals) == 8 * 4
 
 
+def test_numpy_integer_frames_are_frames(planner: Planner, kernels: ClassKernels) -> None:
+    _, x, _ = _sampled(kernels, 60, seed=1)
+    result = planner.plan(PlanRequest(60, (position(x[0], np.int64(0)), position(x[-1], np.intp(59))), frame_rate=30.0))
+    _assert_constraints_met(result, PlanRequest(60, (position(x[0], 0), position(x[-1], 59)), frame_rate=30.0))
+
+
 def test_constraint_between_frames_and_partial_joints(planner: Planner, kernels: ClassKernels) -> None:
     _, x, _ = _sampled(kernels, 60, seed=1)
     target = np.array([x[30, 0], np.nan, np.nan, x[30, 3]])
@@ -292,6 +298,8 @@ def test_constraints_outside_the_score_region_name_the_bound(planner: Planner, k
     (lambda x: PlanRequest(50, (Constraint("position", x[0], time=1.5),)), r"outside \[0, 1\]"),
     (lambda x: PlanRequest(50, (Constraint("position", x[0], frame=0, time=0.0),)), r"exactly one of frame or time"),
     (lambda x: PlanRequest(50, (Constraint("position", np.full(4, np.inf), frame=0),)), r"must be finite"),
+    (lambda x: PlanRequest(50, (Constraint("position", x[0], frame=True),)), r"frame must be an integer, got True"),
+    (lambda x: PlanRequest(50, (Constraint("position", x[0], frame=2.0),)), r"frame must be an integer, got 2.0"),
     (lambda x: PlanRequest(1), r"n_frames must be an integer >= 2"),
     (lambda x: PlanRequest(50, objective="fastest"), r"objective must be one of"),
     (lambda x: PlanRequest(50, frame_rate=-3.0), r"frame_rate must be positive"),

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
+from numbers import Integral
 
 import numpy as np
 
@@ -69,6 +70,8 @@ class Constraint:
             raise InputError(f"constraint {where}: kind must be one of {KINDS}, got {self.kind!r}", field="kind")
         if (self.frame is None) == (self.time is None):
             raise InputError(f"constraint {where}: give exactly one of frame or time", field="frame")
+        if self.frame is not None and (isinstance(self.frame, bool) or not isinstance(self.frame, Integral)):
+            raise InputError(f"constraint {where}: frame must be an integer, got {self.frame!r}", field="frame")
         if self.time is not None and not 0.0 <= float(self.time) <= 1.0:
             raise InputError(f"constraint {where}: normalised time {self.time} is outside [0, 1]", field="time")
         if np.isinf(values).any():

@@ -89,6 +89,8 @@ class PlanOptions:
 
 def parse_pose(text: str, flag: str) -> Pose:
     """``v1,v2,...``; ``nan`` (or nothing) leaves a joint free."""
+    if not isinstance(text, str):  # argparse (3.11) turns a value of "--" into []
+        raise flag_error(flag, "expected comma-separated values v1,v2,... ('nan' = free)")
     values: list[float | None] = []
     for part in text.split(","):
         word = part.strip()
@@ -106,6 +108,8 @@ def parse_pose(text: str, flag: str) -> Pose:
 
 
 def parse_via(text: str) -> Via:
+    if not isinstance(text, str):  # argparse (3.11) turns a value of "--" into []
+        raise flag_error("--via", "expected FRAME:v1,v2,...")
     frame, _, values = text.partition(":")
     if not frame.strip().isdigit():
         raise flag_error("--via", f"{text!r}: expected FRAME:v1,v2,...")

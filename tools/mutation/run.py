@@ -1,0 +1,270 @@
+"""Mutation testing of the core (``make mutation``): a seeded sample of cosmic-ray's mutants per module, each
+mutant running only its file's tests (``targets.toml``), in a scratch copy of the tree so the work tree is
+never touched. Prints the score per module and every surviving mutant; ``--report`` writes the Markdown
+report (``docs/MUTATION.md``) with the equivalent survivors (``equivalent.toml``) and why each is equivalent.
+
+Score = killed / (mutants run - equivalent survivors). A mutant whose tests time out counts as killed (the
+tests noticed); one the module cannot even import is killed too (a test run fails).
+
+    python tools/mutation/run.py                      # every module of targets.toml
+    python tools/mutation/run.py --modules planning   # one module
+    python tools/mutation/run.py --rerun-survivors    # re-test only the last run's survivors (after new tests)
+    python tools/mutation/run.py --report-only --report docs/MUTATION.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import re
+import shutil
+import subprocess
+import sys
+import time
+import tomllib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from cosmic_ray.commands.init import init
+from cosmic_ray.mutating import mutate_and_test
+from cosmic_ray.work_db import WorkDB, use_db
+from cosmic_ray.work_item import TestOutcome, WorkerOutcome
+
+ROOT = Path(__file__).resolve().parents[2]
+HERE = Path(__file__).resolve().parent
+OUT = ROOT / "out" / "mutation"
+
+
+@dataclass
+class Mutant:
+    file: str
+    line: int
+    definition: str
+    operator: str
+    occurrence: int
+    outcome: str  # killed | survived | timeout | no-test | error
+    diff: str
+    seconds: float
+    equivalent: str = ""  # the reason, when listed in equivalent.toml
+
+
+def scratch_copy() -> Path:
+    """The tracked and untracked-but-not-ignored files of the work tree, copied to out/mutation/tree."""
+    tree = OUT / "tree"
+    shutil.rmtree(tree, ignore_errors=True)
+    listed = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT, check=True,
+                            capture_output=True).stdout.decode().split("\0")
+    for name in filter(None, listed):
+        src = ROOT / name
+        if src.is_file():
+            (tree / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, tree / name)
+    return tree
+
+
+def test_command(tests: list[str]) -> str:
+    return f"{sys.executable} -m pytest -x -q -p no:cacheprovider {' '.join(tests)}"
+
+
+def baseline_seconds(tests: list[str]) -> float:
+    """Run the unmutated tests once (also compiles numba's cache); they must pass."""
+    t0 = time.perf_counter()
+    done = subprocess.run(test_command(tests).split(), capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"the unmutated tests fail: {' '.join(tests)}\n{done.stdout[-3000:]}")
+    return time.perf_counter() - t0
+
+
+def enumerate_mutants(module: str, files: list[str], exclude: list[re.Pattern[str]]) -> list:
+    db_path = OUT / f"{module}.sqlite"
+    db_path.unlink(missing_ok=True)
+    with use_db(str(db_path), WorkDB.Mode.create) as db:
+        init([Path(f) for f in files], db, {})
+        items = [w for w in db.pending_work_items
+                 if not any(p.search(w.mutations[0].operator_name) for p in exclude)]
+    return sorted(items, key=lambda w: (str(w.mutations[0].module_path), w.mutations[0].operator_name,
+                                        w.mutations[0].occurrence))
+
+
+def outcome_of(result) -> str:  # noqa: ANN001 - cosmic-ray's WorkResult
+    if result.worker_outcome == WorkerOutcome.NO_TEST:
+        return "no-test"
+    if result.worker_outcome != WorkerOutcome.NORMAL:
+        return "error"
+    if result.test_outcome == TestOutcome.SURVIVED:
+        return "survived"
+    return "timeout" if result.output == "timeout" else "killed"
+
+
+def load_equivalents() -> list[dict[str, object]]:
+    path = HERE / "equivalent.toml"
+    return tomllib.loads(path.read_text()).get("equivalent", []) if path.exists() else []
+
+
+def equivalent_reason(m: Mutant, equivalents: list[dict[str, object]]) -> str:
+    for e in equivalents:
+        if (e["file"], e["operator"], e["occurrence"]) == (m.file, m.operator, m.occurrence) and \
+                str(e.get("diff_contains", "")) in m.diff:
+            return str(e["reason"])
+    return ""
+
+
+def run_module(module: str, targets: dict[str, list[str]], settings: dict, args: argparse.Namespace,
+               equivalents: list[dict[str, object]]) -> list[Mutant]:
+    exclude = [re.compile(p) for p in settings["exclude_operators"]]
+    previous = {(m["file"], m["operator"], m["occurrence"]): Mutant(**m) for m in load_results(module)}
+    items = enumerate_mutants(module, list(targets), exclude)
+    if args.rerun_survivors:
+        chosen = [w for w in items if (previous.get(key_of(w)) or Mutant("", 0, "", "", 0, "killed", "", 0)).outcome
+                  == "survived"]
+        print(f"[{module}] re-testing {len(chosen)} survivors of the last run", flush=True)
+    else:
+        n = args.sample or settings["sample_per_module"]
+        chosen = random.Random(f"{settings['seed']}:{module}").sample(items, min(n, len(items)))
+        chosen.sort(key=lambda w: (str(w.mutations[0].module_path), w.mutations[0].start_pos))
+        print(f"[{module}] {len(chosen)} of {len(items)} mutants over {len(targets)} files", flush=True)
+    baselines: dict[tuple[str, ...], float] = {}
+    budgets = {}
+    for f, tests in targets.items():
+        if any(str(w.mutations[0].module_path) == f for w in chosen):
+            if tuple(tests) not in baselines:
+                baselines[tuple(tests)] = baseline_seconds(tests)
+            budgets[f] = settings["timeout_factor"] * baselines[tuple(tests)] + settings["timeout_slack_s"]
+    results = {k: v for k, v in previous.items()} if args.rerun_survivors else {}
+    deadline = time.monotonic() + args.max_minutes * 60
+    for i, w in enumerate(chosen):
+        if time.monotonic() > deadline:
+            print(f"[{module}] time budget spent: {len(chosen) - i} mutants not run", flush=True)
+            break
+        spec = w.mutations[0]
+        t0 = time.perf_counter()
+        result = mutate_and_test(w.mutations, test_command(targets[str(spec.module_path)]),
+                                 budgets[str(spec.module_path)])
+        m = Mutant(file=str(spec.module_path), line=spec.start_pos[0], definition=spec.definition_name or "",
+                   operator=spec.operator_name, occurrence=spec.occurrence, outcome=outcome_of(result),
+                   diff=result.diff or "", seconds=round(time.perf_counter() - t0, 1))
+        m.equivalent = equivalent_reason(m, equivalents) if m.outcome == "survived" else ""
+        results[key_of(w)] = m
+        print(f"[{module}] {i + 1}/{len(chosen)} {m.outcome:8s} {m.file}:{m.line} {m.operator} "
+              f"({m.seconds:.0f} s)", flush=True)
+    ordered = sorted(results.values(), key=lambda m: (m.file, m.line, m.operator, m.occurrence))
+    (OUT / f"{module}.json").write_text(json.dumps([asdict(m) for m in ordered], indent=1))
+    return ordered
+
+
+def key_of(w) -> tuple[str, str, int]:  # noqa: ANN001 - cosmic-ray's WorkItem
+    s = w.mutations[0]
+    return str(s.module_path), s.operator_name, s.occurrence
+
+
+def load_results(module: str) -> list[dict[str, object]]:
+    path = OUT / f"{module}.json"
+    return json.loads(path.read_text()) if path.exists() else []
+
+
+def score(mutants: list[Mutant]) -> tuple[int, int, int, int, float]:
+    """(run, killed, equivalent, surviving non-equivalent, score in %)."""
+    run = [m for m in mutants if m.outcome != "no-test"]
+    killed = sum(m.outcome in {"killed", "timeout", "error"} for m in run)
+    equivalent = sum(m.outcome == "survived" and bool(m.equivalent) for m in run)
+    survived = sum(m.outcome == "survived" and not m.equivalent for m in run)
+    denominator = len(run) - equivalent
+    return len(run), killed, equivalent, survived, 100.0 * killed / denominator if denominator else 100.0
+
+
+def summary(all_results: dict[str, list[Mutant]]) -> str:
+    lines = ["| module | mutants run | killed | equivalent | surviving | score (non-equivalent) |",
+             "| --- | ---: | ---: | ---: | ---: | ---: |"]
+    for module, mutants in all_results.items():
+        run, killed, equivalent, survived, pct = score(mutants)
+        lines.append(f"| {module} | {run} | {killed} | {equivalent} | {survived} | {pct:.1f} % |")
+    return "\n".join(lines)
+
+
+def survivors_text(all_results: dict[str, list[Mutant]], equivalent: bool) -> str:
+    out = []
+    for module, mutants in all_results.items():
+        for m in mutants:
+            if m.outcome == "survived" and bool(m.equivalent) == equivalent:
+                diff = "\n".join(line for line in m.diff.splitlines() if line.startswith(("+", "-"))
+                                 and not line.startswith(("+++", "---")))
+                out.append(f"- **{module}** `{m.file}:{m.line}` in `{m.definition}`, {m.operator} #{m.occurrence}"
+                           + (f": {m.equivalent}" if equivalent else "") + f"\n\n```diff\n{diff}\n```")
+    return "\n".join(out) or "(none)"
+
+
+def write_report(path: Path, all_results: dict[str, list[Mutant]], settings: dict) -> None:
+    text = f"""# Mutation testing of the core
+
+`make mutation` (`tools/mutation/run.py`, cosmic-ray {_version()}): a seeded random sample of the mutants of
+each module (seed {settings['seed']}; the count run is in the table), each mutant running only its file's
+tests (`tools/mutation/targets.toml`) with `pytest -x`, timeout {settings['timeout_factor']} x the unmutated run
++ {settings['timeout_slack_s']} s. Bit-operator replacements are left out (on floats they only raise TypeError).
+Score = killed / (mutants run - equivalent survivors); a timeout counts as killed. Not part of CI.
+
+## Score per module
+
+{summary(all_results)}
+
+## Surviving mutants (not equivalent)
+
+{survivors_text(all_results, equivalent=False)}
+
+## Equivalent survivors (listed in `tools/mutation/equivalent.toml`, with the reason)
+
+{survivors_text(all_results, equivalent=True)}
+"""
+    path.write_text(text)
+
+
+def _version() -> str:
+    from importlib.metadata import version
+
+    return version("cosmic-ray")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--modules", nargs="*", help="modules of targets.toml (default: all)")
+    parser.add_argument("--sample", type=int, help="mutants per module (default: targets.toml)")
+    parser.add_argument("--max-minutes", type=float, default=30.0, help="time budget per module")
+    parser.add_argument("--rerun-survivors", action="store_true")
+    parser.add_argument("--report-only", action="store_true", help="only rewrite the report from the last results")
+    parser.add_argument("--report", type=Path, help="write the Markdown report here (e.g. docs/MUTATION.md)")
+    args = parser.parse_args()
+    config = tomllib.loads((HERE / "targets.toml").read_text())
+    settings, modules = config["settings"], config["modules"]
+    chosen = args.modules or list(modules)
+    unknown = sorted(set(chosen) - set(modules))
+    if unknown:
+        sys.exit(f"unknown module(s) {unknown}; known: {sorted(modules)}")
+    OUT.mkdir(parents=True, exist_ok=True)
+    equivalents = load_equivalents()
+    all_results: dict[str, list[Mutant]] = {}
+    if not args.report_only:
+        tree = scratch_copy()
+        here = Path.cwd()
+        os.chdir(tree)
+        try:
+            for module in chosen:
+                try:
+                    all_results[module] = run_module(module, modules[module], settings, args, equivalents)
+                except RuntimeError as exc:  # this module's tests fail unmutated: nothing to measure
+                    print(f"[{module}] not run: {exc}", flush=True)
+        finally:
+            os.chdir(here)
+    for module in modules:  # the report covers every module with results, run now or before
+        if module not in all_results and load_results(module):
+            all_results[module] = [Mutant(**m) for m in load_results(module)]
+            for m in all_results[module]:
+                m.equivalent = equivalent_reason(m, equivalents) if m.outcome == "survived" else ""
+    print(summary(all_results))
+    print("\nSurviving mutants:\n" + survivors_text(all_results, equivalent=False))
+    if args.report:
+        write_report(args.report if args.report.is_absolute() else ROOT / args.report, all_results, settings)
+
+
+if __name__ == "__main__":
+    main()
