@@ -36,3 +36,11 @@ lock:
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+
+# Mutation testing of the core (not CI): a seeded sample of cosmic-ray's mutants per module, each running its module's
+# tests, in a scratch copy of the tree; prints the score per module and the survivors, writes docs/MUTATION.md.
+# CPU heavy: one worker, niced. `make mutation MUTATION_ARGS="--modules planning --sample 10"` for a part.
+.PHONY: mutation
+MUTATION_ARGS ?=
+mutation: $(STAMP)
+	nice -n 10 $(BIN)/python tools/mutation/run.py --report docs/MUTATION.md $(MUTATION_ARGS)

@@ -199,9 +199,29 @@ def test_medoid_reference_is_the_unwarped_middle_trial() -> None:
     trials = MotionSet(_trial(_shape(_warp(t, a)), name=f"w{k}") for k, a in enumerate(amounts))
     result = align_to_reference(trials, window=0.25)
     assert result.reference == 2
-    iterative = align_to_reference(trials, window=0.25, n_iterations=2)
-    assert iterative.template.shape == (80, 3)
-    assert np.all(np.isfinite(iterative.distances))
+    np.testing.assert_array_equal(result.template, trials[2].data)  # no iterations: the reference trial itself
+
+
+def test_iterative_template_is_the_average_shape_of_symmetric_warps() -> None:
+    """Warps of -0.4..0.4 around the unwarped shape: the averaged (DBA) template comes back to the unwarped
+    shape, in the trials' own units, and every trial lands on it."""
+    t = np.linspace(0.0, 1.0, 80)
+    amounts = [-0.4, -0.2, 0.0, 0.2, 0.4]
+    trials = MotionSet(_trial(_shape(_warp(t, a)), name=f"w{k}") for k, a in enumerate(amounts))
+    scale = _shape(t).std(axis=0)
+    single = align_to_reference(trials, window=0.25)
+    for n_iterations in (1, 2):
+        iterative = align_to_reference(trials, window=0.25, n_iterations=n_iterations)
+        assert iterative.template.shape == (80, 3) and not iterative.template.flags.writeable
+        error = np.sqrt(np.mean(((iterative.template - _shape(t)) / scale) ** 2))
+        assert error < 0.05, error
+        assert np.mean(iterative.distances) <= 1.05 * np.mean(single.distances)
+        spread_before = np.std([tr.data / scale for tr in trials], axis=0).mean()
+        spread_after = np.std([tr.data / scale for tr in iterative.aligned], axis=0).mean()
+        assert spread_after < 0.2 * spread_before, (spread_before, spread_after)
+    for bad in (-1, 4):
+        with pytest.raises(InputError, match="n_iterations must be 0-3"):
+            align_to_reference(trials, n_iterations=bad)
 
 
 def test_align_by_class_keeps_order_and_aligns_each_class_to_its_own_reference() -> None:

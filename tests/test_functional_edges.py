@@ -1,0 +1,69 @@
+"""Edges of the functional-data core that the cross-checks against scikit-fda do not reach: the default
+penalty, the GCV search against a brute-force search, its end of range, wide bases, read-only caches."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from fpca.errors import InputError
+from fpca.functional import BSplineBasis, FunctionalData, Smoother, smooth_curves
+from fpca.functional.smoothing import GCV_DECADES
+
+
+def test_the_default_penalty_is_the_squared_curvature() -> None:
+    """f(t) = t^2 on [0, 2] is a cubic spline exactly: integral of f''^2 = 4 * 2 = 8 (of f'^2: 32/3)."""
+    basis = BSplineBasis(12, domain=(0.0, 2.0))
+    t = np.linspace(0, 2, 400)
+    coefs = np.linalg.lstsq(basis.design(t), t**2, rcond=None)[0]
+    assert coefs @ basis.penalty_matrix() @ coefs == pytest.approx(8.0, rel=1e-9)
+    assert coefs @ basis.penalty_matrix(1) @ coefs == pytest.approx(32.0 / 3.0, rel=1e-9)
+    assert not basis.penalty_matrix().flags.writeable
+
+
+def test_gcv_lambda_is_the_minimum_of_a_brute_force_search() -> None:
+    rng = np.random.default_rng(4)
+    t = np.linspace(0, 1, 60)
+    Y = np.column_stack([np.sin(2 * np.pi * t * f) + rng.normal(0, 0.2, t.size) for f in (1.0, 1.5, 2.0)])
+    smoother = Smoother(BSplineBasis(20), t)
+    lam = smoother.choose_lambda(Y)
+    decades = np.linspace(-6, 2, 4001)
+    summed = [float(np.sum(smoother.gcv(Y, smoother.lambda_scale * 10.0**d))) for d in decades]
+    best = smoother.lambda_scale * 10.0 ** decades[int(np.argmin(summed))]
+    assert abs(np.log10(lam / best)) < 0.005  # the bounded refinement reaches the minimum, not a grid point
+    assert float(np.sum(smoother.gcv(Y, lam))) <= min(summed) * (1 + 1e-6)
+
+
+def test_gcv_of_straight_lines_takes_the_smoothest_end_of_the_range() -> None:
+    """A line has no curvature: the more penalty the fewer degrees of freedom at no cost, so GCV runs to the top
+    of its range, ``lambda_scale * 10 ** 6``."""
+    rng = np.random.default_rng(1)
+    t = np.linspace(0, 1, 40)
+    Y = np.column_stack([0.3 + 2.0 * t + rng.normal(0, 0.05, t.size), -1.0 * t + rng.normal(0, 0.05, t.size)])
+    smoother = Smoother(BSplineBasis(15), t)
+    assert GCV_DECADES == (-12.0, 6.0)
+    assert smoother.choose_lambda(Y) == pytest.approx(smoother.lambda_scale * 1e6, rel=1e-12)
+
+
+def test_wide_bases_hold_their_coefficients() -> None:
+    basis = BSplineBasis(300)
+    fd = FunctionalData(basis, np.zeros((2, 300)))
+    assert fd.coefs.shape == (2, 300)
+    with pytest.raises(InputError, match=r"coefs must have shape \(n_curves, 300\)"):
+        FunctionalData(basis, np.zeros((2, 299)))
+
+
+def test_cached_smoothing_matrices_are_read_only() -> None:
+    smoother = Smoother(BSplineBasis(10), np.linspace(0, 1, 30))
+    for a in (smoother.t, smoother.design, smoother._btb, smoother._penalty):
+        assert not a.flags.writeable
+
+
+@pytest.mark.parametrize("lam", ["abc", [1, 2], None, float("nan"), -1.0])
+def test_a_bad_lambda_is_an_input_error(lam: object) -> None:
+    t = np.linspace(0, 1, 20)
+    if lam is None:  # None means: choose by GCV
+        assert smooth_curves(t, np.sin(t), BSplineBasis(8), lam=None).lam is not None
+        return
+    with pytest.raises(InputError, match="lambda must be"):
+        smooth_curves(t, np.sin(t), BSplineBasis(8), lam=lam)  # type: ignore[arg-type]
