@@ -370,3 +370,26 @@ def test_cached_matrices_are_read_only(planner: Planner, kernels: ClassKernels) 
     with pytest.raises(ValueError, match="read-only"):
         grid.J[0][0, 0, 0] = 1.0
     assert result.trajectory.flags.writeable and result.weights.flags.writeable
+
+
+def test_velocity_objective_without_position_constraints_is_defined(planner: Planner, kernels: ClassKernels) -> None:
+    """Only velocities constrained: a constant offset costs no velocity, so the ridge must make the objective
+    strictly convex (the plan is the one nearest the class centroid)."""
+    _, _, v_tau = _sampled(kernels, 60, seed=2)
+    v = v_tau / (59 / 30)
+    request = PlanRequest(60, (velocity(v[10], 10, "v10"), velocity(np.zeros(4), 59, "end v")), frame_rate=30.0,
+                          objective="velocity", score_bounds=False)
+    result = planner.plan(request)
+    assert result.method == "closed-form" and np.all(np.isfinite(result.trajectory))
+    _assert_constraints_met(result, request)
+
+
+def test_velocity_limits_are_met_by_the_active_set_on_every_frame(planner: Planner, kernels: ClassKernels) -> None:
+    """The velocity-limit rows of the active set (not only the PIQP fallback) hold on every frame."""
+    _, x, _ = _sampled(kernels, 80, seed=5)
+    base = PlanRequest(80, (position(x[0], 0), position(x[-1], 79)), frame_rate=30.0, score_bounds=False)
+    vmax = 0.8 * np.abs(planner.plan(base).velocities).max(axis=0)
+    result = planner.plan(PlanRequest(**{**base.__dict__, "velocity_limits": vmax}))
+    assert result.method == "active-set"
+    assert np.all(np.abs(result.velocities) <= vmax + 1e-7)
+    assert np.any(np.isclose(np.abs(result.velocities), vmax, atol=1e-6))  # a limit is active
