@@ -191,3 +191,13 @@ def test_fit_rejects_mixed_layouts_and_tiny_sets(raises: MotionSet, kernels: Mot
     renamed = MotionSet(t.__class__(t.data, ("a", "b", "c", "d"), t.units, t.frame_rate) for t in raises.trials[:3])
     with pytest.raises(InputError, match="kernels were learned on"):
         kernels.transform(renamed)
+
+
+def test_fit_resamples_trials_to_n_frames_and_allows_one_harmonic(raises: MotionSet) -> None:
+    """Trials of 75 frames fitted at ``n_frames=40`` are the same as those trials resampled to 40 first."""
+    subset = raises.subset(range(0, len(raises), 12))
+    direct = MotionKernels(n_harmonics=1, n_basis=20, n_frames=40).fit(subset)
+    resampled = MotionKernels(n_harmonics=1, n_basis=20, n_frames=40).fit(length_normalise(subset, 40))
+    assert direct.n_frames_ == 40 and direct.pooled_.n_harmonics == 1
+    np.testing.assert_allclose(direct.scores_, resampled.scores_, atol=1e-10)
+    assert direct.scores_.shape == (len(subset), direct.pooled_.n_postures, 1)
