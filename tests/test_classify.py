@@ -358,3 +358,14 @@ def test_renaming_and_reordering_classes_changes_nothing_but_the_names() -> None
     assert coded.accuracy_mean == 1.0
     assert coded.classes == tuple(codes[c] for c in dict.fromkeys(y))
     assert np.trace(coded.confusion) == coded.confusion.sum()
+
+
+def test_final_pose_of_a_one_frame_trial_and_an_empty_trial() -> None:
+    rng = np.random.default_rng(3)
+    trials = [rng.normal(size=(1, 3)), *[rng.normal(size=(6, 3)) for _ in range(5)]]
+    X_train, _ = final_pose_features(trials, n_components=2)(list(range(6)), [])
+    assert X_train.shape == (6, 2)
+    with pytest.raises(InputError, match=r"trial 1 must be 2-D \(n_frames, n_dof\), got shape \(0, 3\)"):
+        final_pose_features([trials[1], np.zeros((0, 3))], n_components=1)
+    with pytest.raises(InputError, match=r"trial 0 must be 2-D"):
+        final_pose_features([np.zeros(3)], n_components=1)
