@@ -369,3 +369,21 @@ def test_final_pose_of_a_one_frame_trial_and_an_empty_trial() -> None:
         final_pose_features([trials[1], np.zeros((0, 3))], n_components=1)
     with pytest.raises(InputError, match=r"trial 0 must be 2-D"):
         final_pose_features([np.zeros(3)], n_components=1)
+
+
+def test_new_rows_are_assigned_in_the_standardised_space_the_groups_were_found_in() -> None:
+    """Feature 0 separates two groups (units ~1); feature 1 is structureless noise 1000 times larger. Clustered
+    on z-scores (``standardize``) the groups follow feature 0; raw distances would follow the noise instead."""
+    rng = np.random.default_rng(8)
+    X = np.column_stack([np.repeat([0.0, 10.0], 20) + rng.normal(0, 0.5, 40), rng.normal(0, 1000.0, 40)])
+    h = cluster_scores(X, ks=[2], seed=0, standardize=True)
+    truth = np.repeat([0, 1], 20)
+    assert abs(np.corrcoef(h.labels[2], truth)[0, 1]) == pytest.approx(1.0)
+    np.testing.assert_array_equal(h.assign(2, X), h.labels[2])
+
+
+def test_taxonomy_counts_a_single_trial_in_the_singular() -> None:
+    rng = np.random.default_rng(2)
+    X = np.vstack([rng.normal(0, 0.1, (6, 2)), [[50.0, 50.0]]])  # one far-away trial forms a group of its own
+    text = cluster_scores(X, ks=[2], seed=0).taxonomy_text()
+    assert "[1 trial]" in text and "[6 trials]" in text
