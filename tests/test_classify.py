@@ -309,3 +309,81 @@ def test_precomputed_featurizer_selects_rows() -> None:
     X_train, X_test = precomputed_featurizer(X)([0, 2], [5])
     np.testing.assert_array_equal(X_train, X[[0, 2]])
     np.testing.assert_array_equal(X_test, X[[5]])
+
+
+# ------------------------------------------------------------------------------------------------
+# labels in any order
+
+
+def _interleaved(seed: int = 5) -> tuple[np.ndarray, list[str], dict[str, int]]:
+    """Separated blobs of unequal sizes with shuffled trial order and class names whose sorted order is not
+    their first-seen order (so a class index mixed up with a class code shows)."""
+    rng = np.random.default_rng(seed)
+    names, sizes = ["zeta", "alpha", "mu", "beta"], [9, 5, 12, 7]
+    centres = rng.normal(0.0, 12.0, (4, 3))
+    X = np.vstack([c + rng.normal(0.0, 1.0, (n, 3)) for c, n in zip(centres, sizes, strict=True)])
+    y = [name for name, n in zip(names, sizes, strict=True) for _ in range(n)]
+    order = rng.permutation(len(y))
+    return X[order], [y[i] for i in order], dict(zip(names, sizes, strict=True))
+
+
+def test_recognition_is_right_whatever_the_label_order() -> None:
+    X, y, sizes = _interleaved()
+    first_seen = list(dict.fromkeys(y))
+    assert first_seen != sorted(first_seen) and first_seen != list(sizes)  # neither sorted nor as built
+    seen, unseen, kfold = evaluate_recognition(X, y, seed=0)
+    assert seen.accuracy_mean == 1.0 and kfold.accuracy_mean == 1.0
+    assert seen.classes == kfold.classes == tuple(dict.fromkeys(y))
+    # k-fold tests every trial once: each class's row of the confusion holds exactly its own trials, on the
+    # diagonal
+    for i, c in enumerate(kfold.classes):
+        assert kfold.confusion[i].sum() == sizes[c] == kfold.confusion[i, i], c
+        assert kfold.per_class_accuracy[c] == 1.0
+    assert unseen.confusion.sum() == len(y)
+    for i, c in enumerate(unseen.classes):
+        assert unseen.confusion[i].sum() == sizes[c]
+
+
+def test_renaming_and_reordering_classes_changes_nothing_but_the_names() -> None:
+    X, y, _ = _interleaved()
+    rename = {"zeta": "a", "alpha": "b", "mu": "c", "beta": "d"}
+    base = kfold_recognition(X, y, seed=1)
+    renamed = kfold_recognition(X, [rename[c] for c in y], seed=1)
+    assert renamed.accuracies == base.accuracies
+    np.testing.assert_array_equal(renamed.confusion, base.confusion)
+    assert renamed.classes == tuple(rename[c] for c in base.classes)
+    # integer labels that are not 0..n-1 in first-seen order: the predictions are still mapped to the right class
+    codes = {"zeta": 3, "alpha": 0, "mu": 2, "beta": 1}
+    coded = seen_class_recognition(X, [codes[c] for c in y], seed=0)
+    assert coded.accuracy_mean == 1.0
+    assert coded.classes == tuple(codes[c] for c in dict.fromkeys(y))
+    assert np.trace(coded.confusion) == coded.confusion.sum()
+
+
+def test_final_pose_of_a_one_frame_trial_and_an_empty_trial() -> None:
+    rng = np.random.default_rng(3)
+    trials = [rng.normal(size=(1, 3)), *[rng.normal(size=(6, 3)) for _ in range(5)]]
+    X_train, _ = final_pose_features(trials, n_components=2)(list(range(6)), [])
+    assert X_train.shape == (6, 2)
+    with pytest.raises(InputError, match=r"trial 1 must be 2-D \(n_frames, n_dof\), got shape \(0, 3\)"):
+        final_pose_features([trials[1], np.zeros((0, 3))], n_components=1)
+    with pytest.raises(InputError, match=r"trial 0 must be 2-D"):
+        final_pose_features([np.zeros(3)], n_components=1)
+
+
+def test_new_rows_are_assigned_in_the_standardised_space_the_groups_were_found_in() -> None:
+    """Feature 0 separates two groups (units ~1); feature 1 is structureless noise 1000 times larger. Clustered
+    on z-scores (``standardize``) the groups follow feature 0; raw distances would follow the noise instead."""
+    rng = np.random.default_rng(8)
+    X = np.column_stack([np.repeat([0.0, 10.0], 20) + rng.normal(0, 0.5, 40), rng.normal(0, 1000.0, 40)])
+    h = cluster_scores(X, ks=[2], seed=0, standardize=True)
+    truth = np.repeat([0, 1], 20)
+    assert abs(np.corrcoef(h.labels[2], truth)[0, 1]) == pytest.approx(1.0)
+    np.testing.assert_array_equal(h.assign(2, X), h.labels[2])
+
+
+def test_taxonomy_counts_a_single_trial_in_the_singular() -> None:
+    rng = np.random.default_rng(2)
+    X = np.vstack([rng.normal(0, 0.1, (6, 2)), [[50.0, 50.0]]])  # one far-away trial forms a group of its own
+    text = cluster_scores(X, ks=[2], seed=0).taxonomy_text()
+    assert "[1 trial]" in text and "[6 trials]" in text
