@@ -18,7 +18,7 @@ from fpca.planning.evaluation import EvaluationReport, evaluate, hand_positions,
 from fpca.planning.metrics import path_straightness, velocity_profile
 from fpca.planning.planner import Planner
 from fpca.preprocess import length_normalise
-from service.recording import record_evaluation_trial, record_plans
+from service.recording import record_evaluation_trial, record_nao_task, record_plans
 
 DEMO_STYLE = "normal"
 
@@ -58,7 +58,7 @@ def novel_motion(ms: MotionSet, out: Path, style: str = DEMO_STYLE, seed: int = 
     atomic_write_text(out / f"novel_{style}.json", json.dumps(result.to_dict()))
     hand = hand_positions(reference, result.trajectory)
     record_plans({"optimal": result}, plan_id=f"novel_{style}", hand_paths={"optimal": hand} if hand is not None
-                 else None, path=out / f"novel_{style}.rrd")
+                 else None, path=out / f"novel_{style}.rrd", trial=reference)
     return {"style": style, "n_frames": n, "result": result, "bvh": bvh,
             "straightness": path_straightness(hand) if hand is not None else float("nan"),
             "peak_time": velocity_profile(hand, result.frame_rate).peak_time_fraction if hand is not None
@@ -86,8 +86,9 @@ def demo_nao_task(ms: MotionSet, out: Path, n_harmonics: int = 12) -> str:
     kernels = MotionKernels(n_harmonics=n_harmonics, n_basis=30, n_frames=n).fit(length_normalise(nao_set, n))
     lines = [f"NAO right arm, thesis table 6.1: kernels from {selection.n_kept} of {len(ms)} raises retargeted to "
              f"NAO joints (the rest jump > 30 deg between frames near NAO's shoulder-roll limit)"]
+    tasks = {}
     for objective in ("velocity", "map"):
-        task = plan_thesis_task(kernels.pooled_, objective=objective)
+        task = tasks[objective] = plan_thesis_task(kernels.pooled_, objective=objective)
         heights = task.hand[list(task.frames), 2]
         lines.append(f"  {objective:8s}: {task.plan.method}, max residual {task.max_residual:.1e}, "
                      f"{len(task.limit_violations)} limit violations, hand path straightness "
@@ -96,4 +97,6 @@ def demo_nao_task(ms: MotionSet, out: Path, n_harmonics: int = 12) -> str:
         if objective == "velocity":
             json_path, csv_path = export_nao_plan(task, out)
             lines.append(f"  exported {json_path} and {csv_path}")
+    record_nao_task(tasks, out / "nao_task.rrd")
+    lines.append(f"  Rerun: {out / 'nao_task.rrd'} (NAO's arm moving with both plans)")
     return "\n".join(lines)

@@ -287,10 +287,15 @@ class Service:
         return plan_json(result, request.objective, row, label, recording)
 
     def _record_plan(self, result: PlanResult, row: VersionRow, label: str) -> str:
-        from service.recording import plan_recording_bytes
+        """Store the plan's recording (its URL goes into the answer) and show the plan on the live stream."""
+        from service.recording import log_plan, plan_recording_bytes
 
-        data = plan_recording_bytes(result, f"{row.name}@{row.version}/{label}")
+        plan_id = f"{row.name}@{row.version}/{label}"
+        data = plan_recording_bytes(result, plan_id)
         sha = self.store.put_blob(data, "recording")
+        if self.live is not None:
+            live_id = self.live.next_id(plan_id)
+            self.live.log(lambda stream: log_plan(stream, result, live_id))
         return f"/v1/recordings/{sha}"
 
     # ------------------------------------------------------------------ classify

@@ -21,6 +21,7 @@ from rerun.chunk import ChunkStore, RrdReader  # noqa: E402
 from fpca.analysis import AnalysisConfig, AnalysisReport, analyze, preprocess  # noqa: E402
 from fpca.datasets.bandai import load_bandai  # noqa: E402
 from fpca.errors import InputError  # noqa: E402
+from fpca.kernel_set import KernelSet  # noqa: E402
 from fpca.motion import MotionSet  # noqa: E402
 from service.recording import make_recording, record_analysis  # noqa: E402
 
@@ -29,17 +30,17 @@ CONFIG = AnalysisConfig(repetitions=3)
 
 
 @pytest.fixture(scope="module")
-def analysed(data_root: Path) -> tuple[AnalysisReport, MotionSet]:
+def analysed(data_root: Path) -> tuple[AnalysisReport, MotionSet, MotionSet]:
     ms = load_bandai(data_root, "raise-up-right-hand", styles=("normal", "elderly"))
-    return analyze(ms, CONFIG), preprocess(ms, CONFIG)
+    return analyze(ms, CONFIG), preprocess(ms, CONFIG), ms
 
 
 @pytest.fixture(scope="module")
-def rrd(analysed: tuple[AnalysisReport, MotionSet], tmp_path_factory: pytest.TempPathFactory) -> Path:
-    report, prepared = analysed
+def rrd(analysed: tuple[AnalysisReport, MotionSet, MotionSet], tmp_path_factory: pytest.TempPathFactory) -> Path:
+    report, prepared, raw = analysed
     rec = make_recording(recording_id="test-analysis")
     rec.set_log_time_enabled(False)
-    out = record_analysis(report, prepared, path=tmp_path_factory.mktemp("rrd") / "analysis.rrd", rec=rec)
+    out = record_analysis(report, prepared, raw=raw, path=tmp_path_factory.mktemp("rrd") / "analysis.rrd", rec=rec)
     assert out is not None
     return out
 
@@ -67,61 +68,93 @@ def frame_series(store: ChunkStore, entity: str) -> np.ndarray:
     return np.stack([np.asarray(v, dtype=np.float64) for v in df[f"{entity}:Scalars:scalars"]])
 
 
-def test_recording_mirrors_the_analysis_entity_tree(rrd: Path, analysed: tuple[AnalysisReport, MotionSet]) -> None:
-    report, prepared = analysed
+def test_recording_has_an_entity_per_step_class_and_posture(
+        rrd: Path, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
+    report, prepared, _ = analysed
     paths = set(RrdReader(rrd).store().schema().entity_paths())
     n_postures = report.kernels.pooled_.n_postures
     expected = {"/analysis/pca/variance", "/analysis/pca/postures", "/analysis/scores", "/analysis/recovery_error",
-                "/analysis/outliers", "/analysis/recognition"}
-    expected |= {f"/analysis/trials/{c}" for c in prepared.classes}
+                "/analysis/outliers", "/analysis/data/outliers", "/analysis/recognition", "/analysis/data/legend",
+                "/analysis/clusters/by_class", "/analysis/clusters/kmeans", "/analysis/clusters/taxonomy"}
+    expected |= {f"/analysis/data/{stage}/{c}" for c in prepared.classes for stage in ("raw", "segmented", "normalised")}
+    expected |= {f"/analysis/clusters/k_{k}" for k in range(2, 9)}
+    expected |= {f"/analysis/recognition/{f}/{p}" for f in ("fPC\\ scores", "final-pose\\ PCA")
+                 for p in ("seen_class", "unseen_class", "kfold")}
+    expected |= {f"/analysis/kernels/recovery/{d}" for d in prepared.dof_names}
     for k in range(n_postures):
-        expected |= {f"/analysis/fpca/posture_{k}/mean", f"/analysis/fpca/posture_{k}/variance",
-                     f"/analysis/pca/postures/posture_{k}"}
-        expected |= {f"/analysis/fpca/posture_{k}/harmonic_{h}" for h in range(5)}
+        expected |= {f"/analysis/pca/postures/posture_{k}", f"/analysis/pca/skeleton/posture_{k}/mean",
+                     f"/analysis/pca/skeleton/posture_{k}/plus", f"/analysis/pca/skeleton/posture_{k}/minus"}
+        for group in ("pooled", *prepared.classes):
+            expected |= {f"/analysis/fpca/{group}/posture_{k}/variance"}
+            expected |= {f"/analysis/fpca/{group}/posture_{k}/harmonic_{h}" for h in range(5)}
     assert expected <= paths, sorted(expected - paths)
-    assert "/analysis/fpca/posture_0/harmonic_5" not in paths  # only the first five are shown
+    assert "/analysis/fpca/pooled/posture_0/harmonic_5" not in paths  # only the first five are shown
     assert RrdReader(rrd).blueprints(), "the default blueprint must be in the file"
 
 
-def test_recorded_mean_functions_equal_the_pooled_kernels_on_the_grid(
-        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet]) -> None:
-    pooled, grid = analysed[0].kernels.pooled_, analysed[0].kernels.grid_
-    zero = np.zeros((pooled.n_postures, pooled.n_harmonics))
-    means = pooled.posture_curves(zero, grid)  # (n_frames, n_postures), an independent evaluation path
-    for k in range(pooled.n_postures):
-        logged = frame_series(store, f"/analysis/fpca/posture_{k}/mean")
-        assert logged.shape == (grid.size, 1)
-        np.testing.assert_allclose(logged[:, 0], means[:, k], rtol=0, atol=1e-6)
-
-
-def test_recorded_harmonics_equal_the_pooled_kernels_on_the_grid(
-        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet]) -> None:
-    pooled, grid = analysed[0].kernels.pooled_, analysed[0].kernels.grid_
+def test_harmonic_bands_are_the_kernel_sets_mean_plus_minus_two_sd_of_the_harmonic(
+        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
+    report = analysed[0]
+    pooled = KernelSet.from_bytes(report.kernel_set.to_bytes())["*"]  # the stored kernel set, read back
+    grid = np.linspace(0.0, 1.0, report.kernels.n_frames_)
     zero = np.zeros((pooled.n_postures, pooled.n_harmonics))
     for k in range(pooled.n_postures):
+        mean = pooled.posture_curves(zero, grid)[:, k]
         for h in range(5):
             unit = zero.copy()
             unit[k, h] = 1.0
-            harmonic = pooled.posture_curves(unit, grid)[:, k] - pooled.posture_curves(zero, grid)[:, k]
-            logged = frame_series(store, f"/analysis/fpca/posture_{k}/harmonic_{h}")
-            np.testing.assert_allclose(logged[:, 0], harmonic, rtol=0, atol=1e-6)
+            harmonic = pooled.posture_curves(unit, grid)[:, k] - mean
+            logged = frame_series(store, f"/analysis/fpca/pooled/posture_{k}/harmonic_{h}")
+            assert logged.shape == (grid.size, 3)
+            sd = np.sqrt(pooled.posture_kernels[k].eigenvalues[h])
+            np.testing.assert_allclose(logged[:, 0], mean, rtol=0, atol=1e-9)
+            np.testing.assert_allclose((logged[:, 1] - logged[:, 0]) / (2 * sd), harmonic, rtol=0, atol=1e-6)
+            np.testing.assert_allclose((logged[:, 0] - logged[:, 2]) / (2 * sd), harmonic, rtol=0, atol=1e-6)
+    names = static_column(store, "/analysis/fpca/pooled/posture_0/harmonic_0", "SeriesLines:names")
+    assert names == ["mean", "+2 sd of harmonic 1", "-2 sd of harmonic 1"]
 
 
-def test_trials_are_one_wide_entity_per_class_with_names_logged_once(
-        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet]) -> None:
-    _, prepared = analysed
+def test_class_harmonics_are_each_classs_own(store: ChunkStore,
+                                            analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
+    report = analysed[0]
+    kernels = report.kernel_set["elderly"]
+    grid = report.kernels.grid_
+    zero = np.zeros((kernels.n_postures, kernels.n_harmonics))
+    logged = frame_series(store, "/analysis/fpca/elderly/posture_1/harmonic_0")
+    np.testing.assert_allclose(logged[:, 0], kernels.posture_curves(zero, grid)[:, 1], rtol=0, atol=1e-9)
+
+
+def test_trials_at_each_stage_are_one_wide_entity_per_class(
+        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
+    _, prepared, raw = analysed
     for label in prepared.classes:
         members = [t for t in prepared if t.label == label]
-        entity = f"/analysis/trials/{label}"
-        logged = frame_series(store, entity)  # (n_frames, n_members * n_dof)
+        entity = f"/analysis/data/normalised/{label}"
         expected = np.concatenate([t.data for t in members], axis=1)
-        np.testing.assert_allclose(logged, expected, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(frame_series(store, entity), expected, rtol=0, atol=1e-12)
         names = static_column(store, entity, "SeriesLines:names")
         assert names == [f"{t.name}/{d}" for t in members for d in prepared.dof_names]
+    originals = [t for t in raw if t.label == "elderly"]
+    logged = frame_series(store, "/analysis/data/raw/elderly")  # (longest trial, n_trials * n_dof), NaN-padded
+    assert logged.shape == (max(t.n_frames for t in originals), 4 * len(originals))
+    second = originals[1]
+    np.testing.assert_allclose(logged[: second.n_frames, 4:8], second.data, rtol=0, atol=1e-12)
+    assert np.isnan(logged[second.n_frames:, 4:8]).all()
+    cut = next(t for t in prepared if t.name == second.name).meta["segment"]
+    segmented = frame_series(store, "/analysis/data/segmented/elderly")
+    np.testing.assert_allclose(segmented[: cut[1] - cut[0], 4:8], second.data[cut[0]:cut[1]], rtol=0, atol=1e-12)
+
+
+def test_raw_curves_are_on_the_seconds_timeline_and_normalised_ones_on_phase(store: ChunkStore) -> None:
+    raw = store.reader(index="frame", contents="/analysis/data/raw/normal").to_pandas().sort_values("frame")
+    np.testing.assert_allclose(raw["t"].dt.total_seconds().to_numpy()[:3], np.arange(3) / 30.0, rtol=1e-4)
+    norm = store.reader(index="frame", contents="/analysis/data/normalised/normal").to_pandas().sort_values("frame")
+    phase = norm["phase"].dt.total_seconds().to_numpy()
+    assert phase[0] == 0.0 and phase[-1] == pytest.approx(1.0)
 
 
 def test_one_score_point_per_trial_at_its_first_three_posture_0_scores(
-        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet]) -> None:
+        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
     kernels = analysed[0].kernels
     positions = np.array(static_column(store, "/analysis/scores", "Points3D:positions"))
     assert positions.shape == (len(kernels.trial_names_), 3)
@@ -135,12 +168,52 @@ def test_one_score_point_per_trial_at_its_first_three_posture_0_scores(
     assert len(np.unique(class_ids)) == len(set(labels))
 
 
-def test_bar_charts_hold_the_variance_ratios_and_recovery_error(
-        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet]) -> None:
+def test_confusion_matrices_equal_the_recognitions(
+        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
     report = analysed[0]
-    variance = static_tensor(store, "/analysis/pca/variance", "BarChart:values")
+    for features, results in report.recognition.items():
+        for r in results:
+            entity = f"/analysis/recognition/{rr.escape_entity_path_part(features)}/{r.protocol}"
+            tensor = static_column(store, entity, "Tensor:data")[0]
+            assert list(tensor["shape"]) == list(r.confusion.shape)
+            np.testing.assert_array_equal(np.asarray(tensor["buffer"]).reshape(r.confusion.shape), r.confusion)
+            text = static_column(store, entity, "TextDocument:text")[0]
+            assert f"| {r.classes[0]} | " + " | ".join(str(int(v)) for v in r.confusion[0]) + " |" in text
+
+
+def test_kmeans_groups_colour_the_trials_on_the_k_timeline(
+        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
+    report = analysed[0]
+    assert report.hierarchy is not None
+    df = store.reader(index="k", contents="/analysis/clusters/kmeans").to_pandas().sort_values("k")
+    assert df["k"].tolist() == list(range(2, 9))
+    for k, ids in zip(df["k"], df["/analysis/clusters/kmeans:Points2D:class_ids"], strict=True):
+        np.testing.assert_array_equal(np.asarray(ids), report.hierarchy.labels[k])
+    features = report.kernels.features(3, 2)
+    plane = np.array(static_column(store, "/analysis/clusters/by_class", "Points2D:positions"))
+    np.testing.assert_allclose(plane[:, 0], features[:, 0], rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(plane[:, 1], -features[:, 1], rtol=1e-6, atol=1e-6)  # up is positive on screen
+    context = static_column(store, "/analysis/clusters/by_class", "AnnotationContext:context")[0]
+    classes = list(dict.fromkeys(report.kernels.labels_))
+    assert [(c["class_id"], c["class_description"]["info"]["label"]) for c in context] == list(enumerate(classes))
+
+
+def test_posture_variance_is_labelled_by_posture_and_loadings_by_dof(
+        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
+    report = analysed[0]
+    labels = static_column(store, "/analysis/pca/variance", "Boxes2D:labels")
+    assert labels[0] == f"posture 1: {report.posture_table[0].variance_ratio:.1%}"
+    loading = report.kernels.pooled_.postures[0]
+    labels = static_column(store, "/analysis/pca/postures/posture_0", "Boxes2D:labels")
+    assert labels == [f"{d}: {v:+.2f}" for d, v in zip(report.kernels.pooled_.dof_names, loading, strict=True)]
+
+
+def test_bar_charts_hold_the_variance_ratios_and_recovery_error(
+        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
+    report = analysed[0]
+    variance = static_tensor(store, "/analysis/pca/variance/values", "BarChart:values")
     np.testing.assert_allclose(variance, [r.variance_ratio for r in report.posture_table], rtol=0, atol=1e-12)
-    fpc = static_tensor(store, "/analysis/fpca/posture_0/variance", "BarChart:values")
+    fpc = static_tensor(store, "/analysis/fpca/pooled/posture_0/variance", "BarChart:values")
     np.testing.assert_allclose(fpc, report.fpc_variance()[0], rtol=0, atol=1e-12)
     error = static_tensor(store, "/analysis/recovery_error", "BarChart:values")
     np.testing.assert_allclose(error, report.recovery_error, rtol=0, atol=1e-12)
@@ -148,7 +221,7 @@ def test_bar_charts_hold_the_variance_ratios_and_recovery_error(
 
 
 def test_outliers_are_logged_one_entry_per_flagged_trial_with_reasons(
-        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet]) -> None:
+        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
     flagged = analysed[0].outliers.flagged
     assert flagged, "this data set has outliers; an empty log would test nothing"
     df = store.reader(index="trial", contents="/analysis/outliers").to_pandas().sort_values("trial")
@@ -158,9 +231,11 @@ def test_outliers_are_logged_one_entry_per_flagged_trial_with_reasons(
     for index, text in zip(df["trial"], texts, strict=True):
         f = by_index[index]
         assert text.startswith(f.name) and all(r in text for r in f.reasons)
+    table = static_column(store, "/analysis/data/outliers", "TextDocument:text")[0]  # shown whatever the timeline
+    assert all(f.name in table and all(r in table for r in f.reasons) for f in flagged)
 
 
-def test_recognition_table_is_a_text_document(store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet]) -> None:
+def test_recognition_table_is_a_text_document(store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
     text = static_column(store, "/analysis/recognition", "TextDocument:text")[0]
     assert analysed[0].recognition_text() in text
     assert "fPC scores" in text
@@ -177,7 +252,7 @@ def test_rerun_cli_verifies_the_file(rrd: Path, tmp_path: Path) -> None:
     assert "verified without error" in done.stdout + done.stderr
 
 
-def test_recording_into_a_given_stream_without_a_file(analysed: tuple[AnalysisReport, MotionSet]) -> None:
+def test_recording_into_a_given_stream_without_a_file(analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
     rec = make_recording(recording_id="in-memory")
     memory = rec.memory_recording()
     assert record_analysis(analysed[0], rec=rec) is None
@@ -185,7 +260,7 @@ def test_recording_into_a_given_stream_without_a_file(analysed: tuple[AnalysisRe
     assert len(memory.drain_as_bytes()) > 10_000
 
 
-def test_recording_needs_a_file_or_a_stream(analysed: tuple[AnalysisReport, MotionSet]) -> None:
+def test_recording_needs_a_file_or_a_stream(analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
     with pytest.raises(InputError, match="file path or a recording stream"):
         record_analysis(analysed[0])
 

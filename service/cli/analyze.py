@@ -13,13 +13,20 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from fpca.errors import InputError
-from service.cli.options import non_negative, positive, positive_or_none, show_progress
+from service.cli.options import (
+    add_recording_options,
+    non_negative,
+    positive,
+    positive_or_none,
+    recording_target,
+    show_progress,
+)
 from service.cli.sources import load_motion_set
 
 if TYPE_CHECKING:
     from fpca.analysis import AnalysisConfig, AnalysisReport
     from fpca.motion import MotionSet
+    from service.recording import RecordingTarget
 
 
 @dataclass(frozen=True)
@@ -32,7 +39,7 @@ class AnalyzeOptions:
     styles: tuple[str, ...] | None = None
     data: str | None = None
     out: Path | None = None
-    rerun: Path | None = None
+    rerun: RecordingTarget | None = None
     json: bool = False
     progress: bool = False
 
@@ -49,7 +56,7 @@ class AnalyzeOptions:
             repetitions=positive(ns.repetitions, "--repetitions"), seed=ns.seed)
         return cls(source=ns.source, config=config, motion=ns.motion,
                    styles=tuple(ns.styles) if ns.styles else None, data=ns.data,
-                   out=Path(ns.out) if ns.out else None, rerun=Path(ns.rerun) if ns.rerun else None,
+                   out=Path(ns.out) if ns.out else None, rerun=recording_target(ns.rerun, ns.spawn),
                    json=ns.json, progress=ns.progress)
 
 
@@ -72,7 +79,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     a.add_argument("--no-recognition", action="store_true", help="skip the recognition protocols")
     a.add_argument("--repetitions", type=int, default=20, help="seen-class random splits")
     a.add_argument("--seed", type=int, default=0)
-    a.add_argument("--rerun", metavar="FILE.rrd", help="also write a Rerun recording of every step")
+    add_recording_options(a, "every step")
     a.add_argument("--json", action="store_true", help="machine-readable output")
     a.add_argument("--progress", action="store_true", help="show progress even when not on a terminal")
     a.set_defaults(run=lambda ns: run(AnalyzeOptions.from_args(ns)))
@@ -87,8 +94,8 @@ def run(opts: AnalyzeOptions) -> int:
 
 
 def analyze_and_report(ms: MotionSet, info: dict[str, object], config: AnalysisConfig, *, out: Path | None,
-                       rerun: Path | None, as_json: bool, progress: bool) -> int:
-    """Run the analysis of ``ms``; write the kernel set (``out``) and a recording (``rerun``); print the report."""
+                       rerun: RecordingTarget | None, as_json: bool, progress: bool) -> int:
+    """Run the analysis of ``ms``; write the kernel set (``out``), send a recording (``rerun``); print the report."""
     from fpca.analysis import analyze
     from fpca.io.atomic import atomic_write_text
 
@@ -99,7 +106,7 @@ def analyze_and_report(ms: MotionSet, info: dict[str, object], config: AnalysisC
         report.kernel_set.save(out)
         atomic_write_text(out / "analysis.json", json.dumps(report.to_dict(), indent=2))
     if rerun is not None:
-        _record(report, rerun)
+        _record(report, ms, rerun)
     if as_json:
         print(json.dumps({**report.to_dict(), "kernels_dir": str(out) if out else None}, indent=2))
     else:
@@ -117,13 +124,19 @@ def _step_printer(enabled: bool) -> Callable[[str], None] | None:
     return say
 
 
-def _record(report: AnalysisReport, path: Path) -> None:
-    try:
-        from service.recording import record_analysis
-    except ImportError as exc:  # pragma: no cover - rerun-sdk is a core dependency
-        raise InputError(f"cannot write a Rerun recording ({exc})") from None
-    record_analysis(report, path=path)
-    print(f"Rerun recording written to {path} (open with `rerun {path}`)", file=sys.stderr)
+def _record(report: AnalysisReport, ms: MotionSet, target: RecordingTarget) -> None:
+    """Every step, with the trials as read and as preprocessed, to the file and/or the live viewer."""
+    from fpca.analysis import preprocess
+    from service.recording import APPLICATION_ID, analysis_blueprint, log_analysis
+    from service.recording.stream import record_to
+
+    prepared = preprocess(ms, report.config)
+    record_to(target, APPLICATION_ID, analysis_blueprint(report, prepared, ms),
+              lambda rec: log_analysis(rec, report, prepared, ms))
+    if target.path is not None:
+        print(f"Rerun recording written to {target.path} (open with `fpca view {target.path}`)", file=sys.stderr)
+    if target.url is not None or target.spawn:
+        print(f"Rerun recording streamed to {target.describe()}", file=sys.stderr)
 
 
 def render_report(ms: MotionSet, report: AnalysisReport, elapsed: float, out: Path | None) -> str:

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from fpca.errors import FpcaError
+from service.cli.options import add_recording_options, recording_target
 
 DEMO_OUT = Path("out") / "demo"
 DEMO_MOTION = "raise-up-right-hand"
@@ -17,19 +18,20 @@ DEMO_MOTION = "raise-up-right-hand"
 class DemoOptions:
     data: str | None = None
     out: Path = DEMO_OUT
-    rerun: Path | None = None  # default: OUT/analysis.rrd
+    rerun: str | None = None  # default: OUT/analysis.rrd
+    spawn: bool = False
 
     @classmethod
     def from_args(cls, ns: argparse.Namespace) -> DemoOptions:
-        return cls(data=ns.data, out=Path(ns.out), rerun=Path(ns.rerun) if ns.rerun else None)
+        recording_target(ns.rerun, ns.spawn)  # checked now, before minutes of work
+        return cls(data=ns.data, out=Path(ns.out), rerun=ns.rerun, spawn=ns.spawn)
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     d = sub.add_parser("demo", help="the main job on the embedded defaults (real Bandai data)")
     d.add_argument("--data", help="data root")
     d.add_argument("--out", default=str(DEMO_OUT), help=f"output folder (default {DEMO_OUT})")
-    d.add_argument("--rerun", metavar="FILE.rrd", default=None,
-                   help="where to write the Rerun recording (default OUT/analysis.rrd)")
+    add_recording_options(d, "the analysis", "OUT/analysis.rrd; the plans go to OUT/*.rrd")
     d.set_defaults(run=lambda ns: run(DemoOptions.from_args(ns)))
 
 
@@ -56,7 +58,8 @@ def run(opts: DemoOptions) -> int:
     ms = load_bandai(root, DEMO_MOTION, progress=True)
     analyze_and_report(ms, {"source": "bandai-namco-2", "motion": DEMO_MOTION},
                        AnalysisConfig(n_harmonics=20, n_basis=30, repetitions=20, seed=0), out=out,
-                       rerun=opts.rerun or out / "analysis.rrd", as_json=False, progress=True)
+                       rerun=recording_target(opts.rerun or str(out / "analysis.rrd"), opts.spawn), as_json=False,
+                       progress=True)
     print("\n" + "=" * 100 + "\nPlanning: held-out evaluation (30% of each style held out, seed 0)", flush=True)
     report, train, test = demo_evaluation(ms, out)
     print(render_evaluation(report, train, test, None))

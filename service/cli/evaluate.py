@@ -12,12 +12,20 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from fpca.errors import InputError
-from service.cli.options import fraction, non_negative, positive, show_progress
+from service.cli.options import (
+    add_recording_options,
+    fraction,
+    non_negative,
+    positive,
+    recording_target,
+    show_progress,
+)
 from service.cli.sources import load_motion_set
 
 if TYPE_CHECKING:
     from fpca.motion import MotionSet
     from fpca.planning.evaluation import EvaluationReport
+    from service.recording import RecordingTarget
 
 DEFAULT_HOLDOUT = 0.3
 
@@ -35,6 +43,7 @@ class EvaluateOptions:
     local_variance: float = 0.1
     score_bounds: bool = False
     out: Path | None = None
+    rerun: RecordingTarget | None = None
     json: bool = False
     progress: bool = False
 
@@ -47,8 +56,8 @@ class EvaluateOptions:
                    seed=ns.seed, motion=ns.motion, styles=tuple(ns.styles) if ns.styles else None, data=ns.data,
                    n_harmonics=positive(ns.n_harmonics, "--n-harmonics"),
                    local_variance=non_negative(ns.local_variance, "--local-variance"),
-                   score_bounds=ns.score_bounds, out=Path(ns.out) if ns.out else None, json=ns.json,
-                   progress=ns.progress)
+                   score_bounds=ns.score_bounds, out=Path(ns.out) if ns.out else None,
+                   rerun=recording_target(ns.rerun, ns.spawn), json=ns.json, progress=ns.progress)
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -65,6 +74,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     e.add_argument("--local-variance", type=float, default=0.1, help="local share of the score prior")
     e.add_argument("--score-bounds", action="store_true", help="keep plans inside the class's score region")
     e.add_argument("--out", help="write evaluation.json and side-by-side BVH files here")
+    add_recording_options(e, "one test trial per class (every method, the skeleton and NAO's arm)")
     e.add_argument("--json", action="store_true")
     e.add_argument("--progress", action="store_true")
     e.set_defaults(run=lambda ns: run(EvaluateOptions.from_args(ns)))
@@ -85,6 +95,8 @@ def run(opts: EvaluateOptions) -> int:
     report = evaluate(train, test, config, progress=_trial_bar(len(test), progress))
     if opts.out is not None:
         _write_evaluation(report, test, opts.out)
+    if opts.rerun is not None:
+        _record(report, test, opts.rerun)
     if opts.json:
         print(json.dumps(report.to_dict()))
     else:
@@ -132,6 +144,32 @@ def render_evaluation(report: EvaluationReport, train: MotionSet, test: MotionSe
         lines.append(f"\nWritten to {out}/: evaluation.json, side-by-side BVH (real/optimal/mean/cubic/linear) "
                      "of one test trial per class")
     return "\n".join(lines)
+
+
+def _record(report: EvaluationReport, test: MotionSet, target: RecordingTarget) -> None:
+    """The first test trial of each class, one blueprint tab per trial."""
+    import sys
+
+    import rerun as rr
+
+    from service.recording import PLAN_APPLICATION_ID
+    from service.recording.plans import evaluation_layout, plans_blueprint
+    from service.recording.stream import record_to
+
+    shown: dict[str, int] = {}
+    for i, (trial, result) in enumerate(zip(test, report.trials, strict=True)):
+        if result.trajectories:
+            shown.setdefault(trial.label, i)
+    layouts = [evaluation_layout(report.trials[i], test[i]) for i in shown.values()]
+    if not layouts:
+        raise InputError("no test trial kept its trajectories: nothing to record", field="rerun")
+
+    def write(rec: rr.RecordingStream) -> None:
+        for layout in layouts:
+            layout.log(rec)
+
+    record_to(target, PLAN_APPLICATION_ID, plans_blueprint(layouts), write)
+    print(f"Rerun recording of {len(layouts)} test trial(s) sent to {target.describe()}", file=sys.stderr)
 
 
 def _write_evaluation(report: EvaluationReport, test: MotionSet, out: Path) -> None:

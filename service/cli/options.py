@@ -6,11 +6,15 @@ helpers raise the one-line errors (``--frame-rate must be > 0, got 0``) while do
 
 from __future__ import annotations
 
+import argparse
 import math
 import sys
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 from fpca.errors import InputError
+
+if TYPE_CHECKING:
+    from service.recording import RecordingTarget
 
 _N = TypeVar("_N", int, float)
 
@@ -47,3 +51,22 @@ def fraction(value: float | None, flag: str) -> float | None:
 def show_progress(requested: bool, machine_output: bool) -> bool:
     """Progress on stderr: when asked for, or by default on a terminal unless the output is JSON."""
     return requested or (not machine_output and sys.stderr.isatty())
+
+
+def add_recording_options(parser: argparse.ArgumentParser, what: str, default: str | None = None) -> None:
+    """``--rerun PATH|URL`` and ``--spawn``: where the Rerun recording of ``what`` goes."""
+    where = f" (default {default})" if default else ""
+    parser.add_argument("--rerun", metavar="PATH|URL",
+                        help=f"Rerun recording of {what}: an .rrd file to write{where}, or a viewer to stream to live "
+                        "(rerun+http://HOST:PORT/proxy, e.g. `fpca view` or `rerun --serve-grpc`)")
+    parser.add_argument("--spawn", action="store_true", help=f"stream the recording of {what} to a Rerun viewer "
+                        "spawned for it (the native viewer; needs a display)")
+
+
+def recording_target(where: str | None, spawn: bool) -> RecordingTarget | None:
+    """The destination ``--rerun`` / ``--spawn`` name, checked (None when neither was given)."""
+    if where is None and not spawn:
+        return None
+    from service.recording import RecordingTarget
+
+    return RecordingTarget.parse(where, spawn)

@@ -19,12 +19,13 @@ from typing import TYPE_CHECKING, Any
 
 from fpca.errors import FpcaError, InputError
 from fpca.io.text_file import read_json
-from service.cli.options import flag_error, positive_or_none
+from service.cli.options import add_recording_options, flag_error, positive_or_none, recording_target
 
 if TYPE_CHECKING:
     from fpca.kernel_set import KernelSet
     from fpca.planning import PlanRequest
     from service.handlers import ServiceError
+    from service.recording import RecordingTarget
     from service.schemas import PlanRequestIn
 
 Pose = tuple[float | None, ...]  # None leaves a joint free
@@ -64,6 +65,7 @@ class PlanOptions:
     reference: Path | None = None
     json: bool = False
     remote: str | None = None
+    rerun: RecordingTarget | None = None
 
     @classmethod
     def from_args(cls, ns: argparse.Namespace) -> PlanOptions:
@@ -84,7 +86,8 @@ class PlanOptions:
                    via=tuple(parse_via(v) for v in ns.via or ()), zero_velocity=ns.zero_velocity,
                    degrees=ns.degrees, objective=ns.objective or "map", score_bounds=bool(ns.score_bounds),
                    joint_limits=ns.joint_limits, out=Path(ns.out) if ns.out else None,
-                   reference=Path(ns.reference) if ns.reference else None, json=ns.json, remote=ns.remote)
+                   reference=Path(ns.reference) if ns.reference else None, json=ns.json, remote=ns.remote,
+                   rerun=recording_target(ns.rerun, ns.spawn))
 
 
 def parse_pose(text: str, flag: str) -> Pose:
@@ -152,6 +155,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     pl.add_argument("--out", help="output .json, .csv or .bvh (with --reference)")
     pl.add_argument("--reference", help="BVH whose skeleton a .bvh output uses")
     pl.add_argument("--json", action="store_true")
+    add_recording_options(pl, "the plan (with --reference: the skeleton and NAO's arm moving with it)")
     pl.add_argument("--remote", metavar="URL", help="plan on a running service (e.g. http://127.0.0.1:8000; "
                     "$FPCA_URL) instead of a local kernel set")
     pl.set_defaults(run=lambda ns: run(PlanOptions.from_args(ns)))
@@ -159,6 +163,9 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 
 def run(opts: PlanOptions) -> int:
     if opts.remote is not None:
+        if opts.rerun is not None:
+            raise flag_error("--rerun", "records a local plan; ask a service for a recording with \"record\": true "
+                             "in the request (or watch its live stream with `fpca view`)")
         return run_remote(opts)
     from fpca.kernel_set import KernelSet
     from fpca.planning import Planner
@@ -172,12 +179,29 @@ def run(opts: PlanOptions) -> int:
     result = Planner(ks[label]).plan(request)
     if opts.out is not None:
         write_result(result, opts.out, opts.reference)
+    if opts.rerun is not None:
+        _record(result, label, opts.rerun, opts.reference)
     if opts.json or opts.out is None:
         print(json.dumps(result.to_dict()))
     else:
         print(f"planned {result.n_frames} frames for {label!r} ({result.method}, {result.solve_time_s * 1e3:.2f} ms, "
               f"max residual {result.max_residual:.2e}) -> {opts.out}")
     return 0
+
+
+def _record(result: Any, label: str, target: RecordingTarget, reference: Path | None) -> None:
+    """The plan per DOF with its velocities and constraints (and, with a reference BVH, the bodies moving)."""
+    import sys
+
+    from fpca.io.arm import read_arm_trial
+    from service.recording import PLAN_APPLICATION_ID
+    from service.recording.plans import PlanLayout
+    from service.recording.stream import record_to
+
+    trial = read_arm_trial(str(reference)) if reference is not None and reference.suffix != ".json" else None
+    layout = PlanLayout.of({"plan": result}, label, None, None, None, None, None, trial)
+    record_to(target, PLAN_APPLICATION_ID, layout.blueprint(), layout.log)
+    print(f"Rerun recording of the plan sent to {target.describe()}", file=sys.stderr)
 
 
 def run_remote(opts: PlanOptions) -> int:

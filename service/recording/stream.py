@@ -1,0 +1,205 @@
+"""Where a recording goes and how curves go into it: streams, sinks, bulk curves, labelled bars, legends.
+
+Every recording kind (:mod:`.analysis`, :mod:`.plans`) logs through these helpers so the three timelines mean
+the same everywhere: ``frame`` (the frame index), ``phase`` (normalised time, 0 at the first frame and 1 at
+the last) and ``t`` (seconds from the first frame, when the frame rate is known).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from fpca.arrays import FloatArray
+from fpca.errors import InputError
+
+FRAME = "frame"
+PHASE = "phase"
+TIME = "t"
+LIVE_SCHEMES = ("rerun://", "rerun+http://", "rerun+https://")
+SPAWN_URL = "rerun+http://127.0.0.1:9876/proxy"  # where ``rerun`` spawned by ``--spawn`` listens
+
+Colour = tuple[int, int, int]
+# Tableau 10: ten hues people tell apart on the viewer's dark background (grey stays for the recording).
+PALETTE: tuple[Colour, ...] = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
+                               (140, 86, 75), (227, 119, 194), (188, 189, 34), (23, 190, 207), (127, 127, 127))
+GREY: Colour = (200, 200, 200)
+
+
+def colour(index: int) -> Colour:
+    return PALETTE[index % len(PALETTE)]
+
+
+def make_recording(application_id: str, recording_id: str | None = None) -> rr.RecordingStream:
+    """A recording stream of its own (never the global one), so concurrent jobs cannot mix their data."""
+    return rr.RecordingStream(application_id, recording_id=recording_id)
+
+
+@dataclass(frozen=True)
+class RecordingTarget:
+    """Where the CLI sends a recording: a file, a live viewer's gRPC URL (``rerun+http://HOST:PORT/proxy``),
+    and/or a viewer it spawns."""
+
+    path: Path | None = None
+    url: str | None = None
+    spawn: bool = False
+
+    @classmethod
+    def parse(cls, where: str | Path | None, spawn: bool = False) -> RecordingTarget | None:
+        """``--rerun PATH|URL`` and ``--spawn`` as a target; None when neither asks for a recording."""
+        if where is None and not spawn:
+            return None
+        text = None if where is None else str(where)
+        if text is not None and text.startswith(LIVE_SCHEMES):
+            if not text.rstrip("/").endswith("/proxy"):
+                raise InputError(f"{text!r}: a live viewer's URL ends in /proxy (rerun+http://HOST:PORT/proxy)",
+                                 field="rerun")
+            return cls(url=text, spawn=spawn)
+        return cls(path=None if text is None else Path(text), spawn=spawn)
+
+    def describe(self) -> str:
+        parts = [str(p) for p in (self.path, self.url) if p is not None] + (["a spawned viewer"] if self.spawn else [])
+        return " and ".join(parts)
+
+
+def open_target(target: RecordingTarget, application_id: str, blueprint: rrb.Blueprint,
+                recording_id: str | None = None) -> rr.RecordingStream:
+    """A new stream writing to every destination of ``target``, ``blueprint`` as its default layout."""
+    rec = make_recording(application_id, recording_id)
+    sinks: list[rr.FileSink | rr.GrpcSink] = []
+    if target.path is not None:
+        sinks.append(rr.FileSink(str(target.path)))
+    if target.url is not None:
+        sinks.append(rr.GrpcSink(target.url))
+    if target.spawn:
+        rec.spawn(connect=False, hide_welcome_screen=True)
+        sinks.append(rr.GrpcSink(SPAWN_URL))
+    rec.set_sinks(*sinks, default_blueprint=blueprint)
+    return rec
+
+
+def record_to(target: RecordingTarget, application_id: str, blueprint: rrb.Blueprint,
+              write: Callable[[rr.RecordingStream], object]) -> None:
+    """Open a stream on ``target``, let ``write`` log into it, and finish it (files closed, live data flushed)."""
+    rec = open_target(target, application_id, blueprint)
+    try:
+        write(rec)
+    finally:
+        finish(rec)
+
+
+def open_stream(blueprint: rrb.Blueprint, caller: str, path: str | Path | None, rec: rr.RecordingStream | None,
+                application_id: str, recording_id: str | None = None) -> tuple[rr.RecordingStream, Path | None]:
+    """The stream to log into, writing to ``path`` if given, with ``blueprint`` as its default layout."""
+    if path is None and rec is None:
+        raise InputError(f"{caller} needs a file path or a recording stream to log into", field="path")
+    stream = rec if rec is not None else make_recording(application_id, recording_id)
+    target = Path(path) if path is not None else None
+    if target is not None:
+        stream.save(target, default_blueprint=blueprint)
+    else:
+        stream.send_blueprint(blueprint, make_active=False, make_default=True)
+    return stream, target
+
+
+def close_stream(stream: rr.RecordingStream, target: Path | None) -> Path | None:
+    """Finish the file, if there is one; a caller's own stream without a file is left open."""
+    if target is None:
+        return None
+    finish(stream)
+    return target
+
+
+def finish(stream: rr.RecordingStream) -> None:
+    """Flush and close every sink (closing a file sink writes the footer RrdReader.store() needs)."""
+    stream.flush()
+    stream.disconnect()
+
+
+def recording_bytes(write: Callable[[Path], object]) -> bytes:
+    """The bytes of the finished ``.rrd`` file that ``write(path)`` produces."""
+    with tempfile.TemporaryDirectory(prefix="fpca-rrd-") as tmp:
+        path = Path(tmp) / "recording.rrd"
+        write(path)
+        return path.read_bytes()
+
+
+def send_curves(rec: rr.RecordingStream, entity: str, values: FloatArray, names: Sequence[str],
+                colours: Sequence[Colour] | None = None, frame_rate: float | None = None,
+                widths: Sequence[float] | None = None) -> None:
+    """Curves ``values`` (n_frames, n_series) as one wide entity in bulk on ``frame`` and ``phase``, and on ``t``
+    (seconds) when ``frame_rate`` (Hz) is given. Names, colours and widths are logged once, static."""
+    n_frames, n_series = values.shape
+    rec.log(entity, rr.SeriesLines(names=list(names), colors=None if colours is None else list(colours),
+                                   widths=None if widths is None else list(widths)), static=True)
+    rec.send_columns(entity, indexes=time_columns(np.arange(n_frames), n_frames, frame_rate),
+                     columns=rr.Scalars.columns(scalars=np.ascontiguousarray(values, dtype=np.float64).reshape(-1))
+                     .partition([n_series] * n_frames))
+
+
+def send_markers(rec: rr.RecordingStream, entity: str, frames: Sequence[int], values: Sequence[float],
+                 n_frames: int, name: str, marker_colour: Colour, frame_rate: float | None = None) -> None:
+    """Points (one series) at ``frames``: constraint targets drawn on top of the curves."""
+    rec.log(entity, rr.SeriesPoints(names=[name], colors=[marker_colour], markers=["Circle"], marker_sizes=[5.0]),
+            static=True)
+    rec.send_columns(entity, indexes=time_columns(np.asarray(frames), n_frames, frame_rate),
+                     columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
+
+
+def time_columns(frames: Sequence[int] | np.ndarray, n_frames: int,
+                 frame_rate: float | None = None) -> list[rr.TimeColumn]:
+    """``frame``, ``phase`` (frame / (n_frames - 1)) and, with a frame rate, ``t`` in seconds."""
+    frames = np.asarray(frames)
+    out = [rr.TimeColumn(FRAME, sequence=frames),
+           rr.TimeColumn(PHASE, duration=frames / max(n_frames - 1, 1))]
+    if frame_rate is not None:
+        out.append(rr.TimeColumn(TIME, duration=frames / frame_rate))
+    return out
+
+
+def log_legend(rec: rr.RecordingStream, entity: str, names: Sequence[str], colours: Sequence[Colour]) -> None:
+    """A legend drawn as a column of coloured, labelled dots (for a small 2D view beside the plots): the plots
+    themselves keep no legend, so nothing covers the curves."""
+    n = len(names)
+    rec.log(entity, rr.Points2D(np.column_stack([np.zeros(n), np.arange(n, dtype=np.float64)]), radii=0.3,
+                                colors=list(colours), labels=list(names), show_labels=True), static=True)
+
+
+def legend_view(entity: str, n: int, name: str = "legend") -> rrb.Spatial2DView:
+    """The 2D view framing :func:`log_legend`'s column (labels are centred under their dots)."""
+    half_width = 2.5
+    return rrb.Spatial2DView(origin=entity, name=name, visual_bounds=rrb.VisualBounds2D(
+        x_range=[-half_width, half_width], y_range=[-0.7, n - 0.1]))
+
+
+def log_labelled_bars(rec: rr.RecordingStream, entity: str, values: FloatArray, labels: Sequence[str],
+                      value_format: str = "{:.3f}", colours: Sequence[Colour] | None = None) -> None:
+    """A bar chart whose bars carry category names (``rr.BarChart`` has a numeric axis only): boxes in a 2D
+    view, up for positive values, each labelled ``name: value``. Also logs ``rr.BarChart`` (the values) on
+    ``{entity}/values`` for readers of the file."""
+    values = np.asarray(values, dtype=np.float64)
+    n = values.size
+    scale = 0.6 * n / max(float(np.abs(values).max()), 1e-12)  # the chart about as tall as 0.6 x its width
+    heights = values * scale
+    centres = np.column_stack([np.arange(n, dtype=np.float64), -heights / 2])  # 2D views point y down
+    half = np.column_stack([np.full(n, 0.4), np.maximum(np.abs(heights) / 2, 1e-3)])
+    text = [f"{lab}: {value_format.format(v)}" for lab, v in zip(labels, values, strict=True)]
+    rec.log(entity, rr.Boxes2D(centers=centres, half_sizes=half, colors=list(colours or [colour(0)] * n), labels=text,
+                               show_labels=True), static=True)
+    rec.log(f"{entity}/values", rr.BarChart(values), static=True)
+
+
+def bars_view(entity: str, n: int, values: FloatArray, name: str) -> rrb.Spatial2DView:
+    """The 2D view that frames :func:`log_labelled_bars`' chart."""
+    values = np.asarray(values, dtype=np.float64)
+    scale = 0.6 * n / max(float(np.abs(values).max()), 1e-12)
+    top, bottom = float(-max(values.max(), 0.0) * scale), float(-min(values.min(), 0.0) * scale)
+    pad = 0.15 * n
+    bounds = rrb.VisualBounds2D(x_range=[-0.7, n - 0.3], y_range=[top - pad, bottom + pad])
+    return rrb.Spatial2DView(origin=entity, contents=["$origin"], name=name, visual_bounds=bounds)

@@ -1,0 +1,138 @@
+"""Screenshots of the Rerun web viewer for the README: the analysis (one per step), an evaluation trial, a single
+plan and the NAO task, as a person sees them.
+
+    python tools/screenshots.py [--out docs/img] [--work out/screenshots] [--styles normal elderly ...]
+
+It records the Bandai raise-up-right-hand analysis and the demo's plans (:mod:`service.demo`), then for each view
+serves the recording with ``rerun --serve-web`` on loopback and photographs the page with headless Chromium
+(Debian's ``chromium``; the flags that render here are in NOTES.md). A capture of the loading logo only (a small
+PNG) is retried. Stops every server it starts by its process group.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import urllib.parse
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+RERUN = Path(sys.executable).parent / "rerun"
+CHROMIUM = "/usr/bin/chromium"
+MIN_PNG_BYTES = 60_000  # the loading logo alone is ~20 KB
+WINDOW = "1600,1000"
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@contextmanager
+def served(files: list[Path], config: Path) -> Iterator[str]:
+    """``rerun FILES --serve-web`` on loopback; yields the page URL that opens its stream."""
+    grpc, web = free_port(), free_port()
+    env = {**os.environ, "XDG_CONFIG_HOME": str(config), "XDG_DATA_HOME": str(config)}
+    proc = subprocess.Popen([str(RERUN), *map(str, files), "--serve-web", "--bind", "127.0.0.1", "--port", str(grpc),
+                             "--web-viewer-port", str(web)], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", web)) == 0:
+                    break
+            time.sleep(0.3)
+        time.sleep(2.0)  # the files load into the gRPC server
+        source = urllib.parse.quote(f"rerun+http://127.0.0.1:{grpc}/proxy", safe="")
+        yield f"http://127.0.0.1:{web}/?url={source}&renderer=webgl"
+    finally:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+
+
+def shoot(files: list[Path], png: Path, tries: int = 4, budget_ms: int = 60_000) -> Path:
+    """A screenshot of the web viewer showing ``files`` (an .rrd, optionally an .rbl that picks the layout)."""
+    png.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="fpca-shot-") as tmp:
+        for attempt in range(1, tries + 1):
+            with served(files, Path(tmp) / "config") as url:
+                png.unlink(missing_ok=True)
+                subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--use-gl=angle", "--use-angle=swiftshader",
+                                "--enable-unsafe-swiftshader", f"--user-data-dir={tmp}/profile-{attempt}",
+                                f"--window-size={WINDOW}", f"--virtual-time-budget={budget_ms}",
+                                f"--screenshot={png}", url], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                               timeout=budget_ms / 1000 + 120, check=False)
+            if png.exists() and png.stat().st_size >= MIN_PNG_BYTES:
+                print(f"  {png} ({png.stat().st_size // 1024} KB, try {attempt})", flush=True)
+                return png
+    raise RuntimeError(f"no rendered screenshot for {files} after {tries} tries")
+
+
+def record_everything(work: Path, styles: list[str] | None, repetitions: int) -> dict[str, Path]:
+    """The recordings the screenshots show: analysis (+ one blueprint per tab), evaluation trial, plan, NAO task."""
+    from fpca.analysis import AnalysisConfig, analyze, preprocess
+    from fpca.datasets.bandai import load_bandai
+    from service.demo import demo_evaluation, demo_nao_task, novel_motion
+    from service.recording import APPLICATION_ID, analysis_blueprint, record_analysis
+
+    work.mkdir(parents=True, exist_ok=True)
+    ms = load_bandai(None, "raise-up-right-hand", styles=tuple(styles) if styles else None)
+    config = AnalysisConfig(n_harmonics=20, repetitions=repetitions)
+    report = analyze(ms, config)
+    prepared = preprocess(ms, config)
+    out = {"analysis": record_analysis(report, prepared, raw=ms, path=work / "analysis.rrd")}
+    for tab in ("data", "principal postures", "functional PCA", "motion kernels", "clusters", "recognition"):
+        rbl = work / f"analysis_{tab.replace(' ', '_')}.rbl"
+        analysis_blueprint(report, prepared, ms, active_tab=tab).save(APPLICATION_ID, rbl)
+        out[f"analysis:{tab}"] = rbl
+    _, _, test = demo_evaluation(ms, work)
+    out["evaluation"] = work / f"evaluation_{test[0].name}.rrd"
+    out["plan"] = Path(novel_motion(ms, work)["bvh"]).with_suffix(".rrd")
+    demo_nao_task(ms, work)
+    out["nao"] = work / "nao_task.rrd"
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--out", default=str(ROOT / "docs" / "img"), help="where the PNGs go")
+    p.add_argument("--work", default=str(ROOT / "out" / "screenshots"), help="where the recordings go")
+    p.add_argument("--styles", nargs="+", help="Bandai styles (default: all seven)")
+    p.add_argument("--repetitions", type=int, default=5, help="seen-class recognition splits")
+    p.add_argument("--only", nargs="+", help="shoot only these (analysis:data, evaluation, plan, nao, ...)")
+    p.add_argument("--reuse", action="store_true", help="shoot the recordings already in --work")
+    args = p.parse_args()
+    work, out = Path(args.work), Path(args.out)
+    if args.reuse:
+        files = {"analysis": work / "analysis.rrd", "nao": work / "nao_task.rrd"}
+        files |= {f"analysis:{r.stem.removeprefix('analysis_').replace('_', ' ')}": r
+                  for r in work.glob("analysis_*.rbl")}
+        files |= {"evaluation": next(work.glob("evaluation_*.rrd")), "plan": next(work.glob("novel_*.rrd"))}
+    else:
+        files = record_everything(work, args.styles, args.repetitions)
+    shots = {name: [files["analysis"], rbl] for name, rbl in files.items() if name.startswith("analysis:")}
+    shots |= {name: [files[name]] for name in ("evaluation", "plan", "nao") if name in files}
+    for name, inputs in shots.items():
+        if args.only and name not in args.only:
+            continue
+        shoot(inputs, out / f"rerun_{name.replace('analysis:', 'analysis_').replace(' ', '_')}.png")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
