@@ -76,7 +76,8 @@ def test_recording_has_an_entity_per_step_class_and_posture(
     expected = {"/analysis/pca/variance", "/analysis/pca/postures", "/analysis/scores", "/analysis/recovery_error",
                 "/analysis/outliers", "/analysis/data/outliers", "/analysis/recognition", "/analysis/data/legend",
                 "/analysis/clusters/by_class", "/analysis/clusters/kmeans", "/analysis/clusters/taxonomy"}
-    expected |= {f"/analysis/data/{stage}/{c}" for c in prepared.classes for stage in ("raw", "segmented", "normalised")}
+    expected |= {f"/analysis/data/{stage}/{c}" for c in prepared.classes
+                 for stage in ("raw", "segmented", "normalised")}
     expected |= {f"/analysis/clusters/k_{k}" for k in range(2, 9)}
     expected |= {f"/analysis/recognition/{f}/{p}" for f in ("fPC\\ scores", "final-pose\\ PCA")
                  for p in ("seen_class", "unseen_class", "kfold")}
@@ -235,7 +236,8 @@ def test_outliers_are_logged_one_entry_per_flagged_trial_with_reasons(
     assert all(f.name in table and all(r in table for r in f.reasons) for f in flagged)
 
 
-def test_recognition_table_is_a_text_document(store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
+def test_recognition_table_is_a_text_document(store: ChunkStore,
+                                              analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
     text = static_column(store, "/analysis/recognition", "TextDocument:text")[0]
     assert analysed[0].recognition_text() in text
     assert "fPC scores" in text

@@ -65,7 +65,7 @@ def served(files: list[Path], config: Path) -> Iterator[str]:
             os.killpg(proc.pid, signal.SIGKILL)
 
 
-def shoot(files: list[Path], png: Path, tries: int = 4, budget_ms: int = 60_000) -> Path:
+def shoot(files: list[Path], png: Path, tries: int = 6, budget_ms: int = 150_000) -> Path:
     """A screenshot of the web viewer showing ``files`` (an .rrd, optionally an .rbl that picks the layout)."""
     png.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="fpca-shot-") as tmp:
@@ -77,10 +77,25 @@ def shoot(files: list[Path], png: Path, tries: int = 4, budget_ms: int = 60_000)
                                 f"--window-size={WINDOW}", f"--virtual-time-budget={budget_ms}",
                                 f"--screenshot={png}", url], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                                timeout=budget_ms / 1000 + 120, check=False)
-            if png.exists() and png.stat().st_size >= MIN_PNG_BYTES:
+            if rendered(png):
                 print(f"  {png} ({png.stat().st_size // 1024} KB, try {attempt})", flush=True)
                 return png
     raise RuntimeError(f"no rendered screenshot for {files} after {tries} tries")
+
+
+def rendered(png: Path) -> bool:
+    """Whether the capture shows the recording as its blueprint lays it out: not the loading logo (a small file),
+    and no longer the start-up screen, whose source list (left, with the selected recording as a wide blue bar)
+    the blueprint collapses once it is applied."""
+    if not png.exists() or png.stat().st_size < MIN_PNG_BYTES:
+        return False
+    from PIL import Image
+
+    with Image.open(png) as image:
+        rgb = image.convert("RGB")
+        blue = sum(1 for x in range(15, 185) for y in range(138, 152)
+                   if (lambda p: p[2] > 180 and p[0] < 90)(rgb.getpixel((x, y))))
+    return blue < 500
 
 
 def record_everything(work: Path, styles: list[str] | None, repetitions: int) -> dict[str, Path]:

@@ -302,13 +302,12 @@ def log_clusters(rec: rr.RecordingStream, report: AnalysisReport) -> None:
     rec.log(f"{base}/by_class", _class_context(classes), static=True)
     rec.log(f"{base}/by_class", rr.Points2D(plane, class_ids=class_ids, radii=radius, labels=list(kernels.trial_names_),
                                             show_labels=False), static=True)
-    _log_axes(rec, f"{base}/by_class/axes", plane)
     _log_plane_legend(rec, f"{base}/by_class/legend", plane, classes)
     hierarchy = report.hierarchy
     if hierarchy is None:
         return
     n_groups = max(hierarchy.ks)
-    groups = [f"group {g + 1}" for g in range(n_groups)]
+    groups = [f"group {g}" for g in range(n_groups)]  # numbered as the taxonomy text numbers them
     context = rr.AnnotationContext([rr.AnnotationInfo(id=g, label=groups[g], color=colour(g)) for g in range(n_groups)])
     rec.log(f"{base}/kmeans", context, static=True)
     rec.log(f"{base}/kmeans", rr.Points2D.from_fields(positions=plane, radii=radius), static=True)
@@ -320,15 +319,6 @@ def log_clusters(rec: rr.RecordingStream, report: AnalysisReport) -> None:
         rec.log(f"{base}/k_{k}", rr.Points2D(plane, class_ids=hierarchy.labels[k], radii=radius), static=True)
     rec.log(f"{base}/taxonomy", rr.TextDocument(_monospace(hierarchy.taxonomy_text()),
                                                 media_type=rr.MediaType.MARKDOWN), static=True)
-
-
-def _log_axes(rec: rr.RecordingStream, entity: str, plane: FloatArray) -> None:
-    """Two arrows from the cloud's lower-left corner naming the axes."""
-    low, span = plane.min(axis=0), np.ptp(plane, axis=0)
-    origin = low - 0.08 * span
-    rec.log(entity, rr.Arrows2D(origins=[origin, origin], vectors=[[0.5 * span[0], 0.0], [0.0, -0.5 * span[1]]],
-                                labels=["posture 1, fPC 1 score", "posture 1, fPC 2 score (up)"],
-                                colors=[GREY, GREY], show_labels=True), static=True)
 
 
 def _log_plane_legend(rec: rr.RecordingStream, entity: str, plane: FloatArray, names: Sequence[str]) -> None:
@@ -454,13 +444,20 @@ def _kernels_tab(report: AnalysisReport) -> rrb.Container:
 
 def _clusters_tab(report: AnalysisReport) -> rrb.Container:
     base = f"{ROOT}/clusters"
-    views: list[rrb.View] = [rrb.Spatial2DView(origin=f"{base}/by_class", name="trials by class (posture 1 fPC 1 "
-                                               "vs fPC 2)"),
-                             rrb.Spatial3DView(origin=f"{ROOT}/scores", name="posture 1 fPC 1-3 scores by class")]
+    plane = cluster_plane(report)
+    low, high = plane.min(axis=0), plane.max(axis=0)
+    span = high - low
+    cloud = rrb.VisualBounds2D(x_range=[low[0] - 0.05 * span[0], high[0] + 0.05 * span[0]],
+                               y_range=[low[1] - 0.05 * span[1], high[1] + 0.05 * span[1]])
+    with_legend = rrb.VisualBounds2D(x_range=[low[0] - 0.05 * span[0], high[0] + 0.4 * span[0]],
+                                     y_range=[low[1] - 0.1 * span[1], high[1] + 0.1 * span[1]])
+    views: list[rrb.View] = [rrb.Spatial2DView(origin=f"{base}/by_class", name="by class: posture 1 fPC 1 (right) "
+                                               "vs fPC 2 (up)", visual_bounds=with_legend),
+                             rrb.Spatial3DView(origin=f"{ROOT}/scores", name="posture 1 fPC 1-3 by class")]
     side: list[rrb.View] = []
-    if report.hierarchy is not None:
-        views.append(rrb.Spatial2DView(origin=f"{base}/kmeans", name="k-means groups on timeline k"))
-        views += [rrb.Spatial2DView(origin=f"{base}/k_{k}", name=f"k = {k}") for k in report.hierarchy.ks]
+    if report.hierarchy is not None:  # the k timeline's entity (/kmeans) stays out: these show every k at once
+        views += [rrb.Spatial2DView(origin=f"{base}/k_{k}", name=f"k-means, k = {k}", visual_bounds=cloud)
+                  for k in report.hierarchy.ks]
         side.append(rrb.TextDocumentView(origin=f"{base}/taxonomy", name="k-means taxonomy"))
     grid = rrb.Grid(*views)
     return rrb.Horizontal(grid, *side, column_shares=[3, 1][: 1 + len(side)], name="clusters")

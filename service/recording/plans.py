@@ -55,7 +55,7 @@ if TYPE_CHECKING:
 PLAN_APPLICATION_ID = "fpca-plan"
 PLAN_ROOT = "/plan"
 REAL = "real"
-RESERVED_PLAN_PARTS = (REAL, "constraints", "hand", "legend", "position", "velocity", "skeleton", "nao")
+RESERVED_PLAN_PARTS = (REAL, "constraints")  # the other names sit at the leaves, beside a method
 REAL_COLOUR = GREY
 TARGET_COLOUR: Colour = (255, 255, 255)
 HAND_RADIUS_CM = 0.4
@@ -130,8 +130,8 @@ class PlanLayout:
     def _nao_trajectories(self, animated: list[str]) -> dict[str, FloatArray]:
         """NAO joint angles per animated method: the plans themselves when they are NAO's joints, else the trial's
         arm retargeted (recorded and planned) when it has a skeleton."""
-        if tuple(self.names) == tuple(NAO_JOINT_NAMES):
-            return {m: self.trajectories[m] for m in animated}
+        if tuple(self.names) == tuple(NAO_JOINT_NAMES):  # NAO's own plans: every one side by side (up to 3)
+            return {m: self.trajectories[m] for m in list(self.trajectories)[:3]}
         if not self.skeleton or self.trial is None:
             return {}
         from fpca.io.arm_export import motion_with_arm_dof
