@@ -148,5 +148,6 @@ def test_fpca_view_serves_the_web_viewer_on_loopback_only(tmp_path: Path) -> Non
 def test_plan_remote_with_rerun_is_refused_with_the_way_to_record(tmp_path: Path) -> None:
     done = subprocess.run([sys.executable, "-m", "service.cli", "plan", "default", "--remote", "http://127.0.0.1:9",
                            "--n-frames", "10", "--start", "0,0,0,0", "--end", "0,0,0,0",
-                           "--rerun", str(tmp_path / "p.rrd")], cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=120)
+                           "--rerun", str(tmp_path / "p.rrd")], cwd=PROJECT_ROOT, capture_output=True, text=True,
+                          timeout=120)
     assert done.returncode == 2 and '"record": true' in done.stderr
