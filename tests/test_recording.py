@@ -206,7 +206,8 @@ def test_posture_variance_is_labelled_by_posture_and_loadings_by_dof(
     assert labels[0] == f"posture 1: {report.posture_table[0].variance_ratio:.1%}"
     loading = report.kernels.pooled_.postures[0]
     labels = static_column(store, "/analysis/pca/postures/posture_0", "Boxes2D:labels")
-    assert labels == [f"{d}: {v:+.2f}" for d, v in zip(report.kernels.pooled_.dof_names, loading, strict=True)]
+    names = [d.replace("_", " ") for d in report.kernels.pooled_.dof_names]
+    assert labels == [f"{d}: {v:+.2f}" for d, v in zip(names, loading, strict=True)]
 
 
 def test_bar_charts_hold_the_variance_ratios_and_recovery_error(

@@ -12,6 +12,7 @@ pytest.importorskip("datafusion", reason="reading an .rrd back needs rerun-sdk[c
 
 from rerun.chunk import ChunkStore, RrdReader  # noqa: E402
 from test_recording import frame_series, static_column  # noqa: E402
+from test_recording import test_rerun_cli_verifies_the_file as verify_with_rerun_cli  # noqa: E402
 
 from fpca.datasets.bandai import load_bandai  # noqa: E402
 from fpca.errors import InputError  # noqa: E402
@@ -293,3 +294,7 @@ def test_nao_task_recording_moves_naos_arm_with_each_plan(split: tuple[MotionSet
                                    atol=1e-2)  # mm, float32
     markers = store.reader(index="frame", contents=f"{base}/velocity/RShoulderPitch/constraints").to_pandas()
     assert sorted(markers["frame"]) == sorted(tasks["velocity"].frames)
+
+
+def test_rerun_cli_verifies_the_plan_file(rrd: Path, tmp_path: Path) -> None:
+    verify_with_rerun_cli(rrd, tmp_path)

@@ -425,7 +425,8 @@ def _fpca_tab(report: AnalysisReport) -> rrb.Container:
                 rrb.TimeSeriesView(origin=f"{base}/posture_{k}/harmonic_{h}",
                                    name=f"P{k + 1} fPC {h + 1} ({100 * pk.explained_variance_ratio[h]:.0f}%)",
                                    plot_legend=_no_legend()) for h in range(n)]
-            views.append(rrb.BarChartView(origin=f"{base}/posture_{k}/variance", name=f"P{k + 1} variance by fPC"))
+            views.append(rrb.BarChartView(origin=f"{base}/posture_{k}/variance", name=f"P{k + 1} variance by fPC",
+                                         plot_legend=_no_legend()))
             rows.append(rrb.Horizontal(*views))
         per_group.append(rrb.Vertical(*rows, name=g))
     return rrb.Tabs(*per_group, name="functional PCA")
@@ -433,12 +434,14 @@ def _fpca_tab(report: AnalysisReport) -> rrb.Container:
 
 def _kernels_tab(report: AnalysisReport) -> rrb.Container:
     pooled = report.kernels.pooled_
+    unit = "/".join(dict.fromkeys(pooled.units))
     views = [rrb.TimeSeriesView(origin=f"{ROOT}/kernels/recovery/{rr.escape_entity_path_part(d)}",
                                 name=f"{d}: recovered with 1, 2, 5, all fPCs", plot_legend=rrb.PlotLegend(
                                     corner=rrb.Corner2D.LeftTop, visible=j == 0))
              for j, d in enumerate(pooled.dof_names)]
     return rrb.Vertical(rrb.Grid(*views), rrb.BarChartView(origin=f"{ROOT}/recovery_error",
-                                                           name="mean RMS recovery error by fPCs per posture"),
+                                                           name=f"mean RMS recovery error ({unit}) by fPCs per posture",
+                                                           plot_legend=_no_legend()),
                         row_shares=[3, 1], name="motion kernels")
 
 

@@ -130,11 +130,15 @@ def log_posture_skeletons(rec: rr.RecordingStream, base: str, postures: Principa
         group = f"{base}/posture_{k}"
         rec.log(group, rr.Transform3D(translation=[k * POSTURE_SPACING_CM, 0.0, 0.0]), static=True)
         sd = float(np.sqrt(max(variance, 0.0)))
+        arm_bones = [b for b, (_, child) in enumerate(bones(still))
+                     if still.skeleton.joints[child].name in (arm.upper_arm, arm.forearm, arm.hand)]
         for pose, dof, body_colour in (("mean", mean, GREY), ("plus", mean + 2 * sd * direction, PLUS),
                                        ("minus", mean - 2 * sd * direction, MINUS)):
             posed = motion_with_arm_dof(still, dof[None, :], arm)
             positions = _centred(joint_positions(posed), posed)
             strips = bone_strips(posed, positions)[0]
+            if pose != "mean":  # the body is the same: only the arm moves along the posture
+                strips = strips[arm_bones]
             rec.log(f"{group}/{pose}", rr.LineStrips3D(list(strips), colors=[body_colour], radii=BONE_RADIUS_CM),
                     static=True)
         rec.log(f"{group}/name", rr.Points3D([[0.0, 200.0, 0.0]], labels=[f"posture {k + 1}"], radii=0.1,

@@ -30,6 +30,7 @@ Colour = tuple[int, int, int]
 PALETTE: tuple[Colour, ...] = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
                                (140, 86, 75), (227, 119, 194), (188, 189, 34), (23, 190, 207), (127, 127, 127))
 GREY: Colour = (200, 200, 200)
+BAR_STEP = 1.5  # bar centres apart, in bar widths (1.0): room for the labels under them
 
 
 def colour(index: int) -> Colour:
@@ -185,11 +186,11 @@ def log_labelled_bars(rec: rr.RecordingStream, entity: str, values: FloatArray, 
     ``{entity}/values`` for readers of the file."""
     values = np.asarray(values, dtype=np.float64)
     n = values.size
-    scale = 0.6 * n / max(float(np.abs(values).max()), 1e-12)  # the chart about as tall as 0.6 x its width
+    scale = 0.6 * n * BAR_STEP / max(float(np.abs(values).max()), 1e-12)  # about as tall as 0.6 x its width
     heights = values * scale
-    centres = np.column_stack([np.arange(n, dtype=np.float64), -heights / 2])  # 2D views point y down
-    half = np.column_stack([np.full(n, 0.4), np.maximum(np.abs(heights) / 2, 1e-3)])
-    text = [f"{lab}: {value_format.format(v)}" for lab, v in zip(labels, values, strict=True)]
+    centres = np.column_stack([BAR_STEP * np.arange(n, dtype=np.float64), -heights / 2])  # 2D views point y down
+    half = np.column_stack([np.full(n, 0.5), np.maximum(np.abs(heights) / 2, 1e-3)])
+    text = [f"{lab.replace('_', ' ')}: {value_format.format(v)}" for lab, v in zip(labels, values, strict=True)]
     rec.log(entity, rr.Boxes2D(centers=centres, half_sizes=half, colors=list(colours or [colour(0)] * n), labels=text,
                                show_labels=True), static=True)
     rec.log(f"{entity}/values", rr.BarChart(values), static=True)
@@ -198,8 +199,8 @@ def log_labelled_bars(rec: rr.RecordingStream, entity: str, values: FloatArray, 
 def bars_view(entity: str, n: int, values: FloatArray, name: str) -> rrb.Spatial2DView:
     """The 2D view that frames :func:`log_labelled_bars`' chart."""
     values = np.asarray(values, dtype=np.float64)
-    scale = 0.6 * n / max(float(np.abs(values).max()), 1e-12)
+    scale = 0.6 * n * BAR_STEP / max(float(np.abs(values).max()), 1e-12)
     top, bottom = float(-max(values.max(), 0.0) * scale), float(-min(values.min(), 0.0) * scale)
-    pad = 0.15 * n
-    bounds = rrb.VisualBounds2D(x_range=[-0.7, n - 0.3], y_range=[top - pad, bottom + pad])
+    pad = 0.2 * n * BAR_STEP
+    bounds = rrb.VisualBounds2D(x_range=[-0.8, BAR_STEP * (n - 1) + 0.8], y_range=[top - 0.5 * pad, bottom + pad])
     return rrb.Spatial2DView(origin=entity, contents=["$origin"], name=name, visual_bounds=bounds)
