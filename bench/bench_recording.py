@@ -26,13 +26,15 @@ from timing import median_seconds  # noqa: E402
 
 from fpca.analysis import AnalysisConfig, analyze, preprocess  # noqa: E402
 from fpca.datasets.bandai import load_bandai  # noqa: E402
-from service.demo import demo_evaluation, demo_nao_task, novel_motion  # noqa: E402
+from fpca.planning.evaluation import evaluate, holdout_split  # noqa: E402
+from service.demo import demo_nao_task, novel_motion  # noqa: E402
 from service.recording import (  # noqa: E402
     APPLICATION_ID,
     PLAN_APPLICATION_ID,
     analysis_blueprint,
     make_recording,
     record_analysis,
+    record_evaluation_trial,
 )
 from service.recording.plans import evaluation_layout  # noqa: E402
 
@@ -68,8 +70,10 @@ def main() -> int:
         t_ours = median_seconds(ours, 3, warmup=False)
         t_naive = median_seconds(per_frame, 1, warmup=False)
         analysis_blueprint(report, prepared, ms).save(APPLICATION_ID, tmp / "analysis.rbl")
-        evaluation, _, test = demo_evaluation(ms, tmp)
-        evaluation_layout(evaluation.trials[0], test[0]).blueprint().save(PLAN_APPLICATION_ID, tmp / "trial.rbl")
+        train, test = holdout_split(ms, 0.3, 0)
+        trial_evaluation = evaluate(train, test.subset([0])).trials[0]  # one held-out trial, as the demo records
+        record_evaluation_trial(trial_evaluation, test[0], tmp / f"evaluation_{test[0].name}.rrd")
+        evaluation_layout(trial_evaluation, test[0]).blueprint().save(PLAN_APPLICATION_ID, tmp / "trial.rbl")
         novel_motion(ms, tmp)
         demo_nao_task(ms, tmp)
         sizes = {"analysis": (tmp / "analysis.rrd", tmp / "analysis.rbl")}

@@ -85,8 +85,8 @@ def shoot(files: list[Path], png: Path, tries: int = 6, budget_ms: int = 150_000
 
 def rendered(png: Path) -> bool:
     """Whether the capture shows the recording as its blueprint lays it out: not the loading logo (a small file),
-    and no longer the start-up screen, whose source list (left, with the selected recording as a wide blue bar)
-    the blueprint collapses once it is applied."""
+    no longer the start-up screen, whose source list (left, with the selected recording as a wide blue bar)
+    the blueprint collapses once it is applied, and not caught fading in (the logo top left is black then)."""
     if not png.exists() or png.stat().st_size < MIN_PNG_BYTES:
         return False
     from PIL import Image
@@ -95,10 +95,11 @@ def rendered(png: Path) -> bool:
         rgb = image.convert("RGB")
         blue = sum(1 for x in range(15, 185) for y in range(138, 152)
                    if (lambda p: p[2] > 180 and p[0] < 90)(rgb.getpixel((x, y))))
-    return blue < 500
+        logo = min(min(rgb.getpixel((x, y))) for x in range(14, 75) for y in range(10, 28))
+    return blue < 500 and logo < 80
 
 
-def record_everything(work: Path, styles: list[str] | None, repetitions: int) -> dict[str, Path]:
+def record_everything(work: Path, styles: list[str] | None, repetitions: int, plans: bool = True) -> dict[str, Path]:
     """The recordings the screenshots show: analysis (+ one blueprint per tab), evaluation trial, plan, NAO task."""
     from fpca.analysis import AnalysisConfig, analyze, preprocess
     from fpca.datasets.bandai import load_bandai
@@ -115,6 +116,8 @@ def record_everything(work: Path, styles: list[str] | None, repetitions: int) ->
         rbl = work / f"analysis_{tab.replace(' ', '_')}.rbl"
         analysis_blueprint(report, prepared, ms, active_tab=tab).save(APPLICATION_ID, rbl)
         out[f"analysis:{tab}"] = rbl
+    if not plans:
+        return {k: v for k, v in out.items() if v is not None}
     _, _, test = demo_evaluation(ms, work)
     out["evaluation"] = work / f"evaluation_{test[0].name}.rrd"
     out["plan"] = Path(novel_motion(ms, work)["bvh"]).with_suffix(".rrd")
@@ -139,7 +142,8 @@ def main() -> int:
                   for r in work.glob("analysis_*.rbl")}
         files |= {"evaluation": next(work.glob("evaluation_*.rrd")), "plan": next(work.glob("novel_*.rrd"))}
     else:
-        files = record_everything(work, args.styles, args.repetitions)
+        only_analysis = bool(args.only) and all(name.startswith("analysis") for name in args.only)
+        files = record_everything(work, args.styles, args.repetitions, plans=not only_analysis)
     shots = {name: [files["analysis"], rbl] for name, rbl in files.items() if name.startswith("analysis:")}
     shots |= {name: [files[name]] for name in ("evaluation", "plan", "nao") if name in files}
     for name, inputs in shots.items():

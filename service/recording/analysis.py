@@ -111,7 +111,7 @@ def log_analysis(stream: rr.RecordingStream, report: AnalysisReport, prepared: M
     log_motion_kernels(stream, report.kernels.pooled_, report.kernels.grid_, POOLED)
     for label, kernels in report.kernels.classes_.items():
         log_motion_kernels(stream, kernels, report.kernels.grid_, label)
-    log_recovery(stream, report)
+    log_recovery(stream, report, prepared)
     log_scores(stream, report)
     log_clusters(stream, report)
     log_recognition(stream, report)
@@ -246,19 +246,25 @@ def log_motion_kernels(rec: rr.RecordingStream, kernels: ClassKernels, grid: Flo
                 static=True)
 
 
-def log_recovery(rec: rr.RecordingStream, report: AnalysisReport, trial: int = 0) -> None:
-    """One trial and its recovery with 1, 2, 5 and all harmonics per posture, per DOF (thesis fig. 5.1); and the
-    mean RMS recovery error (DOF units) for 0..n harmonics."""
+def log_recovery(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSet | None = None,
+                 trial: int = 0) -> None:
+    """One trial (grey, when ``prepared`` holds it) and its recovery with 1, 2, 5 and all harmonics per posture,
+    per DOF (thesis fig. 5.1); and the mean RMS recovery error (DOF units) for 0..n harmonics."""
     kernels = report.kernels
     pooled, grid = kernels.pooled_, kernels.grid_
     counts = [n for n in RECOVERY_HARMONICS if n < pooled.n_harmonics] + [pooled.n_harmonics]
     recovered = np.stack([pooled.trajectories(kernels.scores_[trial], grid, n_harmonics=n) for n in counts])
     name = kernels.trial_names_[trial]
+    original = next((t for t in prepared or () if t.name == name and t.n_frames == grid.size), None)
     for j, dof in enumerate(pooled.dof_names):
         curves = recovered[:, :, j].T  # (n_frames, len(counts))
-        send_curves(rec, f"{ROOT}/kernels/recovery/{rr.escape_entity_path_part(dof)}", curves,
-                    [f"{name}: {n} harmonic{'s' if n > 1 else ''}" for n in counts],
-                    [colour(i + 1) for i in range(len(counts))], widths=[1.5] * len(counts))
+        names = [f"{n} fPC{'s' if n > 1 else ''}" for n in counts]
+        colours = [colour(i + 1) for i in range(len(counts))]
+        if original is not None:
+            curves = np.column_stack([original.data[:, j], curves])
+            names, colours = [name, *names], [GREY, *colours]
+        send_curves(rec, f"{ROOT}/kernels/recovery/{rr.escape_entity_path_part(dof)}", curves, names, colours,
+                    widths=[1.5] * curves.shape[1])
     error = report.recovery_error
     rec.log(f"{ROOT}/recovery_error", rr.BarChart(error, abscissa=np.arange(error.size)), static=True)
 
