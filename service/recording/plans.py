@@ -57,7 +57,7 @@ PLAN_ROOT = "/plan"
 REAL = "real"
 RESERVED_PLAN_PARTS = (REAL, "constraints")  # the other names sit at the leaves, beside a method
 REAL_COLOUR = GREY
-TARGET_COLOUR: Colour = (255, 255, 255)
+TARGET_COLOUR: Colour = (0, 0, 0)
 HAND_RADIUS_CM = 0.4
 
 
@@ -143,6 +143,11 @@ class PlanLayout:
         return {m: retarget(motion if x is None else motion_with_arm_dof(motion, x, arm), arm).q
                 for m, x in self.skeleton.items()}
 
+    @property
+    def legend_columns(self) -> int:
+        """Methods and the target marker in two rows (the legend view is wide and short)."""
+        return max(1, -(-(len(self.colours) + 1) // 2))
+
     # ------------------------------------------------------------------------------------------- logging
 
     def log(self, stream: rr.RecordingStream) -> None:
@@ -160,7 +165,7 @@ class PlanLayout:
                 send_markers(stream, f"{base}/{quantity}/{rr.escape_entity_path_part(dof)}/constraints", list(frames),
                              list(targets), n_frames, "constraint targets", TARGET_COLOUR, self.frame_rate)
         log_legend(stream, f"{base}/legend", [*self.colours, "constraint target"],
-                   [*self.colours.values(), TARGET_COLOUR])
+                   [*self.colours.values(), TARGET_COLOUR], columns=self.legend_columns)
         if self.residuals:
             stream.log(f"{base}/constraints", rr.TextDocument(_residual_table(self.residuals, self.achieved_by),
                                                               media_type=rr.MediaType.MARKDOWN), static=True)
@@ -215,7 +220,8 @@ class PlanLayout:
             bodies.append(rrb.Spatial3DView(origin=f"{self.base}/nao", name="NAO arm: " + " | ".join(self.nao)))
         if self.hands:
             bodies.append(rrb.Spatial3DView(origin=f"{self.base}/hand", name="hand paths (cm)"))
-        side: list[rrb.View | rrb.Container] = [legend_view(f"{self.base}/legend", len(self.colours) + 1, "methods")]
+        side: list[rrb.View | rrb.Container] = [legend_view(f"{self.base}/legend", len(self.colours) + 1, "methods",
+                                                            self.legend_columns)]
         if bodies:
             side.append(rrb.Horizontal(*bodies) if len(bodies) <= 2 else rrb.Grid(*bodies, grid_columns=2))
         if self.residuals:

@@ -29,7 +29,8 @@ Colour = tuple[int, int, int]
 # Tableau 10: ten hues people tell apart on the viewer's dark background (grey stays for the recording).
 PALETTE: tuple[Colour, ...] = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
                                (140, 86, 75), (227, 119, 194), (188, 189, 34), (23, 190, 207), (127, 127, 127))
-GREY: Colour = (200, 200, 200)
+GREY: Colour = (128, 128, 128)  # readable on the viewer's light and dark themes
+LEGEND_STEP_X, LEGEND_STEP_Y = 2.0, 1.0  # legend entries apart, in the legend view's units
 BAR_STEP = 1.5  # bar centres apart, in bar widths (1.0): room for the labels under them
 
 
@@ -164,19 +165,23 @@ def time_columns(frames: Sequence[int] | np.ndarray, n_frames: int,
     return out
 
 
-def log_legend(rec: rr.RecordingStream, entity: str, names: Sequence[str], colours: Sequence[Colour]) -> None:
-    """A legend drawn as a column of coloured, labelled dots (for a small 2D view beside the plots): the plots
-    themselves keep no legend, so nothing covers the curves."""
+def log_legend(rec: rr.RecordingStream, entity: str, names: Sequence[str], colours: Sequence[Colour],
+               columns: int = 1) -> None:
+    """A legend drawn as coloured, labelled dots in ``columns`` columns (for a small 2D view beside the plots):
+    the plots themselves keep no legend, so nothing covers the curves."""
     n = len(names)
-    rec.log(entity, rr.Points2D(np.column_stack([np.zeros(n), np.arange(n, dtype=np.float64)]), radii=0.3,
-                                colors=list(colours), labels=list(names), show_labels=True), static=True)
+    i = np.arange(n)
+    positions = np.column_stack([LEGEND_STEP_X * (i % columns), LEGEND_STEP_Y * (i // columns)]).astype(np.float64)
+    rec.log(entity, rr.Points2D(positions, radii=0.12, colors=list(colours), labels=list(names), show_labels=True),
+            static=True)
 
 
-def legend_view(entity: str, n: int, name: str = "legend") -> rrb.Spatial2DView:
-    """The 2D view framing :func:`log_legend`'s column (labels are centred under their dots)."""
-    half_width = 2.5
+def legend_view(entity: str, n: int, name: str = "legend", columns: int = 1) -> rrb.Spatial2DView:
+    """The 2D view framing :func:`log_legend`'s grid (labels are centred under their dots)."""
+    rows = -(-n // columns)
     return rrb.Spatial2DView(origin=entity, name=name, visual_bounds=rrb.VisualBounds2D(
-        x_range=[-half_width, half_width], y_range=[-0.7, n - 0.1]))
+        x_range=[-LEGEND_STEP_X / 2, LEGEND_STEP_X * (columns - 0.5)],
+        y_range=[-0.4 * LEGEND_STEP_Y, LEGEND_STEP_Y * (rows - 0.2)]))
 
 
 def log_labelled_bars(rec: rr.RecordingStream, entity: str, values: FloatArray, labels: Sequence[str],
