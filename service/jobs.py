@@ -174,7 +174,7 @@ def run_report(job_id: str, spec: dict[str, Any], send: Send) -> None:
     lap("analysis")
     send(("report", job_id, report.to_dict(), dict(stages)))
     progress("recording", 0.9, force=True)
-    recording = analysis_recording_bytes(report, preprocess(ms, config))
+    recording = analysis_recording_bytes(report, preprocess(ms, config), raw=ms)
     lap("recording")
     send(("recording", job_id, recording, dict(stages)))
     send(("done", job_id, dict(stages)))
