@@ -15,6 +15,7 @@ from fpca.errors import InputError
 
 if TYPE_CHECKING:
     from fpca.io.arm import ArmSelection
+    from service.recording import RecordingTarget
 
 _N = TypeVar("_N", int, float)
 
@@ -69,3 +70,22 @@ def arm_selection(ns: argparse.Namespace) -> ArmSelection:
     from fpca.io.arm import ArmSelection
 
     return ArmSelection(arm=ns.arm, side=ns.side, unit=ns.unit)
+
+
+def add_recording_options(parser: argparse.ArgumentParser, what: str, default: str | None = None) -> None:
+    """``--rerun PATH|URL`` and ``--spawn``: where the Rerun recording of ``what`` goes."""
+    where = f" (default {default})" if default else ""
+    parser.add_argument("--rerun", metavar="PATH|URL",
+                        help=f"Rerun recording of {what}: an .rrd file to write{where}, or a viewer to stream to live "
+                        "(rerun+http://HOST:PORT/proxy, e.g. `fpca view` or `rerun --serve-grpc`)")
+    parser.add_argument("--spawn", action="store_true", help=f"stream the recording of {what} to a Rerun viewer "
+                        "spawned for it (the native viewer; needs a display)")
+
+
+def recording_target(where: str | None, spawn: bool) -> RecordingTarget | None:
+    """The destination ``--rerun`` / ``--spawn`` name, checked (None when neither was given)."""
+    if where is None and not spawn:
+        return None
+    from service.recording import RecordingTarget
+
+    return RecordingTarget.parse(where, spawn)
