@@ -17,12 +17,10 @@ import warnings
 from collections.abc import Iterator
 from pathlib import Path
 
+import datafusion  # noqa: F401,E402  (rerun-sdk[catalog]: RrdReader reads the .rrd back)
 import httpx
 import numpy as np
 import pytest
-
-pytest.importorskip("datafusion", reason="reading an .rrd back needs rerun-sdk[catalog]")
-
 import rerun as rr  # noqa: E402
 from rerun.chunk import ChunkStore, RrdReader  # noqa: E402
 from service_process import PROJECT_ROOT, ServiceProcess, free_port, wait_until  # noqa: E402

@@ -9,12 +9,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import datafusion  # noqa: F401,E402  (rerun-sdk[catalog]: RrdReader reads the .rrd back)
 import numpy as np
 import pytest
-
-pytest.importorskip("rerun")
-pytest.importorskip("datafusion", reason="reading an .rrd back needs rerun-sdk[catalog]")
-
 import rerun as rr  # noqa: E402
 from rerun.chunk import ChunkStore, RrdReader  # noqa: E402
 
@@ -247,7 +244,7 @@ def test_recognition_table_is_a_text_document(store: ChunkStore,
 def test_rerun_cli_verifies_the_file(rrd: Path, tmp_path: Path) -> None:
     cli = RERUN_CLI if RERUN_CLI.exists() else shutil.which("rerun")
     if cli is None:
-        pytest.skip("rerun CLI not installed")
+        pytest.fail(f"the rerun CLI is not installed next to this interpreter: {RERUN_CLI}")
     # A fresh config dir: a first session sends no usage data, and the user's settings stay untouched.
     env = {**os.environ, "XDG_CONFIG_HOME": str(tmp_path / "config"), "XDG_DATA_HOME": str(tmp_path / "data")}
     done = subprocess.run([str(cli), "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=60, env=env)

@@ -4,12 +4,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import datafusion  # noqa: F401,E402  (rerun-sdk[catalog]: RrdReader reads the .rrd back)
 import numpy as np
 import pytest
-
-pytest.importorskip("rerun")
-pytest.importorskip("datafusion", reason="reading an .rrd back needs rerun-sdk[catalog]")
-
+import rerun  # noqa: F401,E402  (a declared dependency: missing means failing, not skipping)
 from rerun.chunk import ChunkStore, RrdReader  # noqa: E402
 from test_recording import frame_series, static_column  # noqa: E402
 from test_recording import test_rerun_cli_verifies_the_file as verify_with_rerun_cli  # noqa: E402
