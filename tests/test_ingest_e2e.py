@@ -11,7 +11,6 @@ import queue
 import subprocess
 import sys
 import urllib.request
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -20,7 +19,13 @@ import pytest
 import zenoh
 from ingest_rig import post_json
 from live_viewer import SavingViewer
-from service_process import PROJECT_ROOT, ServiceProcess, http_json, start_with_kernel_set, wait_until
+from service_process import (
+    PROJECT_ROOT,
+    ServiceProcess,
+    http_json,
+    served_kernel_set,  # the fixture
+    wait_until,
+)
 
 from clients.zenoh_client import zenoh_config
 from fpca.io.arm import read_arm_trial
@@ -30,13 +35,7 @@ STYLES = (("normal", 4), ("elderly", 3), ("active", 3))
 DATASET = "lab-e2e"
 
 
-@pytest.fixture(scope="module")
-def served(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[ServiceProcess]:
-    svc = start_with_kernel_set(tmp_path_factory.mktemp("fpca-home"), data_root)
-    try:
-        yield svc
-    finally:
-        svc.stop()
+served = served_kernel_set  # a live service over a store with default@1
 
 
 @pytest.fixture(scope="module")

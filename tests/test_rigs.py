@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from rigs.make_rigs import EXPECTED
 
 from fpca.datasets.bandai import list_bandai
 from fpca.errors import InputError
@@ -26,14 +27,7 @@ from fpca.planning.evaluation import hand_positions
 
 RIGS = Path(__file__).parent / "rigs"
 SIDE_SPELLINGS = {"right": {"S": "R", "Side": "Right"}, "left": {"S": "L", "Side": "Left"}}
-EXPECTED = {
-    "bandai": ("Shoulder_{S}", "UpperArm_{S}", "LowerArm_{S}", "Hand_{S}"),
-    "cmu": ("{Side}Shoulder", "{Side}Arm", "{Side}ForeArm", "{Side}Hand"),
-    "mixamo": ("mixamorig:{Side}Shoulder", "mixamorig:{Side}Arm", "mixamorig:{Side}ForeArm", "mixamorig:{Side}Hand"),
-    "collar": ("{Side}Collar", "{Side}Shoulder", "{Side}Elbow", "{Side}Wrist"),
-    "zup": ("Bip01 {S} Clavicle", "Bip01 {S} UpperArm", "Bip01 {S} Forearm", "Bip01 {S} Hand"),
-    "metres": ("{S}Shoulder", "{S}UArm", "{S}FArm", "{S}Hand"),
-}
+# EXPECTED: the chain a user of each rig would name, written beside the rig it describes (not by the search).
 UP = {"bandai": "Y", "cmu": "Y", "mixamo": "Y", "collar": "Y", "zup": "Z", "metres": "Y"}
 UNIT = {"bandai": "cm", "cmu": "in", "mixamo": "cm", "collar": "cm", "zup": "cm", "metres": "m"}
 CM_PER = {"cm": 1.0, "in": 2.54, "m": 100.0}
