@@ -179,7 +179,8 @@ class KernelSet:
             header = json.loads(bytes(arrays.pop("header")).decode())
         except (ValueError, KeyError, OSError, EOFError, json.JSONDecodeError, zipfile.BadZipFile,
                 zlib.error) as exc:
-            if "allow_pickle" in str(exc):  # numpy refused an object array: it would run a pickle
+            if "allow_pickle" in str(exc) and data[:4] == b"PK\x03\x04":  # an .npz holding an object array
+                # (numpy also says allow_pickle of any non-.npz bytes: those are simply not a kernel set)
                 raise InputError("refused: the file holds object arrays (Python pickles), which are never loaded; "
                                  "a kernel set holds numeric arrays only", source=source) from None
             raise InputError(f"not a kernel set file, or a truncated one ({type(exc).__name__}: {exc})",

@@ -211,3 +211,10 @@ def test_side_by_side_with_different_frame_counts_names_them(trials: list[BvhMot
     assert a.n_frames != b.n_frames
     with pytest.raises(InputError, match=rf"'real' has {a.n_frames}.*'other' has {b.n_frames}"):
         side_by_side({"real": a, "other": b})
+
+
+def test_side_by_side_refuses_names_that_collide_once_reduced_to_identifiers(trials: list[BvhMotion]) -> None:
+    ref = trials[0]
+    with pytest.raises(InputError, match="not distinct once reduced") as info:
+        side_by_side({"plan a": ref, "plan-a": ref})  # both become the joint prefix "plan_a_"
+    assert info.value.field == "motions"

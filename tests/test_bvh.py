@@ -233,3 +233,20 @@ def test_malformed_bvh_gives_our_error_naming_file_and_problem(name: str) -> Non
 def test_missing_file_is_an_input_error(tmp_path: Path) -> None:
     with pytest.raises(InputError, match="file not found"):
         read_bvh(tmp_path / "nope.bvh")
+
+
+def test_an_empty_file_is_an_error_on_its_first_line() -> None:
+    with pytest.raises(InputError) as info:
+        parse_bvh("", source="empty.bvh")
+    assert info.value.line == 1 and "empty.bvh" in str(info.value)
+
+
+def test_a_joint_name_with_spaces_is_read_whole_when_its_brace_shares_the_line() -> None:
+    text = SMALL.read_text().replace("JOINT Shoulder_R", "JOINT Bip01 R Clavicle", 1)
+    lines = text.splitlines()
+    at = next(i for i, line in enumerate(lines) if "Bip01 R Clavicle" in line)
+    assert lines[at + 1].strip() == "{"
+    lines[at] += " {"  # the brace moved up onto the name's line
+    del lines[at + 1]
+    m = parse_bvh("\n".join(lines), source="spaces.bvh")
+    assert "Bip01 R Clavicle" in m.skeleton.names

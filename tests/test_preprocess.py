@@ -254,6 +254,20 @@ def test_alignment_falls_back_to_pure_python_dtw_with_a_warning(monkeypatch: pyt
         np.testing.assert_array_equal(a, b)
 
 
+@pytest.mark.parametrize("window", [0.0, -0.1, 1.5])
+def test_a_dtw_window_outside_the_unit_interval_is_an_input_error(window: float) -> None:
+    trials = MotionSet([_trial(np.sin(np.linspace(0, 3, 30))[:, None] * [1, 2, 3], name=n) for n in "ab"])
+    with pytest.raises(InputError, match=f"window must be a fraction in \\(0, 1\\] or None, got {window}"):
+        align_to_reference(trials, window=window)
+
+
+@pytest.mark.parametrize("method", ["linear", "akima", "Cubic"])
+def test_an_unknown_resampling_method_is_an_input_error(method: str) -> None:
+    with pytest.raises(InputError, match=f"unknown resampling method '{method}'") as info:
+        length_normalise(_trial(np.zeros((10, 2))), 20, method=method)  # type: ignore[arg-type]
+    assert info.value.field == "method"
+
+
 def test_alignment_requires_length_normalised_trials() -> None:
     a, b = _trial(np.random.default_rng(0).normal(size=(30, 3))), _trial(np.zeros((31, 3)))
     with pytest.raises(InputError, match="length-normalise"):
