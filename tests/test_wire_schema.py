@@ -122,7 +122,7 @@ def test_plan_request_defaults() -> None:
 
 
 @pytest.mark.parametrize("change, field", [
-    ({"n_frames": 1}, "n_frames"), ({"n_frames": 100_001}, "n_frames"), ({"n_frames": 50.0}, "n_frames"),
+    ({"n_frames": 1}, "n_frames"), ({"n_frames": 10_001}, "n_frames"), ({"n_frames": 50.0}, "n_frames"),
     ({"n_frames": True}, "n_frames"), ({"n_frames": "50"}, "n_frames"),
     ({"frame_rate": 0}, "frame_rate"), ({"frame_rate": -1}, "frame_rate"), ({"frame_rate": "30"}, "frame_rate"),
     ({"frame_rate": False}, "frame_rate"), ({"duration": 0.0}, "duration"), ({"duration": True}, "duration"),
@@ -141,11 +141,11 @@ def test_each_bad_plan_field_is_refused_by_name(change: dict[str, Any], field: s
 
 
 def test_plan_request_bounds_that_are_accepted() -> None:
-    doc = {"class": "a.B-9_z", "n_frames": 100_000, "duration": 2.5, "objective": "mix", "weights": [0, 3],
+    doc = {"class": "a.B-9_z", "n_frames": 10_000, "duration": 2.5, "objective": "mix", "weights": [0, 3],
            "joint_limits": [[-1, 1], [-2.5, 0]], "velocity_limits": [0.5, 4], "units": "deg",
            "constraints": [START] * 1000, "record": True}
     r = accepted(PlanRequestIn, doc)
-    assert r.label == "a.B-9_z" and r.n_frames == 100_000 and r.weights == [0.0, 3.0] and r.record is True
+    assert r.label == "a.B-9_z" and r.n_frames == 10_000 and r.weights == [0.0, 3.0] and r.record is True
     assert r.joint_limits == [[-1.0, 1.0], [-2.5, 0.0]] and r.units == "deg" and len(r.constraints) == 1000
     assert accepted(PlanRequestIn, {**GOOD, "joint_limits": "nao"}).joint_limits == "nao"
     assert accepted(PlanRequestIn, {**GOOD, "frame_rate": 0.001}).frame_rate == 0.001
