@@ -214,3 +214,11 @@ def test_load_west_gives_labelled_motion_sets(west_dir: Path, data_root: Path) -
         load_west(west_dir, variant="cooked")  # type: ignore[arg-type]
     with pytest.raises(InputError, match="subject 8 out of range"):
         load_west(west_dir, subjects=8)
+
+
+def test_a_clock_whose_last_sample_lies_far_ahead_is_refused_before_gridding(tmp_path: Path) -> None:
+    t = np.r_[np.arange(10) * 0.01, 1e5]  # 100 Hz (the median spacing), then a last stamp 1e5 s later
+    path = write_csv(tmp_path / "lying.csv", ["time", "a", "b"], np.column_stack([t, np.sin(t), np.cos(t)]))
+    with pytest.raises(InputError, match=r"100000 s at 100 Hz would make 1e\+07 frames; at most 1000000") as info:
+        read_glove_csv(path)
+    assert info.value.field == "time" and "lying.csv" in str(info.value)
