@@ -250,3 +250,9 @@ def test_a_joint_name_with_spaces_is_read_whole_when_its_brace_shares_the_line()
     del lines[at + 1]
     m = parse_bvh("\n".join(lines), source="spaces.bvh")
     assert "Bip01 R Clavicle" in m.skeleton.names
+
+
+def test_a_file_that_starts_at_motion_is_an_error_on_its_first_line() -> None:
+    with pytest.raises(InputError, match="line 1: unexpected end of hierarchy while reading 'HIERARCHY'") as info:
+        parse_bvh("MOTION\nFrames: 1\nFrame Time: 0.1\n0 0 0\n", source="headless.bvh")
+    assert info.value.line == 1
