@@ -7,7 +7,7 @@ recordings root for server-side datasets (as the CLI reads it), ``FPCA_HOST`` / 
 require; required to bind a non-loopback address), ``FPCA_ROLE`` (primary | mirror), ``FPCA_PRIMARY`` (where
 the primary answers, named in a mirror's 409 to a build), upload limits,
 ``FPCA_RERUN_LIVE`` (``HOST:PORT`` of the live Rerun gRPC stream on loopback, default 127.0.0.1:9877; ``none``
-disables it).
+disables it), ``FPCA_INGEST_TIMEOUT_S`` (seconds an ingest trial may stay silent, default 10).
 """
 
 from __future__ import annotations
@@ -61,6 +61,8 @@ class Settings(BaseSettings):
     max_upload_files: int = Field(default=2000, ge=1)
     max_upload_inflated_bytes: int = Field(default=100 * 1024 * 1024, ge=1, description="decompressed, per file")
     max_body_bytes: int = Field(default=4 * 1024 * 1024, ge=1, description="JSON request bodies")
+    ingest_timeout_s: float = Field(default=10.0, gt=0, le=86_400, allow_inf_nan=False,
+                                    description="how long an ingest trial may stay silent before it is incomplete")
     node_id: str = ""
 
     @field_validator("token")

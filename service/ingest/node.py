@@ -10,7 +10,6 @@ transaction for every trial), and stops trials that time out or whose publisher'
 from __future__ import annotations
 
 import logging
-import os
 import queue
 import threading
 import time
@@ -33,16 +32,12 @@ MAX_DRAIN = 2000  # messages handled between two clock checks
 _STOP = object()
 
 
-def ingest_timeout() -> float:
-    return float(os.environ.get("FPCA_INGEST_TIMEOUT_S", "10"))
-
-
 class IngestNode:
     """Subscribes, queues, and runs the worker; :meth:`close` ends open trials as incomplete."""
 
     def __init__(self, service: Service, session: Any) -> None:
         self.recorder = recorder_of(service)
-        self.streams = TrialStreams(self.recorder, timeout_s=ingest_timeout(),
+        self.streams = TrialStreams(self.recorder, timeout_s=service.settings.ingest_timeout_s,
                                     max_message_bytes=service.settings.max_body_bytes)
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._session = session
