@@ -1,13 +1,19 @@
 """Load benchmark: plan requests from several client processes over HTTP and Zenoh, for a bounded time, while
 kernel-set builds run; throughput, median, p99, max and errors (targets: zero errors, p99 < 20 ms).
 
-Run ``python bench/bench_load.py [--duration S] [--http-clients N] [--zenoh-clients N] [--json]``. It fills a
-fresh store with ``default@1`` (kernels of the real Bandai normal and elderly raises, built in this process),
-starts ``fpca serve`` on free loopback ports (no default build), then runs the same client processes twice:
+Run ``python bench/bench_load.py [--duration S] [--rate R] [--http-clients N] [--zenoh-clients N] [--json]``.
+It fills a fresh store with ``default@1`` (kernels of the real Bandai normal and elderly raises, built in this
+process), starts ``fpca serve`` on free loopback ports (no default build), then runs the same client processes
+in four phases of ``--duration`` seconds:
 
-1. quiet: ``--duration`` seconds with no job running (the baseline of this run);
-2. loaded: ``--duration`` seconds while builds of all 371 raises run back to back (each POST
+1. quiet, back to back: every client sends its next request as soon as the last is answered. This saturates
+   the service (4 clients on 2 cores): its throughput is the figure, its latency is the queue (Little's law).
+2. builds, back to back: the same while builds of all 371 raises run back to back (each POST
    ``/v1/kernel-sets/load/builds`` with the report, so the build worker and the report worker both compute).
+3. quiet, paced: each client sends ``--rate`` requests per second on a fixed schedule (a robot asking for a
+   plan every 25 ms by default); latency counts from when a request was due, so a client that falls behind
+   pays the wait (no coordinated omission). This is the latency a robot sees: the p99 target applies here.
+4. builds, paced: the same while the builds run.
 
 Each client is its own process (spawned) with its own connection: HTTP clients use one stdlib keep-alive
 connection (POST ``.../plan``), Zenoh clients a client-mode session with a declared querier; every request is
@@ -50,12 +56,15 @@ LOAD_SET = "load"
 
 
 def client_main(transport: str, port: int, endpoint: str, requests: list[bytes], duration: float,
-                start_at: float, out: Any) -> None:
-    """One client process: send plans back to back from ``start_at`` (time.time) for ``duration`` s."""
+                start_at: float, rate: float, offset: float, out: Any) -> None:
+    """One client process: from ``start_at`` (time.time) for ``duration`` s, send plans back to back
+    (``rate`` 0) or ``rate`` per second on a fixed schedule, shifted by ``offset`` periods (clients are not in
+    lockstep: a request per client at the same instant would measure the queue of that burst)."""
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
     latencies: list[float] = []
+    sent_at: list[float] = []  # seconds into the window, to place the slowest requests against the builds
     errors: list[str] = []
     if transport == "http":
         http = Http(port, timeout=30)
@@ -79,27 +88,33 @@ def client_main(transport: str, port: int, endpoint: str, requests: list[bytes],
     i = 0
     while time.time() < end:
         body = requests[i % len(requests)]
+        due = start_at + (i + offset) / rate if rate > 0 else time.time()
         i += 1
-        t0 = time.perf_counter()
+        while (ahead := due - time.time()) > 0:
+            time.sleep(ahead)
         try:
             send(body)
         except Exception as exc:  # noqa: BLE001 - every failure counts as an error
             errors.append(f"{type(exc).__name__}: {exc}"[:200])
-        latencies.append(time.perf_counter() - t0)
-    out.put({"transport": transport, "latencies": latencies, "errors": errors})
+        # from when the request was due, not when it left: a paced client that falls behind counts the wait
+        # (no coordinated omission)
+        latencies.append(time.time() - due)
+        sent_at.append(due - start_at)
+    out.put({"transport": transport, "latencies": latencies, "sent_at": sent_at, "errors": errors})
     if transport != "http":
         query.close()
         session.close()
 
 
 def run_clients(server: Server, requests: list[bytes], n_http: int, n_zenoh: int, duration: float,
-                during: Any = None) -> dict[str, dict[str, Any]]:
+                rate: float = 0.0, during: Any = None) -> dict[str, dict[str, Any]]:
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
     start_at = time.time() + 8.0  # every client connected and warm before the window opens
+    kinds = ["http"] * n_http + ["zenoh"] * n_zenoh
     procs = [ctx.Process(target=client_main, args=(kind, server.port, server.endpoint, requests, duration, start_at,
-                                                   out))
-             for kind in ["http"] * n_http + ["zenoh"] * n_zenoh]
+                                                   rate, k / len(kinds), out))
+             for k, kind in enumerate(kinds)]
     for p in procs:
         p.start()
     if during is not None:
@@ -114,9 +129,12 @@ def run_clients(server: Server, requests: list[bytes], n_http: int, n_zenoh: int
             continue
         lat = np.concatenate([np.asarray(r["latencies"]) for r in mine]) * 1e3
         errors = [e for r in mine for e in r["errors"]]
+        sent_at = np.concatenate([np.asarray(r["sent_at"]) for r in mine])
+        slowest = np.argsort(lat)[::-1][:5]
         by_kind[kind] = {"clients": len(mine), "requests": int(lat.size), "throughput_per_s": lat.size / duration,
                          "median_ms": float(np.median(lat)), "p99_ms": float(np.percentile(lat, 99)),
-                         "max_ms": float(lat.max()), "errors": len(errors), "first_errors": errors[:3]}
+                         "max_ms": float(lat.max()), "errors": len(errors), "first_errors": errors[:3],
+                         "slowest": [(round(float(sent_at[i]), 2), round(float(lat[i]), 1)) for i in slowest]}
     return by_kind
 
 
@@ -167,6 +185,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="seconds per phase (default 20)")
     ap.add_argument("--http-clients", type=int, default=2)
     ap.add_argument("--zenoh-clients", type=int, default=2)
+    ap.add_argument("--rate", type=float, default=40.0,
+                    help="requests/s per client in the paced phases (default 40: one plan every 25 ms)")
     ap.add_argument("--data", default=os.environ.get("FPCA_DATA"))
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
@@ -186,36 +206,45 @@ def main(argv: list[str] | None = None) -> int:
         server.start()
         try:
             wait_for(lambda: Http(server.port, timeout=5).call("GET", "/v1/ready")[0] == 200, 180, "ready", server)
-            quiet = run_clients(server, requests, args.http_clients, args.zenoh_clients, args.duration)
+            phases: dict[str, dict[str, Any]] = {}
             builds: list[dict[str, Any]] = []
-            threads: list[threading.Thread] = []
-            loaded = run_clients(server, requests, args.http_clients, args.zenoh_clients, args.duration,
-                                 during=lambda s, d: threads.append(keep_building(server, s, d, builds)))
-            for t in threads:
-                t.join(900)
+            for rate in (0.0, args.rate):
+                paced = f"{rate:g}/s per client" if rate else "back to back"
+                phases[f"quiet, {paced}"] = run_clients(server, requests, args.http_clients, args.zenoh_clients,
+                                                        args.duration, rate)
+                threads: list[threading.Thread] = []
+                phases[f"builds, {paced}"] = run_clients(
+                    server, requests, args.http_clients, args.zenoh_clients, args.duration, rate,
+                    during=lambda s, d, started=threads: started.append(keep_building(server, s, d, builds)))
+                for t in threads:
+                    t.join(900)
         finally:
             server.stop()
-    report = {"duration_s": args.duration, "quiet": quiet, "during_builds": loaded, "builds": builds,
+    report = {"duration_s": args.duration, "rate_per_client": args.rate, "phases": phases, "builds": builds,
               "target_p99_ms": TARGET_P99_MS}
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
     ran = ", ".join(f"{b.get('state')} in {b.get('seconds', 0):.1f} s" for b in builds) or "none"
     print(f"load: {args.http_clients} HTTP + {args.zenoh_clients} Zenoh client processes, {args.duration:g} s per "
-          f"phase; builds of the 371 raises during the second: {ran}")
-    print(f"{'phase':<14}{'transport':<10}{'requests':>9}{'req/s':>9}{'median ms':>11}{'p99 ms':>9}{'max ms':>9}"
+          f"phase, back to back (saturation: the throughput) and paced at {args.rate:g} requests/s per client "
+          f"(a robot's request rate: the latency); builds of the 371 raises during the 'builds' phases: {ran}")
+    print(f"{'phase':<30}{'transport':<10}{'requests':>9}{'req/s':>9}{'median ms':>11}{'p99 ms':>9}{'max ms':>9}"
           f"{'errors':>8}  p99 target {TARGET_P99_MS:g} ms")
-    for phase, results in (("quiet", quiet), ("during builds", loaded)):
+    for phase, results in phases.items():
         for kind, r in results.items():
             verdict = "met" if r["p99_ms"] < TARGET_P99_MS and r["errors"] == 0 else "MISSED"
-            print(f"{phase:<14}{kind:<10}{r['requests']:>9}{r['throughput_per_s']:>9.0f}{r['median_ms']:>11.2f}"
+            print(f"{phase:<30}{kind:<10}{r['requests']:>9}{r['throughput_per_s']:>9.0f}{r['median_ms']:>11.2f}"
                   f"{r['p99_ms']:>9.2f}{r['max_ms']:>9.1f}{r['errors']:>8}  {verdict}")
+            print("    slowest (s into the window: ms) " + ", ".join(f"{t:.2f}: {ms:.0f}" for t, ms in r["slowest"]))
             for e in r["first_errors"]:
                 print(f"    error: {e}")
-    for kind in loaded:
-        if kind in quiet:
-            print(f"{kind}: p99 during builds / quiet = {loaded[kind]['p99_ms'] / quiet[kind]['p99_ms']:.2f}, "
-                  f"throughput {loaded[kind]['throughput_per_s'] / quiet[kind]['throughput_per_s']:.2f}")
+    names = list(phases)
+    for quiet, loaded in zip(names[::2], names[1::2], strict=True):
+        for kind in phases[loaded]:
+            q, ld = phases[quiet][kind], phases[loaded][kind]
+            print(f"{loaded} / {quiet}, {kind}: p99 {ld['p99_ms'] / q['p99_ms']:.2f}, "
+                  f"throughput {ld['throughput_per_s'] / q['throughput_per_s']:.2f}")
     return 0
 
 

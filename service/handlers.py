@@ -13,6 +13,7 @@ import json
 import math
 import threading
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from typing import TYPE_CHECKING, Any
 
@@ -184,6 +185,18 @@ class Service:
         self.store_problems: list[str] = []
         self.on_plan: Callable[[float], None] | None = None  # told each plan's solve time (metrics)
         self.live: LiveRecording | None = None  # the live Rerun stream, attached by the app
+        # One lane computes every plan and classification, whichever transport asked, first come first served.
+        # Two threads computing at once (the HTTP loop and a Zenoh callback) would share one GIL and each wait
+        # out the other's switch interval: a Zenoh plan took 3x an HTTP one under mixed load (bench_load).
+        self._lane = ThreadPoolExecutor(max_workers=1, thread_name_prefix="fpca-compute")
+
+    def on_lane(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
+        """Run ``fn(*args)`` on the compute lane (plans and classifications queue there in arrival order)."""
+        return self._lane.submit(fn, *args)
+
+    def close(self) -> None:
+        """Finish the queued computations and stop the lane."""
+        self._lane.shutdown(wait=True, cancel_futures=False)
 
     # ------------------------------------------------------------------ events
     def subscribe(self, listener: Listener) -> Callable[[], None]:
@@ -277,9 +290,17 @@ class Service:
 
     def create_version(self, name: str, kernel_set: KernelSet, provenance: dict[str, Any]) -> VersionRow:
         """Store a new version of ``name`` (blob first, then one transaction) and announce it."""
-        blob = self.store.put_blob(kernel_set.to_bytes(), "kernel-set")
-        row = self.store.create_version(name, kernel_set.digest, blob, provenance, kernel_set.summary())
+        row = self.store_version(name, kernel_set.to_bytes(), kernel_set.digest, kernel_set.summary(), provenance)
         self.models.kernel_set(row.digest, lambda: kernel_set)
+        return row
+
+    def store_version(self, name: str, data: bytes, digest: str, summary: dict[str, Any],
+                      provenance: dict[str, Any]) -> VersionRow:
+        """Store a serialised kernel set (``KernelSet.to_bytes``) as a new version and announce it, without
+        parsing it here: a build worker sends it ready, and the digest is checked when the version is first
+        loaded (:meth:`kernel_set_of`), so a build's end holds the GIL for a file write, not for a 1.6 MB parse."""
+        blob = self.store.put_blob(data, "kernel-set")
+        row = self.store.create_version(name, digest, blob, provenance, summary)
         self.publish("version", ref_of(row).model_dump())
         return row
 

@@ -33,7 +33,9 @@ from typing import Any
 
 from service.schemas import BuildOptions, BuildRequestIn, JobOut
 
-PROGRESS_INTERVAL_S = 0.1
+# 4 progress updates a second: each is a store write and an event, and 10 a second raised plan p99 during
+# builds (bench_load)
+PROGRESS_INTERVAL_S = 0.25
 ACTIVE = ("queued", "running")
 Send = Callable[[tuple[Any, ...]], None]
 
@@ -166,7 +168,8 @@ def run_build(job_id: str, spec: dict[str, Any], send: Send) -> None:
                   "analysis": {"kernels": "per class, every principal posture, the class's median length, "
                                           "harmonics capped by the class's trial count", **config.__dict__},
                   "built_at": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()), "stage_times_s": dict(stages)}
-    send(("kernels", job_id, kernel_set.to_bytes(), provenance, dict(stages)))
+    send(("kernels", job_id, kernel_set.to_bytes(), kernel_set.digest, kernel_set.summary(), provenance,
+          dict(stages)))
     send(("done", job_id, dict(stages)))
 
 
@@ -363,12 +366,10 @@ class JobManager:
         elif kind == "failed":
             self._fail(job_id, message[2])
 
-    def _store_version(self, job_id: str, data: bytes, provenance: dict[str, Any], stages: dict[str, float]) -> None:
-        from fpca.kernel_set import KernelSet
-
-        kernel_set = KernelSet.from_bytes(data, source=f"job {job_id}")
+    def _store_version(self, job_id: str, data: bytes, digest: str, summary: dict[str, Any],
+                       provenance: dict[str, Any], stages: dict[str, float]) -> None:
         spec = self._specs[job_id]
-        row = self.service.create_version(spec["name"], kernel_set, provenance)
+        row = self.service.store_version(spec["name"], data, digest, summary, provenance)
         ref = {"name": row.name, "version": row.version, "digest": row.digest}
         self.store.update_job(job_id, stage="stored", progress=0.99, stages=stages, result=ref)
         self._publish(job_id)

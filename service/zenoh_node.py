@@ -65,8 +65,8 @@ class ZenohNode:
         self.session = zenoh.open(zenoh_config(s.zenoh_mode, s.endpoints("listen"), s.endpoints("connect")))
         declare = self.session.declare_queryable
         self._declared += [
-            declare(f"{ROOT}/plan/*/*", self._inline(self._plan, "plan")),
-            declare(f"{ROOT}/classify/*/*", self._inline(self._classify, "classify")),
+            declare(f"{ROOT}/plan/*/*", self._on_lane(self._plan, "plan")),
+            declare(f"{ROOT}/classify/*/*", self._on_lane(self._classify, "classify")),
             declare(f"{ROOT}/kernel-sets", self._pooled(self._kernel_sets, "kernel-sets")),
             declare(f"{ROOT}/kernel-sets/**", self._pooled(self._kernel_sets, "kernel-sets")),
             declare(f"{ROOT}/blobs/*", self._pooled(self._blob, "blobs")),
@@ -123,6 +123,12 @@ class ZenohNode:
     def _inline(self, handler: Callable[[list[str], bytes], bytes], name: str) -> Callable[[Any], None]:
         def callback(query: Any) -> None:
             self._answer(query, handler, name)
+
+        return callback
+
+    def _on_lane(self, handler: Callable[[list[str], bytes], bytes], name: str) -> Callable[[Any], None]:
+        def callback(query: Any) -> None:  # computed on the service's lane, beside the HTTP plans
+            self.service.on_lane(self._answer, query, handler, name)
 
         return callback
 

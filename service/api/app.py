@@ -69,6 +69,7 @@ def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, z
                 manager.close()
             if svc.live is not None:
                 svc.live.close()
+            svc.close()
             store.close()
 
     app = FastAPI(title="fpca motion kernels", version=fpca.__version__, lifespan=lifespan,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Path, Request
@@ -70,7 +71,8 @@ def analysis_recording(name: NameArg, version: VersionArg,
              summary="plan a humanlike trajectory")
 async def plan(request: Request, name: NameArg, version: VersionArg) -> Response:
     svc: Service = request.app.state.service
-    data = svc.plan(name, version, await json_body(request))
+    body = await json_body(request)
+    data = await asyncio.wrap_future(svc.on_lane(svc.plan, name, version, body))
     return Response(data, media_type=JSON)
 
 
@@ -80,7 +82,8 @@ async def plan(request: Request, name: NameArg, version: VersionArg) -> Response
                         422: ERROR_RESPONSES[422]}, summary="the class of one trial")
 async def classify(request: Request, name: NameArg, version: VersionArg) -> Response:
     svc: Service = request.app.state.service
-    result = svc.classify(name, version, await json_body(request))
+    body = await json_body(request)
+    result = await asyncio.wrap_future(svc.on_lane(svc.classify, name, version, body))
     return Response(result.model_dump_json(by_alias=True), media_type=JSON)
 
 
