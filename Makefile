@@ -21,8 +21,8 @@ demo: $(STAMP)
 	$(BIN)/fpca demo
 
 lint: $(STAMP)
-	$(BIN)/ruff check fpca service clients tests bench
-	$(BIN)/mypy fpca service clients
+	$(BIN)/ruff check fpca service clients tests bench tools
+	$(BIN)/mypy fpca service clients bench tools
 
 test: lint
 	$(BIN)/pytest

@@ -65,7 +65,7 @@ def _skfda_fit(t: FloatArray, Y: FloatArray, domain: tuple[float, float], n_basi
 
 def _ours_cold(t: FloatArray, Y: FloatArray, domain: tuple[float, float], n_basis: int, lam: float, k: int) -> None:
     basis = BSplineBasis(n_basis, domain)
-    FunctionalPCA(k).fit(Smoother(basis, t).smooth(Y, lam))
+    FunctionalPCA(n_components=k).fit(Smoother(basis, t).smooth(Y, lam))
 
 
 def compare_fpca(

@@ -353,8 +353,10 @@ def main(argv: list[str] | None = None) -> int:
         cases = [feasible_only(planner, c) for c in build_cases(mk, ck, trials, args.requests, args.n_frames, rng)]
         warped = [feasible_only(warp, c) for c in warp_cases(cases)]
         rows, timings = [], {}
-        for case, used, make in [*((c, planner, lambda: Planner(ck)) for c in cases),
-                                 *((c, warp, lambda: WarpPlanner(phase.amplitude, phase.phase)) for c in warped)]:
+        runs: list[tuple[Any, Planner | WarpPlanner, Callable[[], Planner | WarpPlanner]]]
+        runs = [*((c, planner, lambda: Planner(ck)) for c in cases),
+                *((c, warp, lambda: WarpPlanner(phase.amplitude, phase.phase)) for c in warped)]
+        for case, used, make in runs:
             warm_up(used, case)
             if peer is not None:
                 peer.plan(case.tasks[0].times, case.tasks[0].poses, case.tasks[0].n_frames)  # warm-up

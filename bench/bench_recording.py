@@ -76,7 +76,7 @@ def main() -> int:
         evaluation_layout(trial_evaluation, test[0]).blueprint().save(PLAN_APPLICATION_ID, tmp / "trial.rbl")
         novel_motion(ms, tmp)
         demo_nao_task(ms, tmp)
-        sizes = {"analysis": (tmp / "analysis.rrd", tmp / "analysis.rbl")}
+        sizes: dict[str, tuple[Path, Path | None]] = {"analysis": (tmp / "analysis.rrd", tmp / "analysis.rbl")}
         sizes |= {"evaluation trial": (next(tmp.glob("evaluation_*.rrd")), tmp / "trial.rbl"),
                   "single plan": (next(tmp.glob("novel_*.rrd")), None), "NAO task": (tmp / "nao_task.rrd", None)}
         print(f"{len(prepared)} trials x {data.shape[1]} frames x {data.shape[2]} DOF "

@@ -89,13 +89,14 @@ def rendered(png: Path) -> bool:
     the blueprint collapses once it is applied, and not caught fading in (the logo top left is black then)."""
     if not png.exists() or png.stat().st_size < MIN_PNG_BYTES:
         return False
+    import numpy as np
     from PIL import Image
 
     with Image.open(png) as image:
-        rgb = image.convert("RGB")
-        blue = sum(1 for x in range(15, 185) for y in range(138, 152)
-                   if (lambda p: p[2] > 180 and p[0] < 90)(rgb.getpixel((x, y))))
-        logo = min(min(rgb.getpixel((x, y))) for x in range(14, 75) for y in range(10, 28))
+        rgb = np.asarray(image.convert("RGB"), dtype=np.int64)  # (height, width, 3)
+    bar = rgb[138:152, 15:185]
+    blue = int(np.count_nonzero((bar[..., 2] > 180) & (bar[..., 0] < 90)))
+    logo = int(rgb[10:28, 14:75].min())
     return blue < 500 and logo < 80
 
 

@@ -26,6 +26,7 @@ import time
 import tomllib
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 from cosmic_ray.commands.init import init
 from cosmic_ray.mutating import mutate_and_test
@@ -159,7 +160,7 @@ def key_of(w) -> tuple[str, str, int]:  # noqa: ANN001 - cosmic-ray's WorkItem
     return str(s.module_path), s.operator_name, s.occurrence
 
 
-def load_results(module: str) -> list[dict[str, object]]:
+def load_results(module: str) -> list[dict[str, Any]]:
     path = OUT / f"{module}.json"
     return json.loads(path.read_text()) if path.exists() else []
 
