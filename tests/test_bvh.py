@@ -256,3 +256,16 @@ def test_a_file_that_starts_at_motion_is_an_error_on_its_first_line() -> None:
     with pytest.raises(InputError, match="line 1: unexpected end of hierarchy while reading 'HIERARCHY'") as info:
         parse_bvh("MOTION\nFrames: 1\nFrame Time: 0.1\n0 0 0\n", source="headless.bvh")
     assert info.value.line == 1
+
+
+def test_a_channel_list_longer_than_any_joint_is_cut_one_past_the_maximum() -> None:
+    # a joint has at most 6 channels: reading stops at the 7th name, so a list that lies (100,000 names) costs
+    # 7 tokens and the error says what was declared and what was seen, on the CHANNELS line
+    text = SMALL.read_text()
+    at = text.index("CHANNELS 6")
+    line = text.count("\n", 0, at) + 1
+    end = text.index("\n", at)
+    lying = text[:at] + "CHANNELS 6 " + " ".join(["Xrotation"] * 100_000) + text[end:]
+    with pytest.raises(InputError, match=r"declares 6 channels but lists 7 \(Xrotation( Xrotation){6}\)") as info:
+        parse_bvh(lying, source="lying.bvh")
+    assert info.value.line == line

@@ -20,9 +20,9 @@ from fpca.datasets.bandai import list_bandai
 from fpca.errors import InputError
 from fpca.io.arm import BANDAI_LEFT, BANDAI_RIGHT, ArmJoints, ArmSelection, arm_dof, arm_trial, locate_arm
 from fpca.io.arm_export import motion_with_arm_dof
-from fpca.io.bvh import BvhMotion, forward_kinematics, read_bvh
+from fpca.io.bvh import BvhMotion, forward_kinematics, parse_bvh, read_bvh
 from fpca.io.rig_units import detect_unit
-from fpca.io.skeleton import ArmDetectionError, axis_name, name_tokens
+from fpca.io.skeleton import ArmDetectionError, axis_name, find_arm, mirror_reflection, name_tokens
 from fpca.planning.evaluation import hand_positions
 
 RIGS = Path(__file__).parent / "rigs"
@@ -198,3 +198,27 @@ def test_a_build_reads_the_arm_and_side_its_options_name(tmp_path: Path) -> None
         load_uploaded(files, lambda _sha: RIGS / "ambiguous.bvh", None, None, _arm(BuildOptions()))
     with pytest.raises(ValueError, match="side"):
         BuildOptions.model_validate({"side": "middle"})
+
+
+def _t_pose_arm(side: str, sign: int) -> str:
+    """A clavicle 3 cm beside the chest and an arm stretched along X (world-aligned frames, as CMU's)."""
+    chain = "".join(f"{'  ' * (i + 2)}JOINT {side}{joint}\n{'  ' * (i + 2)}{{\n{'  ' * (i + 3)}OFFSET {sign * x} {y} 0\n"
+                    f"{'  ' * (i + 3)}CHANNELS 3 Zrotation Xrotation Yrotation\n"
+                    for i, (joint, x, y) in enumerate([("Shoulder", 3, 10), ("Arm", 12, 0), ("ForeArm", 28, 0),
+                                                       ("Hand", 25, 0)]))
+    end = f"{'  ' * 6}End Site\n{'  ' * 6}{{\n{'  ' * 7}OFFSET {sign * 8} 0 0\n{'  ' * 6}}}\n"
+    return chain + end + "".join(f"{'  ' * (i + 2)}}}\n" for i in reversed(range(4)))
+
+
+def test_arms_along_one_axis_take_the_reflection_of_the_clavicles_axis() -> None:
+    # T-pose: every bone of both arms lies on X, so diag(-1, 1, 1) and -I both map the right arm's offsets onto
+    # the left's; the clavicles differ along X (+3 vs -3 cm), so diag(-1, 1, 1) is the mirror (docstring)
+    text = ("HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n"
+            "  CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation\n"
+            "  JOINT Chest\n  {\n    OFFSET 0 40 0\n    CHANNELS 3 Zrotation Xrotation Yrotation\n"
+            + _t_pose_arm("Left", 1) + _t_pose_arm("Right", -1)
+            + "  }\n}\nMOTION\nFrames: 2\nFrame Time: 0.0333333\n" + ("0 " * 33 + "\n") * 2)
+    motion = parse_bvh(text, "t_pose.bvh")
+    left, right = find_arm(motion, "left"), find_arm(motion, "right")
+    assert motion.skeleton.joints[left.limb.shoulder].name == "LeftShoulder"
+    assert mirror_reflection(motion, left.limb, right.limb) == (-1.0, 1.0, 1.0)

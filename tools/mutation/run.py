@@ -34,6 +34,7 @@ from cosmic_ray.work_db import WorkDB, use_db
 from cosmic_ray.work_item import TestOutcome, WorkerOutcome
 
 ROOT = Path(__file__).resolve().parents[2]
+KILLED = {"killed", "timeout", "error"}
 HERE = Path(__file__).resolve().parent
 OUT = ROOT / "out" / "mutation"
 
@@ -51,9 +52,9 @@ class Mutant:
     equivalent: str = ""  # the reason, when listed in equivalent.toml
 
 
-def scratch_copy() -> Path:
-    """The tracked and untracked-but-not-ignored files of the work tree, copied to out/mutation/tree."""
-    tree = OUT / "tree"
+def scratch_copy(name: str = "tree") -> Path:
+    """The tracked and untracked-but-not-ignored files of the work tree, copied to out/mutation/{name}."""
+    tree = OUT / name
     shutil.rmtree(tree, ignore_errors=True)
     listed = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT, check=True,
                             capture_output=True).stdout.decode().split("\0")
@@ -140,6 +141,12 @@ def run_module(module: str, targets: dict[str, list[str]], settings: dict, args:
             print(f"[{module}] time budget spent: {len(chosen) - i} mutants not run", flush=True)
             break
         spec = w.mutations[0]
+        known = previous.get(key_of(w))
+        if args.keep_killed and known is not None and known.outcome in KILLED and known.line == spec.start_pos[0]:
+            results[key_of(w)] = known  # killed before, at the same line, by tests that have only grown since
+            print(f"[{module}] {i + 1}/{len(chosen)} {known.outcome:8s} {known.file}:{known.line} {known.operator} "
+                  "(kept from the last run)", flush=True)
+            continue
         t0 = time.perf_counter()
         result = mutate_and_test(w.mutations, test_command(targets[str(spec.module_path)]),
                                  budgets[str(spec.module_path)])
@@ -168,7 +175,7 @@ def load_results(module: str) -> list[dict[str, Any]]:
 def score(mutants: list[Mutant]) -> tuple[int, int, int, int, float]:
     """(run, killed, equivalent, surviving non-equivalent, score in %)."""
     run = [m for m in mutants if m.outcome != "no-test"]
-    killed = sum(m.outcome in {"killed", "timeout", "error"} for m in run)
+    killed = sum(m.outcome in KILLED for m in run)
     equivalent = sum(m.outcome == "survived" and bool(m.equivalent) for m in run)
     survived = sum(m.outcome == "survived" and not m.equivalent for m in run)
     denominator = len(run) - equivalent
@@ -232,6 +239,9 @@ def main() -> None:
     parser.add_argument("--sample", type=int, help="mutants per module (default: targets.toml)")
     parser.add_argument("--max-minutes", type=float, default=30.0, help="time budget per module")
     parser.add_argument("--rerun-survivors", action="store_true")
+    parser.add_argument("--keep-killed", action="store_true",
+                        help="reuse the last run's killed mutants at unchanged lines (a larger sample grows on it)")
+    parser.add_argument("--tree", default="tree", help="scratch copy under out/mutation (one per parallel run)")
     parser.add_argument("--report-only", action="store_true", help="only rewrite the report from the last results")
     parser.add_argument("--report", type=Path, help="write the Markdown report here (e.g. docs/MUTATION.md)")
     args = parser.parse_args()
@@ -245,7 +255,7 @@ def main() -> None:
     equivalents = load_equivalents()
     all_results: dict[str, list[Mutant]] = {}
     if not args.report_only:
-        tree = scratch_copy()
+        tree = scratch_copy(args.tree)
         here = Path.cwd()
         os.chdir(tree)
         try:
