@@ -203,7 +203,8 @@ def test_a_build_reads_the_arm_and_side_its_options_name(tmp_path: Path) -> None
 def _t_pose_arm(side: str, sign: int) -> str:
     """A clavicle 3 cm beside the chest and an arm stretched along X (world-aligned frames, as CMU's)."""
     chain = "".join(f"{'  ' * (i + 2)}JOINT {side}{joint}\n{'  ' * (i + 2)}{{\n"
-                    f"{'  ' * (i + 3)}OFFSET {sign * x} {y} 0\n{'  ' * (i + 3)}CHANNELS 3 Zrotation Xrotation Yrotation\n"
+                    f"{'  ' * (i + 3)}OFFSET {sign * x} {y} 0\n"
+                    f"{'  ' * (i + 3)}CHANNELS 3 Zrotation Xrotation Yrotation\n"
                     for i, (joint, x, y) in enumerate([("Shoulder", 3, 10), ("Arm", 12, 0), ("ForeArm", 28, 0),
                                                        ("Hand", 25, 0)]))
     end = f"{'  ' * 6}End Site\n{'  ' * 6}{{\n{'  ' * 7}OFFSET {sign * 8} 0 0\n{'  ' * 6}}}\n"
