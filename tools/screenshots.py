@@ -5,13 +5,15 @@ plan and the NAO task, as a person sees them.
 
 It records the Bandai raise-up-right-hand analysis and the demo's plans (:mod:`service.demo`), then for each view
 serves the recording with ``rerun --serve-web`` on loopback and photographs the page with headless Chromium
-(Debian's ``chromium``; the flags that render here are in NOTES.md). A capture of the loading logo only (a small
-PNG) is retried. Stops every server it starts by its process group.
+(Debian's ``chromium``; the flags that render here are in NOTES.md), driven over the DevTools protocol: it
+captures until the page shows the recording and has settled. Stops every process it starts.
 """
 
 from __future__ import annotations
 
 import argparse
+import base64
+import json
 import os
 import signal
 import socket
@@ -21,14 +23,14 @@ import tempfile
 import time
 import urllib.parse
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 RERUN = Path(sys.executable).parent / "rerun"
-CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_BINARY = Path("/usr/lib/chromium/chromium")  # Debian's package
 MIN_PNG_BYTES = 60_000  # the loading logo alone is ~20 KB
 WINDOW = "1600,1000"
 
@@ -65,22 +67,89 @@ def served(files: list[Path], config: Path) -> Iterator[str]:
             os.killpg(proc.pid, signal.SIGKILL)
 
 
-def shoot(files: list[Path], png: Path, tries: int = 6, budget_ms: int = 150_000) -> Path:
-    """A screenshot of the web viewer showing ``files`` (an .rrd, optionally an .rbl that picks the layout)."""
+class Chromium:
+    """Headless Chromium driven over the DevTools protocol on a pipe (``--remote-debugging-pipe``: NUL-separated
+    JSON on fds 3 and 4), so a capture is taken in real time once the page has drawn the data. The one-shot
+    ``--screenshot --virtual-time-budget`` photographed the NAO task while its stream was still loading: virtual
+    time ran out before the viewer had drawn anything."""
+
+    def __init__(self, profile: Path) -> None:
+        to_chrome, self._send = os.pipe()
+        self._receive, from_chrome = os.pipe()
+
+        def on_fds_3_and_4() -> None:  # the pipe ends may already be fds 3 or 4: park them high first
+            os.dup2(to_chrome, 100)
+            os.dup2(from_chrome, 101)
+            os.dup2(100, 3)
+            os.dup2(101, 4)
+
+        self.process = subprocess.Popen(  # the binary itself: Debian's /usr/bin/chromium is a shell wrapper
+            [str(CHROMIUM_BINARY), "--headless", "--no-sandbox", "--use-gl=angle", "--use-angle=swiftshader",
+             "--enable-unsafe-swiftshader", f"--user-data-dir={profile}", f"--window-size={WINDOW}",
+             "--remote-debugging-pipe", "about:blank"],
+            preexec_fn=on_fds_3_and_4, close_fds=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+            start_new_session=True)
+        os.close(to_chrome)
+        os.close(from_chrome)
+        self._id = 0
+        self._pending = b""
+
+    def call(self, method: str, params: dict[str, object] | None = None, session: str | None = None) -> dict:
+        self._id += 1
+        message: dict[str, object] = {"id": self._id, "method": method, "params": params or {}}
+        if session is not None:
+            message["sessionId"] = session
+        os.write(self._send, json.dumps(message).encode() + b"\0")
+        while True:  # events arrive in between: skip to our answer
+            while b"\0" not in self._pending:
+                chunk = os.read(self._receive, 1 << 20)
+                if not chunk:
+                    raise RuntimeError(f"chromium exited during {method}")
+                self._pending += chunk
+            raw, self._pending = self._pending.split(b"\0", 1)
+            reply = json.loads(raw)
+            if reply.get("id") == self._id:
+                if "error" in reply:
+                    raise RuntimeError(f"{method}: {reply['error']}")
+                return dict(reply["result"])
+
+    def close(self) -> None:
+        with suppress(RuntimeError, OSError):
+            self.call("Browser.close")
+        try:
+            self.process.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(self.process.pid, signal.SIGKILL)
+        os.close(self._send)
+        os.close(self._receive)
+
+
+def shoot(files: list[Path], png: Path, settle_s: float = 20.0, limit_s: float = 300.0) -> Path:
+    """A screenshot of the web viewer showing ``files`` (an .rrd, optionally an .rbl that picks the layout): the
+    page is captured every few seconds until it shows the recording (:func:`rendered`) and two captures
+    ``settle_s`` apart are the same size to 1 % (the last curves and bodies drawn), for at most ``limit_s``."""
     png.parent.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix="fpca-shot-") as tmp:
-        for attempt in range(1, tries + 1):
-            with served(files, Path(tmp) / "config") as url:
-                png.unlink(missing_ok=True)
-                subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--use-gl=angle", "--use-angle=swiftshader",
-                                "--enable-unsafe-swiftshader", f"--user-data-dir={tmp}/profile-{attempt}",
-                                f"--window-size={WINDOW}", f"--virtual-time-budget={budget_ms}",
-                                f"--screenshot={png}", url], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                               timeout=budget_ms / 1000 + 120, check=False)
-            if rendered(png):
-                print(f"  {png} ({png.stat().st_size // 1024} KB, try {attempt})", flush=True)
-                return png
-    raise RuntimeError(f"no rendered screenshot for {files} after {tries} tries")
+    with tempfile.TemporaryDirectory(prefix="fpca-shot-") as tmp, served(files, Path(tmp) / "config") as url:
+        browser = Chromium(Path(tmp) / "profile")
+        try:
+            target = browser.call("Target.createTarget", {"url": url})["targetId"]
+            session = browser.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+            width, height = map(int, WINDOW.split(","))
+            browser.call("Emulation.setDeviceMetricsOverride",
+                         {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False}, session)
+            start, last = time.monotonic(), 0
+            while time.monotonic() - start < limit_s:
+                time.sleep(settle_s / 2)
+                data = browser.call("Page.captureScreenshot", {"format": "png"}, session)["data"]
+                png.write_bytes(base64.b64decode(data))
+                size = png.stat().st_size
+                if rendered(png) and abs(size - last) <= 0.01 * size:
+                    print(f"  {png} ({size // 1024} KB after {time.monotonic() - start:.0f} s)", flush=True)
+                    return png
+                last = size if rendered(png) else 0
+        finally:
+            browser.close()
+    raise RuntimeError(f"no settled screenshot of {files} in {limit_s:.0f} s (the last capture is {png})")
 
 
 def rendered(png: Path) -> bool:
@@ -138,10 +207,12 @@ def main() -> int:
     args = p.parse_args()
     work, out = Path(args.work), Path(args.out)
     if args.reuse:
-        files = {"analysis": work / "analysis.rrd", "nao": work / "nao_task.rrd"}
-        files |= {f"analysis:{r.stem.removeprefix('analysis_').replace('_', ' ')}": r
-                  for r in work.glob("analysis_*.rbl")}
-        files |= {"evaluation": next(work.glob("evaluation_*.rrd")), "plan": next(work.glob("novel_*.rrd"))}
+        found = {"analysis": [work / "analysis.rrd"], "nao": [work / "nao_task.rrd"],
+                 "evaluation": sorted(work.glob("evaluation_*.rrd")), "plan": sorted(work.glob("novel_*.rrd"))}
+        files = {name: paths[0] for name, paths in found.items() if paths and paths[0].exists()}
+        if "analysis" in files:
+            files |= {f"analysis:{r.stem.removeprefix('analysis_').replace('_', ' ')}": r
+                      for r in work.glob("analysis_*.rbl")}
     else:
         only_analysis = bool(args.only) and all(name.startswith("analysis") for name in args.only)
         files = record_everything(work, args.styles, args.repetitions, plans=not only_analysis)

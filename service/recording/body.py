@@ -12,6 +12,7 @@ from collections.abc import Mapping
 
 import numpy as np
 import rerun as rr
+import rerun.blueprint as rrb
 
 from fpca.arrays import FloatArray
 from fpca.io.arm import ArmJoints, vertical_axis
@@ -24,6 +25,7 @@ from service.recording.stream import GREY, Colour, time_columns
 
 BONE_RADIUS_CM = 0.8
 NAO_RADIUS_MM = 6.0
+NAO_SPACING_MM = 450.0  # between the arms of a row (one per method), along -Y
 POSTURE_SPACING_CM = 80.0
 PLUS, MINUS = (255, 127, 14), (31, 119, 180)
 
@@ -183,8 +185,18 @@ def log_nao_animation(rec: rr.RecordingStream, entity: str, q: FloatArray, body_
     return hand
 
 
+def nao_eye(n_bodies: int, spacing_mm: float = NAO_SPACING_MM) -> rrb.EyeControls3D:
+    """A camera that frames ``n_bodies`` NAO arms (:func:`log_nao_bodies`): in front of the row, to the robot's
+    right and above, looking at the row's middle, far enough for every arm's reach (mm, Z up). The viewer's
+    default eye looks from wherever the bounding box suggests and cut the arms off."""
+    middle = -(n_bodies - 1) * spacing_mm / 2
+    distance = max(800.0, 0.85 * ((n_bodies - 1) * spacing_mm + 600.0))
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=[distance, middle - 0.3 * distance, 0.35 * distance],
+                             look_target=[100.0, middle, 100.0], eye_up=[0.0, 0.0, 1.0])
+
+
 def log_nao_bodies(rec: rr.RecordingStream, base: str, trajectories: Mapping[str, FloatArray],
-                   colours: Mapping[str, Colour], frame_rate: float | None, spacing_mm: float = 450.0
+                   colours: Mapping[str, Colour], frame_rate: float | None, spacing_mm: float = NAO_SPACING_MM
                    ) -> dict[str, FloatArray]:
     """NAO's arm moving with each trajectory (n_frames, 4 NAO joints, rad), side by side along -Y (mm)."""
     rec.log(base, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)

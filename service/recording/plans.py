@@ -34,7 +34,7 @@ from fpca.motion import Trial
 from fpca.planning.constraints import ConstraintResidual, PlanResult
 from fpca.planning.evaluation import TrialEvaluation, hand_positions, reach_task
 from fpca.robot import NAO_JOINT_NAMES
-from service.recording.body import log_nao_bodies, log_trial_bodies, skeleton_of
+from service.recording.body import log_nao_bodies, log_trial_bodies, nao_eye, skeleton_of
 from service.recording.stream import (
     FRAME,
     GREY,
@@ -217,7 +217,8 @@ class PlanLayout:
             bodies.append(rrb.Spatial3DView(origin=f"{self.base}/skeleton",
                                             name="skeleton: " + " | ".join(self.skeleton)))
         if self.nao:
-            bodies.append(rrb.Spatial3DView(origin=f"{self.base}/nao", name="NAO arm: " + " | ".join(self.nao)))
+            bodies.append(rrb.Spatial3DView(origin=f"{self.base}/nao", name="NAO arm: " + " | ".join(self.nao),
+                                            eye_controls=nao_eye(len(self.nao))))
         if self.hands:
             bodies.append(rrb.Spatial3DView(origin=f"{self.base}/hand", name="hand paths (cm)"))
         side: list[rrb.View | rrb.Container] = [legend_view(f"{self.base}/legend", len(self.colours) + 1, "methods",
