@@ -296,3 +296,19 @@ def test_nao_task_recording_moves_naos_arm_with_each_plan(split: tuple[MotionSet
 
 def test_rerun_cli_verifies_the_plan_file(rrd: Path, tmp_path: Path) -> None:
     verify_with_rerun_cli(rrd, tmp_path)
+
+
+@pytest.mark.parametrize("n_bodies", [1, 2, 5])
+def test_the_nao_camera_looks_at_the_middle_of_the_row_from_far_enough_to_see_every_arm(n_bodies: int) -> None:
+    # the arms stand 450 mm apart along -Y; the viewer's own default eye cut them off (screenshots)
+    from service.recording.body import NAO_SPACING_MM, nao_eye
+
+    eye = nao_eye(n_bodies)
+    target = np.asarray(eye.look_target.as_arrow_array().to_pylist()[0])
+    position = np.asarray(eye.position.as_arrow_array().to_pylist()[0])
+    row = (n_bodies - 1) * NAO_SPACING_MM
+    assert target[1] == pytest.approx(-row / 2)
+    # half the row plus an arm's reach (~300 mm) fits in a 60 degree field of view from this distance
+    distance = float(np.linalg.norm(position - target))
+    assert distance * np.tan(np.radians(30)) >= row / 2 + 300.0
+    assert position[0] > 0 and position[2] > target[2]  # in front of the robots and above them

@@ -8,6 +8,7 @@ logged positions stay those forward kinematics gives.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 
 import numpy as np
@@ -190,7 +191,8 @@ def nao_eye(n_bodies: int, spacing_mm: float = NAO_SPACING_MM) -> rrb.EyeControl
     right and above, looking at the row's middle, far enough for every arm's reach (mm, Z up). The viewer's
     default eye looks from wherever the bounding box suggests and cut the arms off."""
     middle = -(n_bodies - 1) * spacing_mm / 2
-    distance = max(800.0, 0.85 * ((n_bodies - 1) * spacing_mm + 600.0))
+    reach = 350.0  # an arm's reach beside its torso, with a margin
+    distance = max(800.0, ((n_bodies - 1) * spacing_mm / 2 + reach) / math.tan(math.radians(30)))  # 60 deg view
     return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=[distance, middle - 0.3 * distance, 0.35 * distance],
                              look_target=[100.0, middle, 100.0], eye_up=[0.0, 0.0, 1.0])
 
