@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import logging
 import multiprocessing as mp
 import os
 import signal
@@ -37,6 +38,7 @@ from service.schemas import BuildOptions, BuildRequestIn, JobOut
 # builds (bench_load)
 PROGRESS_INTERVAL_S = 0.25
 ACTIVE = ("queued", "running")
+log = logging.getLogger(__name__)
 Send = Callable[[tuple[Any, ...]], None]
 
 
@@ -321,8 +323,13 @@ class JobManager:
             if lane.closed or lane.running is not None or not lane.queue or lane.conn is None:
                 return
             job_id = lane.queue.popleft()
+            try:
+                self.store.update_job(job_id, state="running", stage="starting", progress=0.0)
+            except Exception:  # noqa: BLE001 - not started: first in the queue again, tried at the next submit/end
+                log.exception("job %s could not be started: the store refused the write", job_id)
+                lane.queue.appendleft(job_id)
+                return
             lane.running = job_id
-            self.store.update_job(job_id, state="running", stage="starting", progress=0.0)
             spec, conn = self._specs[job_id], lane.conn
         self._publish(job_id)
         conn.send((kind, job_id, spec))
@@ -386,8 +393,15 @@ class JobManager:
             self._next(lane.name)
 
     def _fail(self, job_id: str, error: dict[str, Any]) -> None:
-        self._finish(job_id, "failed", error=error)
-        self._release(job_id)
+        """Record the failure and free the lane; a store that cannot take the write (a full disk) must not stall
+        the lane: the next job still runs, and a restart reads this one ``interrupted``."""
+        try:
+            self._finish(job_id, "failed", error=error)
+        except Exception:  # noqa: BLE001 - logged; the lane goes on
+            log.exception("job %s failed and the store could not record it", job_id)
+            self._specs.pop(job_id, None)
+        finally:
+            self._release(job_id)
 
     def _finish(self, job_id: str, state: str, error: dict[str, Any] | None = None) -> None:
         fields: dict[str, Any] = {"state": state}
