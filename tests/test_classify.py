@@ -15,6 +15,7 @@ import pytest
 
 from fpca.classify import (
     NearestClassCentroid,
+    ProtocolResult,
     class_centroids,
     cluster_scores,
     confusion_text,
@@ -387,3 +388,57 @@ def test_taxonomy_counts_a_single_trial_in_the_singular() -> None:
     X = np.vstack([rng.normal(0, 0.1, (6, 2)), [[50.0, 50.0]]])  # one far-away trial forms a group of its own
     text = cluster_scores(X, ks=[2], seed=0).taxonomy_text()
     assert "[1 trial]" in text and "[6 trials]" in text
+
+
+def test_taxonomy_names_the_parent_of_every_group_from_the_second_k_on() -> None:
+    # 1-D clusters at 0 (3 trials), 10 (2) and 100 (2): k = 2 can only split off the far cluster, k = 3 then
+    # splits the near pair; canonical numbering (parent, first trial) makes the listing knowable by hand
+    X = np.array([[0.0], [0.1], [0.2], [10.0], [10.1], [100.0], [100.1]])
+    lines = cluster_scores(X, ks=[2, 3], seed=0).taxonomy_text().splitlines()
+    assert lines[1:3] == ["  group 0 [5 trials]", "  group 1 [2 trials]"]  # smallest k: no parent
+    assert lines[4:] == [
+        "  group 0 [3 trials] <- group 0 of k = 2 (3 of 3)",
+        "  group 1 [2 trials] <- group 0 of k = 2 (2 of 2)",
+        "  group 2 [2 trials] <- group 1 of k = 2 (2 of 2)",
+    ]
+
+
+def test_accuracy_std_is_the_sample_standard_deviation() -> None:
+    # module docstring: ddof = 1; accuracies 0.5 and 1.0 deviate by 0.25 from their mean, so
+    # sqrt((0.25**2 + 0.25**2) / (2 - 1)) = sqrt(0.125); a single split has std 0
+    result = ProtocolResult("kfold", ("a", "b"), (0.5, 1.0), np.zeros((2, 2), np.int64), {}, 2)
+    assert result.accuracy_std == pytest.approx(np.sqrt(0.125), abs=1e-12)
+    assert ProtocolResult("kfold", ("a",), (0.5,), np.zeros((1, 1), np.int64), {}, 1).accuracy_std == 0.0
+
+
+def test_unseen_class_takes_features_and_labels_by_name_and_options_by_keyword_only() -> None:
+    # the signature is (features, labels, *, k, ...): features/labels may be named, options must be
+    X, y = blobs(n_classes=3, per_class=3)
+    by_name = unseen_class_recognition(features=X, labels=y, seed=0)
+    assert by_name.accuracies == unseen_class_recognition(X, y, seed=0).accuracies
+    with pytest.raises(TypeError):
+        unseen_class_recognition(X, y, 2)  # type: ignore[misc]
+
+
+def test_unseen_class_note_counts_stand_in_reference_groups_exactly() -> None:
+    # three far-apart 1-D classes of 2 trials: at k_all = 3 every class is a reference group of its own,
+    # so all 6 held-out trials need a stand-in; at k_all = 1 every reference group holds training trials
+    X = np.array([[0.0], [0.1], [10.0], [10.1], [20.0], [20.1]])
+    y = ["a", "a", "b", "b", "c", "c"]
+    own = unseen_class_recognition(X, y, seed=0)
+    assert own.note == ("k = 2 groups without the held-out class, k = 3 on all trials; 6 of 6 trials had a "
+                        "reference group of their own class only and were compared via the nearest reference "
+                        "group with training trials")
+    shared = unseen_class_recognition(X, y, k_all=1, seed=0)
+    assert shared.note == "k = 2 groups without the held-out class, k = 1 on all trials"
+
+
+def test_featurizer_test_rows_of_the_wrong_count_or_width_are_input_errors() -> None:
+    # _features must reject test features unless they have one row per test trial AND the training width
+    X, y = blobs(n_classes=3, per_class=4)
+    too_few_rows = lambda tr, te: (X[list(tr)], X[list(te)][:-1])  # noqa: E731
+    too_narrow = lambda tr, te: (X[list(tr)], X[list(te)][:, :-1])  # noqa: E731
+    for featurize in (too_few_rows, too_narrow):
+        with pytest.raises(InputError, match="test features of shape") as err:
+            kfold_recognition(featurize, y, n_splits=2)
+        assert err.value.field == "X_test"
