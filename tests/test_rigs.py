@@ -223,3 +223,74 @@ def test_arms_along_one_axis_take_the_reflection_of_the_clavicles_axis() -> None
     left, right = find_arm(motion, "left"), find_arm(motion, "right")
     assert motion.skeleton.joints[left.limb.shoulder].name == "LeftShoulder"
     assert mirror_reflection(motion, left.limb, right.limb) == (-1.0, 1.0, 1.0)
+
+
+def _joint_text(name: str, offset: tuple[float, float, float], children: list, depth: int) -> tuple[str, int]:
+    """BVH text of a (name, offset, children) tree and its channel count: 6 channels at the root, 3 rotations below."""
+    pad = "  " * depth
+    channels = "6 Xposition Yposition Zposition" if depth == 0 else "3"
+    text = (f"{pad}{'ROOT' if depth == 0 else 'JOINT'} {name}\n{pad}{{\n{pad}  OFFSET {offset[0]} {offset[1]} "
+            f"{offset[2]}\n{pad}  CHANNELS {channels} Zrotation Xrotation Yrotation\n")
+    n = 6 if depth == 0 else 3
+    for child in children:
+        child_text, child_n = _joint_text(*child, depth + 1)
+        text, n = text + child_text, n + child_n
+    if not children:
+        text += f"{pad}  End Site\n{pad}  {{\n{pad}    OFFSET 0 0 0\n{pad}  }}\n"
+    return text + f"{pad}}}\n", n
+
+
+def _chain(joints: list[tuple[str, tuple[float, float, float]]]) -> tuple:
+    """Nested (name, offset, children) nodes of a chain, each joint the child of the one before."""
+    node: tuple = (*joints[-1], [])
+    for name, offset in reversed(joints[:-1]):
+        node = (name, offset, [node])
+    return node
+
+
+def _body(chest: tuple[float, float, float], toe: tuple[float, float, float], finger: bool = False) -> BvhMotion:
+    """A T-pose (cm, world-aligned frames, facing +Z so the right arm is on -X): legs hang 45 + 40 + 40 cm from the
+    root Torso, the arms branch at UpperChest (``chest`` from the root); arms 12 / 28 / 25 cm from a clavicle, with
+    a 15 cm RightFinger/LeftFinger joint below the hand when ``finger``; a toe joint ``toe`` from each foot."""
+    def arm(side: str, sign: int) -> tuple:
+        joints = [(f"{side}Shoulder", (sign * 3, 10, 0)), (f"{side}Arm", (sign * 12, 0, 0)),
+                  (f"{side}ForeArm", (sign * 28, 0, 0)), (f"{side}Hand", (sign * 25, 0, 0))]
+        return _chain(joints + [(f"{side}Finger", (sign * 15, 0, 0))] * finger)
+
+    def leg(side: str, sign: int) -> tuple:
+        return _chain([(f"{side}UpLeg", (sign * 10, -45, 0)), (f"{side}Leg", (0, -40, 0)),
+                       (f"{side}Foot", (0, -40, 0)), (f"{side}Toe", toe)])
+
+    tree = ("Torso", (0, 0, 0), [("UpperChest", chest, [arm("Left", 1), arm("Right", -1)]),
+                                 leg("Left", 1), leg("Right", -1)])
+    text, n = _joint_text(*tree, 0)
+    return parse_bvh(f"HIERARCHY\n{text}MOTION\nFrames: 1\nFrame Time: 0.0333333\n{'0 ' * n}\n", "body.bvh")
+
+
+def test_a_long_finger_below_the_hand_does_not_shift_the_arm_chain_down() -> None:
+    # Arm-ForeArm-Hand-Finger (25 and 15 cm) also passes for a limb nested in the arm (28 and 25 cm); the docstring
+    # keeps the most balanced pair, the user's chain RightShoulder>RightArm>RightForeArm>RightHand
+    motion = _body(chest=(0, 40, 0), toe=(0, 0, 12), finger=True)
+    finding = find_arm(motion, "right")
+    assert [motion.skeleton.joints[i].name for i in (finding.limb.shoulder, finding.limb.upper_arm,
+                                                     finding.limb.forearm, finding.limb.hand)] == \
+        ["RightShoulder", "RightArm", "RightForeArm", "RightHand"]
+    assert finding.found_by == "geometry"
+
+
+def test_arms_branching_next_to_the_root_take_up_from_the_feet() -> None:
+    # the arms branch 3.2 cm from the root (mostly forward, along Z): too short to say where the spine goes, so up
+    # runs from the feet (125 cm below) to the branch point: Y, as the body was built
+    motion = _body(chest=(0, 1, 3), toe=(0, 0, 12))
+    finding = find_arm(motion, "right")
+    assert axis_name(finding.up) == "Y" and axis_name(finding.forward) == "Z"  # type: ignore[arg-type]
+    assert finding.found_by == "geometry" and motion.skeleton.joints[finding.limb.hand].name == "RightHand"
+
+
+def test_feet_pointing_along_the_spine_give_no_forward_and_the_side_from_the_names() -> None:
+    # toes straight below the feet, along up: nothing of them is perpendicular to up, so there is no forward
+    # direction (docstring: forward is foot to toe perpendicular to up) and the side comes from the names
+    motion = _body(chest=(0, 40, 0), toe=(0, -12, 0))
+    finding = find_arm(motion, "right")
+    assert finding.forward is None and finding.found_by == "names"
+    assert motion.skeleton.joints[finding.limb.hand].name == "RightHand"
