@@ -200,6 +200,29 @@ def test_nan_dof_is_an_input_error(trials: list[BvhMotion]) -> None:
         motion_with_arm_dof(trials[0], dof, BANDAI_RIGHT)
 
 
+def test_several_nan_dof_name_the_first_in_frame_order(trials: list[BvhMotion]) -> None:
+    # the message names the first bad value reading frame by frame (later ones are the same mistake repeated)
+    dof = arm_dof(trials[0], BANDAI_RIGHT)
+    dof[3, 2] = dof[7, 0] = np.inf
+    with pytest.raises(InputError, match="frame 3, column 2 is inf"):
+        motion_with_arm_dof(trials[0], dof, BANDAI_RIGHT)
+
+
+@pytest.mark.parametrize(("axis", "message"), [
+    ({"x": 1.0}, "3 numbers"), ([object(), 0.0, 0.0], "3 numbers"), ([1.0, "up", 0.0], "3 numbers"),
+    ([0.0, 0.0, 0.0], "finite non-zero"), ([np.nan, 1.0, 0.0], "finite non-zero"),
+    ([np.inf, 0.0, 0.0], "finite non-zero"), ([1.0, 0.0], "finite non-zero"),
+])
+def test_a_hinge_axis_that_is_not_a_finite_non_zero_3_vector_is_an_input_error(
+    trials: list[BvhMotion], axis: object, message: str
+) -> None:
+    # no direction can be made of these (a zero or non-finite vector has none): the caller's input is wrong
+    dof = arm_dof(trials[0], BANDAI_RIGHT)
+    with pytest.raises(InputError, match=message) as info:
+        motion_with_arm_dof(trials[0], dof, BANDAI_RIGHT, hinge_axis=axis)  # type: ignore[arg-type]
+    assert info.value.field == "hinge_axis"
+
+
 def test_hinge_axis_along_the_upper_arm_is_an_input_error(trials: list[BvhMotion]) -> None:
     dof = arm_dof(trials[0], BANDAI_RIGHT)
     with pytest.raises(InputError, match="parallel"):

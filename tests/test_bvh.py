@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import gzip
 from pathlib import Path
 
@@ -12,9 +13,11 @@ from scipy.spatial.transform import Rotation
 
 from fpca.datasets.bandai import list_bandai, load_bandai
 from fpca.errors import InputError
+from fpca.io import bvh
 from fpca.io.arm import (
     BANDAI_RIGHT,
     ArmJoints,
+    ArmSelection,
     arm_dof,
     choose_shoulder_order,
     read_arm_trial,
@@ -269,3 +272,42 @@ def test_a_channel_list_longer_than_any_joint_is_cut_one_past_the_maximum() -> N
     with pytest.raises(InputError, match=r"declares 6 channels but lists 7 \(Xrotation( Xrotation){6}\)") as info:
         parse_bvh(lying, source="lying.bvh")
     assert info.value.line == line
+
+
+def test_a_file_one_byte_over_the_size_limit_is_refused_and_one_at_it_is_read(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # the limit is "at most MAX_FILE_BYTES": a file of exactly that size is read, one byte more is an error
+    path = tmp_path / "small.bvh"
+    path.write_bytes(SMALL.read_bytes())
+    size = path.stat().st_size
+    monkeypatch.setattr(bvh, "MAX_FILE_BYTES", size)
+    assert read_bvh(path).n_frames == parse_bvh(SMALL.read_text()).n_frames
+    monkeypatch.setattr(bvh, "MAX_FILE_BYTES", size - 1)
+    with pytest.raises(InputError, match=f"file larger than the limit of {size - 1} bytes"):
+        read_bvh(path)
+
+
+def test_an_unexpected_word_in_a_long_named_joint_quotes_the_name_cut_to_40_characters() -> None:
+    # every message of the reader quotes at most 40 characters of the file's text
+    name = "J" * 60
+    text = SMALL.read_text().replace("JOINT Chest", f"JOINT {name}", 1).replace("JOINT Shoulder_R", "BOGUS", 1)
+    with pytest.raises(InputError, match=f"unexpected 'BOGUS' in joint '{'J' * 40}'$"):
+        parse_bvh(text, source="long.bvh")
+
+
+def test_a_hierarchy_without_channels_is_an_error_on_the_motion_line() -> None:
+    # one frame row with a value but not a single channel declared: the hierarchy is what is wrong
+    text = "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 0\n  End Site\n  {\n    OFFSET 0 1 0\n  }\n}\n" \
+           "MOTION\nFrames: 1\nFrame Time: 0.1\n0\n"
+    with pytest.raises(InputError, match="the hierarchy declares no channels") as info:
+        parse_bvh(text, source="still.bvh")
+    assert info.value.line == 11
+
+
+def test_an_arm_selection_cannot_be_changed_after_its_checks() -> None:
+    # __post_init__ validates side and unit once; a frozen dataclass keeps that check true for the object's life
+    sel = ArmSelection(side="left")
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        sel.side = "up"  # type: ignore[misc]
+    assert sel.side == "left"

@@ -67,6 +67,7 @@ def test_data_not_found_names_the_place_like_input_error() -> None:
     ("text", "message", "line", "field"),
     [
         ("t,a,b\n0,1,2\n1,3\n", "ragged row: 2 cells where the header has 3 columns", 3, None),
+        ("t,a,b\n0,1,2\n1,3,4,5\n", "ragged row: 4 cells where the header has 3 columns", 3, None),
         ("t,a,b\n0,1,2\n1,3,x\n", "non-numeric cell 'x' in column 3", 3, "b"),
         ("t,a,b\n0,1,2\n1,,4\n", "empty cell in column 2", 3, "a"),
         ("t,a\n0,nan\n", "NaN value 'nan' in column 2", 2, "a"),

@@ -11,6 +11,7 @@ import pytest
 
 from fpca.datasets.bandai import list_bandai
 from fpca.io.bvh import format_bvh, read_bvh
+from fpca.io.inspection import MAX_LISTED, _jumps, inspect_recording
 from service.cli import main
 
 RIGS = Path(__file__).parent / "rigs"
@@ -91,3 +92,22 @@ def test_jumps_and_clipped_channels_are_warned(tmp_path: Path, capsys: pytest.Ca
     assert any(w.startswith("jump: ") and "between frames 24 and 25" in w for w in warnings)  # type: ignore[union-attr]
     clean = inspect_json([str(RIGS / "mixamo.bvh")], capsys)
     assert clean["warnings"] == []
+
+
+def test_a_channel_that_never_moves_is_not_clipped() -> None:
+    # a hand that was not recorded sits at one value: at its maximum and minimum in every frame, yet no clipping
+    motion = read_bvh(RIGS / "mixamo.bvh")
+    frames = np.array(motion.frames)
+    start, channels = motion.channels_of("mixamorig:RightHand")
+    frames[:, start:start + len(channels)] = 7.0
+    assert inspect_recording(motion.with_frames(frames)).warnings == ()
+
+
+def test_jumps_beyond_those_listed_are_counted() -> None:
+    # the elbow alternates 0 / 1 rad every frame at 30 Hz (57 deg a frame > 1000 deg/s / 30): 19 jumps, of which
+    # MAX_LISTED are listed and the rest counted
+    dof = np.zeros((20, 4))
+    dof[1::2, 3] = 1.0
+    warnings = _jumps(dof, ("a", "b", "c", "elbow"), 30.0)
+    assert len(warnings) == MAX_LISTED + 1 and all("elbow changes by 57.3 deg" in w for w in warnings[:-1])
+    assert warnings[-1] == f"jump: {19 - MAX_LISTED} more"
