@@ -221,6 +221,23 @@ def test_jerk_cost_of_minimum_jerk_move_is_720_d2_over_t5() -> None:
     assert jerk_cost(linear_trajectory([0, n - 1], [np.zeros(2), d], n), RATE) == pytest.approx(0.0, abs=1e-9)
 
 
+def test_jerk_cost_of_a_quartic_is_192_t3() -> None:
+    """x = t^4 has jerk 24 t, whose square integrates over [0, T] to 192 T^3; its third differences are exactly
+    that jerk at the half frames, so only the trapezoid rule errs (about 1 / (2 (n - 1)^2), 5e-5 at 101 frames).
+    Unlike a rest-to-rest move the jerk is not symmetric in time, so it tests where the jerk samples sit."""
+    n = 101
+    t = np.arange(n) / RATE
+    assert jerk_cost(t**4, RATE) == pytest.approx(192 * t[-1] ** 3, rel=2e-4)
+    assert jerk_cost(np.column_stack([t**4, -2 * t**4]), RATE) == pytest.approx(5 * 192 * t[-1] ** 3, rel=2e-4)
+
+
+def test_jerk_cost_accepts_the_minimum_of_four_frames() -> None:
+    """Four frames of x = i^3 (1 Hz) give one third difference, 6 = the exact jerk, held over the 3 s: 36 * 3."""
+    assert jerk_cost(np.arange(4.0) ** 3, 1.0) == pytest.approx(108.0, rel=1e-12)
+    with pytest.raises(InputError, match="n_frames >= 4"):
+        jerk_cost(np.arange(3.0) ** 3, 1.0)
+
+
 def test_path_straightness_is_one_for_a_line_and_a_half_for_a_circle() -> None:
     s = np.linspace(0.0, 1.0, 50)[:, None]
     line = np.array([10.0, -5.0, 2.0]) + s**2 * np.array([1.0, 2.0, -3.0])

@@ -11,7 +11,9 @@ import numpy as np
 import pytest
 
 from fpca.datasets.bandai import load_bandai
+from fpca.errors import InputError
 from fpca.io.bvh import read_bvh
+from fpca.motion import MotionSet, Trial
 from fpca.planning.evaluation import EvaluationConfig, evaluate, holdout_split, reach_task
 from service.cli import main
 
@@ -172,3 +174,18 @@ def test_evaluation_of_glove_grasps_without_a_skeleton(data_root: Path) -> None:
     assert s["optimal"]["max_residual"] <= 1e-8 and s["map"]["max_residual"] <= 1e-8
     assert s["optimal"]["sse_vs_quintic"] < 1.0 and not np.isfinite(s["map"]["median_hand_rmse_cm"])
     assert "-" in report.table()
+
+
+def _synthetic_set(counts: dict[str, int]) -> MotionSet:
+    trials = [Trial(np.zeros((5, 1)), ("a",), ("rad",), 30.0, label=label, source=f"s/{label}{i}.csv")
+              for label, n in counts.items() for i in range(n)]
+    return MotionSet(trials)
+
+
+def test_holdout_split_needs_four_trials_per_class() -> None:
+    # The docstring: at least one held out and 3 kept to train, so 4 trials is the smallest class that splits
+    # (one test, three train) and 3 trials must be refused.
+    train, test = holdout_split(_synthetic_set({"a": 4, "b": 4}), 0.3, seed=0)
+    assert test.labels.count("a") == 1 and train.labels.count("a") == 3 and test.labels.count("b") == 1
+    with pytest.raises(InputError, match="need at least 4"):
+        holdout_split(_synthetic_set({"a": 4, "b": 3}), 0.3, seed=0)

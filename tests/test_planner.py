@@ -88,6 +88,22 @@ def test_constraint_between_frames_and_partial_joints(planner: Planner, kernels:
     assert mid[0].frame == pytest.approx(0.377 * 59)
 
 
+def test_a_constraint_within_the_first_half_frame_is_met_at_its_own_time(planner: Planner,
+                                                                        kernels: ClassKernels) -> None:
+    """Frame 0.3 is not frame 0: the plan's curve, evaluated by the kernels at that normalised time, must take the
+    value (to EQ_TOL)."""
+    s, _, _ = _sampled(kernels, 60, seed=3)
+    early = 0.3 / 59
+    target = kernels.trajectories(s, np.array([early]))[0] + 0.05
+    end = kernels.trajectories(s, np.array([1.0]))[0]
+    request = PlanRequest(60, (Constraint("position", target, time=early, name="early"), position(end, 59)),
+                          frame_rate=30.0, score_bounds=False, objective="map")
+    result = planner.plan(request)
+    np.testing.assert_allclose(kernels.trajectories(result.weights, np.array([early, 1.0])), [target, end],
+                               atol=EQ_TOL, rtol=0)
+    assert [r.frame for r in result.residuals][:1] == [pytest.approx(0.3)]
+
+
 @pytest.mark.parametrize("seed", range(12))
 def test_randomized_constraints_inside_the_score_region_are_met_within_limits(planner: Planner,
                                                                               kernels: ClassKernels, seed: int) -> None:
@@ -224,6 +240,44 @@ def test_mix_weights_trade_velocity_shape_against_likelihood(planner: Planner, k
         _assert_constraints_met(r, base)
 
 
+def test_mix_is_the_weighted_sum_of_both_objectives_each_at_unit_mean_curvature(kernels: ClassKernels) -> None:
+    """The module docstring: on z = D^-1 (w - c), D = sqrt(diag(Sigma)), the velocity shape is ||diff(J z)||^2 and
+    the prior z' D Sigma^-1 D z, and a mix weights the two after scaling each Hessian to unit mean diagonal.
+    Built here from kernels.trajectories (not the planner's matrices) for a covariance made up here, and
+    solved as min z'Hz s.t. A z = b; agreement to 1e-7 rad (the ridge, 1e-8, is included)."""
+    n, frames = 80, [0, 30, 79]
+    t = np.linspace(0, 1, n)
+    c = kernels.centroid.reshape(-1)
+    rng = np.random.default_rng(5)
+    root = rng.normal(size=(c.size, c.size)) * 0.3 + np.diag(rng.uniform(0.5, 2.0, c.size))
+    sigma = root @ root.T * np.mean(kernels.eigenvalues)
+    D = np.sqrt(np.diag(sigma))
+    base = kernels.trajectories(c.reshape(kernels.centroid.shape), t)
+    basis = np.stack([kernels.trajectories((c + e).reshape(kernels.centroid.shape), t) - base
+                      for e in np.eye(c.size)], axis=-1) * D  # (n, n_dof, n_var): z -> trajectory
+    dB = np.diff(basis, axis=0).reshape(-1, c.size)
+    velocity_shape = dB.T @ dB / np.mean(np.diag(dB.T @ dB)) + 1e-8 * np.eye(c.size)
+    prior = D[:, None] * np.linalg.inv(sigma) * D[None, :]
+    prior /= np.mean(np.diag(prior))
+    _, x, _ = _sampled(kernels, n, seed=9)
+    A = basis[frames].reshape(-1, c.size)
+    b = (x[frames] - base[frames]).reshape(-1)
+    planner = Planner(kernels, covariance=sigma)
+    for weights in ((1.0, 1.0), (1.0, 10.0)):
+        H = weights[0] * velocity_shape + weights[1] * prior
+        HiAt = np.linalg.solve(H, A.T)
+        z = HiAt @ np.linalg.solve(A @ HiAt, b)
+        request = PlanRequest(n, tuple(position(x[f], f) for f in frames), frame_rate=30.0, objective="mix",
+                              weights=weights, score_bounds=False)
+        np.testing.assert_allclose(planner.plan(request).trajectory, base + basis @ z, atol=1e-7, rtol=0)
+
+
+def test_both_hessians_have_unit_mean_diagonal(planner: Planner) -> None:
+    # "each term scaled to unit mean curvature" (module docstring): trace n_var for both, to rounding.
+    assert np.mean(np.diag(planner.precision)) == pytest.approx(1.0, rel=1e-12)
+    assert np.trace(planner.grid(70).H_velocity) == pytest.approx(planner.n_var, rel=1e-12)
+
+
 @pytest.mark.parametrize("solver", ["active-set", "piqp"])
 def test_joint_limits_hold_on_unconstrained_frames_including_the_last(kernels: ClassKernels, solver: str,
                                                                       monkeypatch: pytest.MonkeyPatch) -> None:
@@ -335,6 +389,26 @@ def test_active_set_and_piqp_reach_the_same_optimum(planner: Planner, kernels: C
         assert fast.objective <= slow.objective + 1e-7 * max(1.0, slow.objective)
         checked += 1
     assert checked >= 3
+
+
+def test_a_failed_solve_reports_the_bare_solver_status(kernels: ClassKernels, monkeypatch: pytest.MonkeyPatch) -> None:
+    """PIQP stopped after one iteration (both the plan and the slack diagnosis): the error quotes the status by
+    its name, PIQP_MAX_ITER_REACHED, not the enum's repr 'Status.PIQP_MAX_ITER_REACHED'."""
+    import piqp
+
+    class OneIteration(piqp.DenseSolver):
+        def solve(self):
+            self.settings.max_iter = 1
+            return super().solve()
+
+    monkeypatch.setattr("fpca.planning.planner.dual_active_set", lambda *args, **kwargs: None)
+    monkeypatch.setattr("fpca.planning.planner.piqp.DenseSolver", OneIteration)
+    _, x, _ = _sampled(kernels, 75, seed=0)
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    limits = np.column_stack([lo - 0.01, np.maximum(hi - 0.15 * (hi - lo), x[[0, 74]].max(axis=0) + 1e-3)])
+    request = PlanRequest(75, (position(x[0], 0), position(x[-1], 74)), frame_rate=30.0, joint_limits=limits)
+    with pytest.raises(PlanError, match=r"\(solver status PIQP_MAX_ITER_REACHED\)"):
+        Planner(kernels).plan(request)
 
 
 # ------------------------------------------------------------------------------------------- sharing
