@@ -201,3 +201,47 @@ def test_fit_resamples_trials_to_n_frames_and_allows_one_harmonic(raises: Motion
     assert direct.n_frames_ == 40 and direct.pooled_.n_harmonics == 1
     np.testing.assert_allclose(direct.scores_, resampled.scores_, atol=1e-10)
     assert direct.scores_.shape == (len(subset), direct.pooled_.n_postures, 1)
+
+
+def test_fit_keeps_the_requested_number_of_postures(raises: MotionSet) -> None:
+    """``n_postures=2`` on the 4-DOF arm: 2 postures (not the 4 joint-space DOF), and curves built from them."""
+    mk = MotionKernels(n_postures=2, n_harmonics=3, n_basis=20).fit(raises.subset(range(0, len(raises), 6)))
+    ck = mk.pooled_
+    assert ck.postures.shape == (2, 4) and ck.n_postures == 2
+    assert ck.mean_trajectory(mk.grid_).shape == (mk.n_frames_, 4)
+
+
+def test_posture_curves_default_to_the_curves_themselves(raises: MotionSet, kernels: MotionKernels) -> None:
+    """Without ``deriv``, posture_curves are mu_k + sum_l s_kl xi_kl: the training trials' projections
+    p_k . (x_i(t) - m) recovered to the pooled 10-harmonic error (measured 0.78 deg RMS; bound 1.5 deg),
+    not their time derivatives (radians per unit normalised time, tens of degrees at least)."""
+    ck = kernels.pooled_
+    projected = (raises.as_array() - ck.mean_posture) @ ck.postures.T  # (n, T, K)
+    curves = ck.posture_curves(ck.scores, kernels.grid_)
+    assert curves.shape == projected.shape
+    assert np.degrees(np.sqrt(np.mean((curves - projected) ** 2))) < 1.5
+
+
+@pytest.mark.parametrize(("params", "message"), [
+    ({"n_harmonics": 0}, r"n_harmonics must be an integer >= 1, got 0"),
+    ({"order": 7}, r"order must be an integer in \[2, 6\], got 7"),
+    ({"order": 1}, r"order must be an integer in \[2, 6\], got 1"),
+])
+def test_fit_rejects_hyper_parameters_outside_their_documented_ranges(raises: MotionSet, params: dict[str, int],
+                                                                      message: str) -> None:
+    # the class docstring: n_harmonics >= 1, order in [2, 6]; the parameter is named in the error's field
+    with pytest.raises(InputError, match=message) as err:
+        MotionKernels(**params).fit(raises.subset(range(0, len(raises), 12)))
+    assert err.value.field == next(iter(params))
+
+
+def test_default_basis_is_thirty_cubic_b_splines(raises: MotionSet) -> None:
+    """The documented defaults: n_basis=30 (the thesis's choice, as AnalysisConfig and BuildConfig use) of
+    order 4 (cubic). Cubic splines hold t^3 exactly (least-squares residual at rounding, bound 1e-9); splines of
+    order 3 hold only piecewise quadratics (residual measured 2e-6 with 30 functions)."""
+    mk = MotionKernels(n_harmonics=2).fit(raises.subset(range(0, len(raises), 12)))
+    assert mk.basis_.n_basis == 30 and mk.basis_.order == 4
+    t = np.linspace(0.0, 1.0, 201)
+    design = mk.basis_.design(t)
+    coefs = np.linalg.lstsq(design, t**3, rcond=None)[0]
+    assert np.max(np.abs(design @ coefs - t**3)) < 1e-9
