@@ -385,3 +385,43 @@ def test_dtw_within_a_style_reduces_the_pairwise_distance_of_real_raises(raises:
     assert _pairwise_rms(after) < 0.9 * _pairwise_rms(before)
     for path in result.paths:
         check_warping_path(path, 60, 60)
+
+
+# --- mutation: align / normalise
+
+
+def test_unequal_lengths_error_names_the_shortest_and_longest_trial() -> None:
+    trials = MotionSet([_trial(np.zeros((n, 2)) + k, name=f"t{k}") for k, n in enumerate([35, 30, 31])])
+    # Lengths {30, 31, 35}: three distinct lengths, ranging from 30 to 35 frames.
+    with pytest.raises(InputError, match=r"got 3 lengths \(30-35 frames\)"):
+        align_to_reference(trials)
+
+
+def test_alignment_uses_the_c_dtw_when_the_c_library_is_available(monkeypatch: pytest.MonkeyPatch) -> None:
+    from dtaidistance import dtw, dtw_ndim
+
+    if dtw.dtw_cc is None:
+        pytest.skip("dtaidistance C library not built")
+    calls: list[tuple[str, object]] = []
+    for name in ("warping_path", "distance_matrix"):
+        original = getattr(dtw_ndim, name)
+
+        def spy(*args: object, _name: str = name, _original: object = original, **kwargs: object) -> object:
+            calls.append((_name, kwargs.get("use_c")))
+            return _original(*args, **kwargs)  # type: ignore[operator]
+
+        monkeypatch.setattr(dtw_ndim, name, spy)
+    t = np.linspace(0.0, 1.0, 40)
+    trials = MotionSet(_trial(_shape(_warp(t, a)), name=f"w{k}") for k, a in enumerate([-0.3, 0.0, 0.3]))
+    align_to_reference(trials, window=0.2)
+    # The module promises the C implementation; the pure-Python one is only the fallback without it.
+    assert {name for name, _ in calls} == {"warping_path", "distance_matrix"}
+    assert all(use_c is True for _, use_c in calls), calls
+
+
+def test_resample_accepts_a_numpy_integer_frame_count() -> None:
+    t_old = np.linspace(0.0, 1.0, 21)
+    out = resample(np.column_stack([1.0 - 2.0 * t_old, 4.0 * t_old]), np.int64(57))  # type: ignore[arg-type]
+    # np.int64(57) is an integer >= 2; both methods reproduce a linear ramp exactly (module docstring).
+    t_new = np.linspace(0.0, 1.0, 57)
+    np.testing.assert_allclose(out, np.column_stack([1.0 - 2.0 * t_new, 4.0 * t_new]), atol=1e-12)
