@@ -78,8 +78,9 @@ def align_to_reference(
         Rounds of template averaging (DBA-like): the template becomes the mean of the trials warped onto
         it, and the trials are warped again. 0 warps onto the reference trial itself.
     smooth_frames : int
-        If >= 3, a quadratic Savitzky-Golay filter this many frames wide smooths each warped trial
-        (DTW repeats frames where a trial is slower than the reference).
+        A quadratic Savitzky-Golay filter this many frames wide (made odd) smooths each warped trial
+        (DTW repeats frames where a trial is slower than the reference); it smooths from 5 frames on (a
+        quadratic through 3 frames passes through them: 3 and 4 leave the trial as it is).
 
     Returns
     -------
