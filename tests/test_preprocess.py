@@ -400,8 +400,8 @@ def test_unequal_lengths_error_names_the_shortest_and_longest_trial() -> None:
 def test_alignment_uses_the_c_dtw_when_the_c_library_is_available(monkeypatch: pytest.MonkeyPatch) -> None:
     from dtaidistance import dtw, dtw_ndim
 
-    if dtw.dtw_cc is None:
-        pytest.skip("dtaidistance C library not built")
+    # the locked dtaidistance wheel ships its C library: missing, it is a broken install, not a reason to skip
+    assert dtw.dtw_cc is not None, "dtaidistance's C library is missing (reinstall from requirements.lock)"
     calls: list[tuple[str, object]] = []
     for name in ("warping_path", "distance_matrix"):
         original = getattr(dtw_ndim, name)
