@@ -385,3 +385,54 @@ def test_dtw_within_a_style_reduces_the_pairwise_distance_of_real_raises(raises:
     assert _pairwise_rms(after) < 0.9 * _pairwise_rms(before)
     for path in result.paths:
         check_warping_path(path, 60, 60)
+
+
+# --- mutation: segment
+
+
+def _step(n_frames: int = 30, last_rest: int = 10, rate: float = 50.0, name: str = "t") -> Trial:
+    """Rest at frames 0..last_rest, then a unit step along the unit direction (0.6, 0.8, 0) to the end, rad."""
+    s = (np.arange(n_frames) > last_rest).astype(float)
+    return _trial(np.array([0.1, 0.2, -0.3]) + np.outer(s, [0.6, 0.8, 0.0]), name=name, rate=rate)
+
+
+def test_an_even_smoothing_window_is_made_odd() -> None:
+    # smooth_frames=4 becomes a 3-frame quadratic Savitzky-Golay derivative, which is the central difference
+    # (s[i+1] - s[i-1]) / 2: speed 0.5 * 50 Hz = 25 rad/s at frames 10 and 11 only (exact to 1e-9).
+    found = detect_movement(_step(), smooth_frames=4, min_frames=1)
+    assert (found.start, found.stop, found.peak_frame) == (10, 12, 10)
+    assert found.peak_speed == pytest.approx(25.0, abs=1e-9)
+
+
+def test_min_frames_puts_the_extra_frame_of_an_odd_shortfall_before_the_phase() -> None:
+    # With smooth_frames=1 the speed is np.gradient: nonzero on frames 10, 11 only, so the phase is (10, 12).
+    # Shortfall 0: kept. Shortfall 2: one frame each side. Shortfall 3: ceil(3/2) = 2 before, 1 after.
+    widened = [detect_movement(_step(), smooth_frames=1, min_frames=m) for m in (1, 2, 4, 5)]
+    assert [(w.start, w.stop) for w in widened] == [(10, 12), (10, 12), (9, 13), (8, 13)]
+
+
+def test_segment_takes_a_list_with_one_range_or_none_per_trial() -> None:
+    trials = MotionSet([_step(name="a"), _step(name="b")])
+    out = segment(trials, ranges=[(2, 8), None], smooth_frames=1)
+    assert out[0].meta["segment"] == (2, 8) and out[0].meta["segment_by"] == "manual"
+    # Detected phase (10, 12) (np.gradient of the step), widened one frame each side to the default 4 frames.
+    assert out[1].meta["segment"] == (9, 13) and out[1].meta["segment_by"] == "posture speed"
+    with pytest.raises(InputError, match="1 ranges for 2 trials"):
+        segment(trials, ranges=[(2, 8)])
+    with pytest.raises(InputError, match="3 ranges for 2 trials"):
+        segment(trials, ranges=[(2, 8), None, (1, 3)])
+
+
+@pytest.mark.parametrize("bad", [("a", 5), (1, 2, 3), (None, 5), (4,)])
+def test_a_malformed_frame_range_is_an_input_error(bad: tuple[object, ...]) -> None:
+    # int("a") and unpacking 3 or 1 values raise ValueError, int(None) TypeError: all must become InputError.
+    with pytest.raises(InputError, match=r"must be \(start, stop\)"):
+        segment(MotionSet([_step()]), ranges=[bad])
+
+
+def test_segment_ranges_is_keyword_only() -> None:
+    # The signature has `*` before ranges: a range passed positionally is a TypeError, by keyword it is used.
+    trial = _step()
+    with pytest.raises(TypeError):
+        segment(trial, (2, 8))  # type: ignore[misc]
+    assert segment(trials=trial, ranges=(2, 8)).meta["segment"] == (2, 8)
