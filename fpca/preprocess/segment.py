@@ -124,7 +124,8 @@ def detect_movement(
     padding : int
         Frames added on both sides of the detected phase (clipped to the trial).
     min_frames : int
-        A shorter phase is widened symmetrically (within the trial) to this many frames.
+        A shorter phase is widened symmetrically (within the trial) to this many frames; an odd shortfall puts
+        its extra frame before the phase.
     min_peak_speed : float
         Trials whose peak speed (units/s) does not exceed this have no movement.
 
