@@ -385,3 +385,57 @@ def test_dtw_within_a_style_reduces_the_pairwise_distance_of_real_raises(raises:
     assert _pairwise_rms(after) < 0.9 * _pairwise_rms(before)
     for path in result.paths:
         check_warping_path(path, 60, 60)
+
+
+# --- mutation: outliers
+
+
+def test_residual_reason_quotes_the_median_of_the_trials_own_class() -> None:
+    # Hand-computed medians: class A residuals sort to 0.9 .. 1.0 (middle) .. 10, class B to 0.19 .. 0.2 .. 3.
+    residuals = np.array([1.0, 1.1, 0.9, 1.0, 1.05, 0.95, 10.0, 0.2, 0.21, 0.19, 0.2, 0.205, 0.195, 3.0])
+    labels = ["A"] * 7 + ["B"] * 7
+    scores = np.tile(np.arange(7.0), 2)[:, None]
+    names = [f"t{k}" for k in range(14)]
+    report = detect_outliers(scores, residuals, names, labels, calibrate=False)
+    residual_reason = {f.name: f.reasons[-1] for f in report.flagged}  # the residual reason comes last
+    assert residual_reason["t6"].endswith("above median 1")
+    assert residual_reason["t13"].endswith("above median 0.2")
+
+
+def test_remove_refuses_a_report_that_flags_every_trial() -> None:
+    # Two scores: median is the midpoint, MAD the half gap, so both are 1/1.4826 = 0.674 from the centre,
+    # beyond sqrt(chi2(1).ppf(0.25)) = 0.319; both trials are flagged.
+    trials = MotionSet([_trial(np.zeros((5, 1)), name="a"), _trial(np.ones((5, 1)), name="b")])
+    report = detect_outliers(np.array([[0.0], [2.0]]), np.array([0.1, 0.3]), ["a", "b"],
+                             distance_quantile=0.25, calibrate=False)
+    assert report.flagged_names == ("a", "b")
+    with pytest.raises(InputError, match="every trial was flagged"):
+        remove(trials, report)
+
+
+def test_mcd_is_used_from_two_scores_per_dimension_plus_two_trials() -> None:
+    # The documented threshold n >= 2 p + 2 (p = 3): 8 trials use MCD, 7 fall back to median/MAD.
+    scores = np.random.default_rng(0).normal(size=(8, 3))
+    names = [f"t{k}" for k in range(8)]
+    assert detect_outliers(scores, np.full(8, 0.1), names).methods == {"": "mcd"}
+    assert detect_outliers(scores[:7], np.full(7, 0.1), names[:7]).methods == {"": "mad"}
+
+
+def test_a_residual_stands_out_when_most_residuals_coincide() -> None:
+    # MAD is 0, so the scale is sqrt(pi/2) * mean |deviation| (normal: E|X - mu| = sigma sqrt(2/pi)):
+    # deviations (0, 0, 0, 0, 1) have mean 0.2, so z = 1 / (0.2 sqrt(pi/2)) = 3.989 (rel 1e-4: 1.2533 rounded).
+    report = detect_outliers(np.arange(5.0)[:, None], np.array([1.0, 1.0, 1.0, 1.0, 2.0]), list("abcde"))
+    assert report.residual_z == pytest.approx([0, 0, 0, 0, 1 / (0.2 * np.sqrt(np.pi / 2))], rel=1e-4)
+    assert report.flagged_names == ("e",)
+
+
+def test_identical_residuals_have_zero_z_scores() -> None:
+    # No spread at all: every residual equals the median, so each z-score is 0 (not 0 / 0).
+    report = detect_outliers(np.arange(5.0)[:, None], np.full(5, 0.2), list("abcde"))
+    assert np.array_equal(report.residual_z, np.zeros(5))
+
+
+def test_scores_without_columns_are_an_input_error() -> None:
+    # A (3, 0) score array has no FPC scores to measure distances in.
+    with pytest.raises(InputError, match="scores must have shape"):
+        detect_outliers(np.zeros((3, 0)), np.zeros(3), ["a", "b", "c"])
