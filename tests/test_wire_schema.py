@@ -10,8 +10,10 @@ here: ``"score_bounds": "false"`` was read as true, and ``"limit_stride": "x"`` 
 from __future__ import annotations
 
 import json
+import struct
 from typing import Any
 
+import numpy as np
 import pytest
 
 from service.handlers import ServiceError, parse
@@ -21,9 +23,12 @@ from service.schemas import (
     ClassifyRequestIn,
     ConstraintIn,
     ErrorBody,
+    IngestStartIn,
     JobOut,
     KernelSetVersionOut,
     PlanRequestIn,
+    decode_frames,
+    encode_frames,
     parse_ref,
 )
 
@@ -214,3 +219,79 @@ def test_bad_kernel_set_references(ref: str) -> None:
         return
     with pytest.raises(ValueError, match="not a kernel set reference"):
         parse_ref(ref)
+
+
+# ------------------------------------------------------------------------------------------ mutation survivors
+
+
+@pytest.mark.parametrize("model, doc, field", [
+    (PlanRequestIn, {**GOOD, "frame_rate": float("inf")}, "frame_rate"),
+    (PlanRequestIn, {**GOOD, "duration": float("inf")}, "duration"),
+    (PlanRequestIn, {**GOOD, "velocity_limits": [float("inf")]}, "velocity_limits[0]"),
+    (IngestStartIn, {"dof_names": ["a"], "units": ["rad"], "frame_rate": float("inf")}, "frame_rate"),
+])
+def test_positive_numbers_refuse_infinity(model: type, doc: dict[str, Any], field: str) -> None:
+    # the module docstring: numbers are finite; an infinite rate or limit is nonsense, not "very large"
+    assert refused(model, doc).body.field == field
+
+
+@pytest.mark.parametrize("value", ["30", 30.0, "4"])
+def test_build_n_basis_is_a_strict_integer(value: object) -> None:
+    # strict wire: "1" and 1.0 are not integers (module docstring), for n_basis as for n_harmonics
+    assert refused(BuildOptions, {"n_basis": value}).body.field == "n_basis"
+
+
+def test_build_phase_is_off_by_default() -> None:
+    # the field's description: amplitude-phase kernels cost about 4x the build time and `map` does not need them
+    assert accepted(BuildOptions, {}).phase is False
+    assert accepted(BuildOptions, {"phase": True}).phase is True
+
+
+@pytest.mark.parametrize("doc, field", [({"dof_names": [], "units": ["rad"]}, "dof_names"),
+                                        ({"dof_names": ["a"], "units": []}, "units")])
+def test_ingest_start_needs_at_least_one_dof_and_unit(doc: dict[str, Any], field: str) -> None:
+    # min_length=1 on each list: the empty one is named, not only the unit/dof count mismatch
+    assert refused(IngestStartIn, {**doc, "frame_rate": 120.0}).body.field == field
+
+
+def frames_message(seq: int, values: list[list[float]], magic: bytes = b"FPF1", n_frames: int | None = None,
+                   n_dof: int | None = None) -> bytes:
+    """The documented layout by hand (README, live ingest): "<4sIIIQ" magic, n_frames, n_dof, 0, seq; float64 LE."""
+    n = len(values) if n_frames is None else n_frames
+    d = (len(values[0]) if values else 0) if n_dof is None else n_dof
+    body = b"".join(struct.pack(f"<{len(row)}d", *row) for row in values)
+    return struct.pack("<4sIIIQ", magic, n, d, 0, seq) + body
+
+
+ROWS = [[1.0, -2.5, 3.25], [0.5, 0.0, -7.0]]  # 2 frames x 3 DOF: n_frames != n_dof, so a swap shows
+
+
+def test_encode_frames_matches_the_documented_layout() -> None:
+    # 24-byte header then 2 x 3 float64, byte for byte as built with struct from the README's layout
+    payload = encode_frames(7, np.array(ROWS))
+    assert len(payload) == 24 + 8 * 6
+    assert payload == frames_message(7, ROWS)
+    with pytest.raises(ValueError, match="n_frames, n_dof"):
+        encode_frames(0, np.array([1.0, 2.0, 3.0]))
+
+
+def test_decode_frames_of_a_hand_built_message() -> None:
+    # values are exact binary fractions, so equality is exact
+    seq, frames = decode_frames(frames_message(2**40 + 3, ROWS))
+    assert seq == 2**40 + 3 and frames.dtype == np.float64 and frames.tolist() == ROWS
+    assert decode_frames(frames_message(0, [[4.0]]))[1].tolist() == [[4.0]]
+
+
+@pytest.mark.parametrize("payload, problem", [
+    (frames_message(0, ROWS, magic=b"FPF0"), "magic"),  # sorts before b"FPF1"
+    (frames_message(0, ROWS, magic=b"ZZZZ"), "magic"),  # sorts after it
+    (frames_message(0, ROWS)[:23], "shorter than the 24-byte header"),
+    (frames_message(0, ROWS)[:-8], "expected 72"),
+    (frames_message(0, ROWS) + bytes(8), "expected 72"),
+    (frames_message(0, [], n_dof=3), "0 frames"),
+    (frames_message(0, [], n_frames=3, n_dof=0), "x 0 values"),
+], ids=["magic-below", "magic-above", "short", "truncated", "trailing", "zero-frames", "zero-dof"])
+def test_decode_frames_refuses_bad_messages(payload: bytes, problem: str) -> None:
+    # each header field checked against the payload; the message names what is wrong
+    with pytest.raises(ValueError, match=problem):
+        decode_frames(payload)
