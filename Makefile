@@ -39,7 +39,9 @@ clean:
 
 # Mutation testing of the core (not CI): a seeded sample of cosmic-ray's mutants per module, each running its module's
 # tests, in a scratch copy of the tree; prints the score per module and the survivors, writes docs/MUTATION.md.
-# CPU heavy: one worker, niced. `make mutation MUTATION_ARGS="--modules planning --sample 10"` for a part.
+# CPU heavy: one worker, niced; the committed sample (295 mutants, targets.toml) takes ~2 h on 2 cores, each module
+# bounded by --max-minutes. `make mutation MUTATION_ARGS="--modules planning --sample 10"` for a part;
+# `--keep-killed` reuses the last run's kills at unchanged lines; `--tree NAME` lets two runs go in parallel.
 .PHONY: mutation
 MUTATION_ARGS ?=
 mutation: $(STAMP)

@@ -123,7 +123,7 @@ def run_module(module: str, targets: dict[str, list[str]], settings: dict, args:
                   == "survived"]
         print(f"[{module}] re-testing {len(chosen)} survivors of the last run", flush=True)
     else:
-        n = args.sample or settings["sample_per_module"]
+        n = args.sample or settings.get("samples", {}).get(module, settings["sample_per_module"])
         chosen = random.Random(f"{settings['seed']}:{module}").sample(items, min(n, len(items)))
         chosen.sort(key=lambda w: (str(w.mutations[0].module_path), w.mutations[0].start_pos))
         print(f"[{module}] {len(chosen)} of {len(items)} mutants over {len(targets)} files", flush=True)
