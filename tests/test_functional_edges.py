@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from skfda.misc.operators import LinearDifferentialOperator, gram_matrix
+from skfda.representation.basis import BSplineBasis as SkBSplineBasis
 
 from fpca.errors import InputError
-from fpca.functional import BSplineBasis, FunctionalData, Smoother, smooth_curves
+from fpca.functional import BSplineBasis, FunctionalData, Smoother, smooth_curves, smoother_for
 from fpca.functional.smoothing import GCV_DECADES
 
 
@@ -51,6 +53,49 @@ def test_wide_bases_hold_their_coefficients() -> None:
     assert fd.coefs.shape == (2, 300)
     with pytest.raises(InputError, match=r"coefs must have shape \(n_curves, 300\)"):
         FunctionalData(basis, np.zeros((2, 299)))
+
+
+def test_coefficients_of_more_than_two_dimensions_are_an_input_error() -> None:
+    """The docstring's shape is (n_curves, n_basis): a 3-D array is wrong even when its 2nd axis is n_basis."""
+    basis = BSplineBasis(8)
+    with pytest.raises(InputError, match=r"coefs must have shape \(n_curves, 8\)"):
+        FunctionalData(basis, np.zeros((2, 8, 1)))
+
+
+def test_gcv_lambda_refines_to_the_right_of_the_best_grid_point() -> None:
+    """scikit-fda's basis and penalty give an independent GCV curve; for this data its minimum lies ~0.11 decade
+    above the best grid point (a third of a decade apart), so a search left of that point alone would miss it."""
+    rng = np.random.default_rng(3)
+    t = np.linspace(0, 1, 50)
+    Y = np.column_stack([np.sin(2 * np.pi * t * f) + rng.normal(0, 0.3, t.size) for f in (1.0, 2.0)])
+    sk_basis = SkBSplineBasis(domain_range=(0.0, 1.0), n_basis=15, order=4)
+    b = sk_basis(t)[..., 0].T
+    r = gram_matrix(LinearDifferentialOperator(2), sk_basis)
+
+    def summed_gcv(lam: float) -> float:
+        hat = b @ np.linalg.solve(b.T @ b + lam * r, b.T)
+        return float(t.size * np.sum((Y - hat @ Y) ** 2) / (t.size - np.trace(hat)) ** 2)
+
+    decades = np.linspace(-6.0, -2.0, 4001)  # 0.001-decade steps around the optimum (~1.7e-4)
+    best = 10.0 ** decades[int(np.argmin([summed_gcv(10.0**d) for d in decades]))]
+    lam = Smoother(BSplineBasis(15), t).choose_lambda(Y)
+    assert abs(np.log10(lam / best)) < 0.005  # the dense grid's resolution, far below the 0.11 decade at stake
+
+
+def test_shared_smoothers_are_reused_for_equal_arguments() -> None:
+    basis, t = BSplineBasis(9), np.linspace(0.0, 1.0, 23)
+    first = smoother_for(basis, t)
+    assert smoother_for(basis, t.copy()) is first  # equal basis and times: the cached one, not a new build
+
+
+def test_the_last_64_shared_smoothers_are_kept() -> None:
+    """The docstring keeps the last 64 (basis, times) pairs: after 65 new ones the first is gone, the second not."""
+    basis = BSplineBasis(6)
+    times = [np.linspace(0.0, 1.0, 1000 + k) for k in range(65)]  # sizes no other test uses
+    built = [smoother_for(basis, t) for t in times]
+    assert smoother_for(basis, times[1]) is built[1]
+    assert smoother_for(basis, times[0]) is not built[0]
+    assert smoother_for(basis, times[-1]) is built[-1]
 
 
 def test_cached_smoothing_matrices_are_read_only() -> None:
