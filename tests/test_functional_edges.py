@@ -82,6 +82,19 @@ def test_gcv_lambda_refines_to_the_right_of_the_best_grid_point() -> None:
     assert abs(np.log10(lam / best)) < 0.005  # the dense grid's resolution, far below the 0.11 decade at stake
 
 
+def test_an_ill_conditioned_interpolation_still_has_undefined_gcv() -> None:
+    """n == n_basis and lambda = 0 interpolate, so n - df = 0 exactly and GCV is 0/0 (reported inf); samples
+    pushed near the ends of their Schoenberg-Whitney ranges (cond(B) ~ 3.5e4) leave n - df ~ 1.5e-7 of rounding
+    here, which must still count as zero (the code's tolerance is 1e-8 * n = 1.2e-6 for 120 samples)."""
+    basis = BSplineBasis(120)
+    greville = np.convolve(basis.knots[1:-1], np.ones(3) / 3, mode="valid")
+    t = np.clip(greville + 0.49997 / 117 * np.where(np.arange(120) % 2 == 0, 1.0, -1.0), 0.0, 1.0)
+    y = np.cos(5 * t)
+    fd = Smoother(basis, t).smooth(y, lam=0.0)
+    np.testing.assert_allclose(fd.evaluate(t)[:, 0], y, atol=1e-9)  # it does interpolate
+    assert fd.gcv is not None and np.isinf(fd.gcv[0])
+
+
 def test_shared_smoothers_are_reused_for_equal_arguments() -> None:
     basis, t = BSplineBasis(9), np.linspace(0.0, 1.0, 23)
     first = smoother_for(basis, t)
