@@ -65,11 +65,11 @@ class ZenohNode:
         self.session = zenoh.open(zenoh_config(s.zenoh_mode, s.endpoints("listen"), s.endpoints("connect")))
         declare = self.session.declare_queryable
         self._declared += [
-            declare(f"{ROOT}/plan/*/*", self._on_lane(self._plan, "plan")),
-            declare(f"{ROOT}/classify/*/*", self._on_lane(self._classify, "classify")),
-            declare(f"{ROOT}/kernel-sets", self._pooled(self._kernel_sets, "kernel-sets")),
-            declare(f"{ROOT}/kernel-sets/**", self._pooled(self._kernel_sets, "kernel-sets")),
-            declare(f"{ROOT}/blobs/*", self._pooled(self._blob, "blobs")),
+            declare(f"{ROOT}/plan/*/*", self._submitted(self.service.on_lane, self._plan, "plan")),
+            declare(f"{ROOT}/classify/*/*", self._submitted(self.service.on_lane, self._classify, "classify")),
+            declare(f"{ROOT}/kernel-sets", self._submitted(self._pool.submit, self._kernel_sets, "kernel-sets")),
+            declare(f"{ROOT}/kernel-sets/**", self._submitted(self._pool.submit, self._kernel_sets, "kernel-sets")),
+            declare(f"{ROOT}/blobs/*", self._submitted(self._pool.submit, self._blob, "blobs")),
             declare(f"{ROOT}/ping", self._inline(lambda _parts, _payload: b"{}", "ping")),
             self.session.liveliness().declare_token(f"{ROOT}/nodes/{s.node_id}"),
         ]
@@ -126,15 +126,13 @@ class ZenohNode:
 
         return callback
 
-    def _on_lane(self, handler: Callable[[list[str], bytes], bytes], name: str) -> Callable[[Any], None]:
-        def callback(query: Any) -> None:  # computed on the service's lane, beside the HTTP plans
-            self.service.on_lane(self._answer, query, handler, name)
+    def _submitted(self, submit: Callable[..., Any], handler: Callable[[list[str], bytes], bytes],
+                   name: str) -> Callable[[Any], None]:
+        """A callback that answers on ``submit``'s thread: the service's compute lane (plans, classifications,
+        beside the HTTP ones) or this node's pool (lookups and blobs)."""
 
-        return callback
-
-    def _pooled(self, handler: Callable[[list[str], bytes], bytes], name: str) -> Callable[[Any], None]:
         def callback(query: Any) -> None:
-            self._pool.submit(self._answer, query, handler, name)
+            submit(self._answer, query, handler, name)
 
         return callback
 

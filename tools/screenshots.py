@@ -142,11 +142,11 @@ def shoot(files: list[Path], png: Path, settle_s: float = 20.0, limit_s: float =
                 time.sleep(settle_s / 2)
                 data = browser.call("Page.captureScreenshot", {"format": "png"}, session)["data"]
                 png.write_bytes(base64.b64decode(data))
-                size = png.stat().st_size
-                if rendered(png) and abs(size - last) <= 0.01 * size:
+                size, shows = png.stat().st_size, rendered(png)
+                if shows and abs(size - last) <= 0.01 * size:
                     print(f"  {png} ({size // 1024} KB after {time.monotonic() - start:.0f} s)", flush=True)
                     return png
-                last = size if rendered(png) else 0
+                last = size if shows else 0
         finally:
             browser.close()
     raise RuntimeError(f"no settled screenshot of {files} in {limit_s:.0f} s (the last capture is {png})")
