@@ -75,7 +75,10 @@ def assert_every_version_served(svc: ServiceProcess, request: dict[str, Any], at
     numbers = [v["version"] for v in body["versions"]]
     assert numbers == list(range(1, len(numbers) + 1)) and len(numbers) >= at_least, numbers
     for v in body["versions"]:
-        r = plan(svc, v["version"], request)
+        status, detail = http_json(f"{svc.base_url}/v1/kernel-sets/default/versions/{v['version']}")
+        assert status == 200, detail
+        classes = [c["class"] for c in detail["classes"]]  # a build of other styles plans its own classes
+        r = plan(svc, v["version"], request if request["class"] in classes else {**request, "class": classes[0]})
         assert r.status_code == 200, r.text
         assert r.json()["kernel_set"]["digest"] == v["digest"]
     return numbers
