@@ -5,7 +5,8 @@ a missing file is always :class:`~fpca.errors.DataNotFoundError`.
 
 - :mod:`~fpca.io.bvh`: BVH motion capture (plain or gzip), skeleton, forward kinematics, writing back;
 - :mod:`~fpca.io.arm`: the arm's 4 DOF of a BVH recording; :mod:`~fpca.io.arm_export` writes them back;
-- :mod:`~fpca.io.glove_csv`: data-glove CSV exports; :mod:`~fpca.io.calibration`: their [0, 1] calibration;
+- :mod:`~fpca.io.glove_csv`: data-glove CSV exports and their calibration recordings;
+  :mod:`~fpca.io.calibration`: the [0, 1] calibration of a glove's sensors;
 - :mod:`~fpca.io.west_mat`: the West & Hogan CyberGlove MATLAB cells;
 - :mod:`~fpca.io.curves_csv`: sampled curves (the functional-data reference sets);
 - shared: :mod:`~fpca.io.csv_table` (the numeric CSV parser), :mod:`~fpca.io.resample` (fixed-rate
@@ -18,7 +19,7 @@ from fpca.io.atomic import atomic_write_bytes, atomic_write_text, atomic_writer
 from fpca.io.bvh import BvhMotion, forward_kinematics, parse_bvh, read_bvh, write_bvh
 from fpca.io.calibration import GloveCalibration
 from fpca.io.curves_csv import read_curves_csv
-from fpca.io.glove_csv import read_glove_csv
+from fpca.io.glove_csv import read_glove_calibration, read_glove_csv
 from fpca.io.resample import resample_uniform
 from fpca.io.west_mat import load_mat_variable, read_west_cell
 
@@ -38,6 +39,7 @@ __all__ = [
     "read_arm_trial",
     "read_bvh",
     "read_curves_csv",
+    "read_glove_calibration",
     "read_glove_csv",
     "read_west_cell",
     "resample_uniform",

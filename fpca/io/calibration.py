@@ -1,21 +1,20 @@
 """Glove calibration: each sensor's raw range mapped to [0, 1], as in the thesis's 5DT workflow.
 
 The range of every sensor is taken from a calibration recording in which the hand opens and closes
-fully (:meth:`GloveCalibration.from_recording`), or given (:meth:`GloveCalibration.from_minmax`).
+fully (:meth:`GloveCalibration.from_recording`; from a glove CSV file:
+:func:`~fpca.io.glove_csv.read_glove_calibration`), or given (:meth:`GloveCalibration.from_minmax`).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
-from pathlib import Path
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from fpca.arrays import FloatArray
 from fpca.errors import InputError
-from fpca.io.glove_csv import read_glove_csv
 from fpca.motion import Trial
 
 
@@ -77,21 +76,14 @@ class GloveCalibration:
         )
 
     @classmethod
-    def from_recording(cls, recording: Trial | str | Path, **read_options: object) -> GloveCalibration:
+    def from_recording(cls, recording: Trial) -> GloveCalibration:
         """The per-sensor min/max of a calibration recording (the user opens and closes the hand).
 
-        ``recording`` is a trial or the path of a glove CSV (read with :func:`read_glove_csv` and
-        ``read_options``; a frame rate is not needed for calibration, so 1 Hz stands in if none is
-        given).
+        A recording in a glove CSV file is read by :func:`~fpca.io.glove_csv.read_glove_calibration`.
         """
-        if not isinstance(recording, Trial):
-            options = {"frame_rate": None, **read_options}
-            try:
-                recording = read_glove_csv(recording, **options)  # type: ignore[arg-type]
-            except InputError as exc:
-                if exc.field != "frame_rate":
-                    raise
-                recording = read_glove_csv(recording, **{**options, "frame_rate": 1.0})  # type: ignore[arg-type]
+        if not isinstance(recording, Trial):  # a path: the file readers live in fpca.io.glove_csv
+            raise TypeError(f"from_recording takes a Trial, not {type(recording).__name__}; read a glove CSV "
+                            "recording with fpca.io.read_glove_calibration(path)")
         return cls(
             recording.data.min(axis=0),
             recording.data.max(axis=0),

@@ -1,7 +1,8 @@
 """Data-glove recordings exported as CSV (e.g. a 5DT glove): one column per sensor, optional time column.
 
 :func:`read_glove_csv` gives a :class:`~fpca.motion.Trial` at a fixed frame rate, resampling irregular
-time stamps (:mod:`fpca.io.resample`) and optionally applying a :class:`~fpca.io.calibration.GloveCalibration`.
+time stamps (:mod:`fpca.io.resample`) and optionally applying a :class:`~fpca.io.calibration.GloveCalibration`;
+:func:`read_glove_calibration` makes that calibration from a recording in which the hand opens and closes fully.
 The table itself is parsed by :mod:`fpca.io.csv_table`.
 """
 
@@ -10,17 +11,14 @@ from __future__ import annotations
 import re
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
 from fpca.errors import InputError
+from fpca.io.calibration import GloveCalibration
 from fpca.io.csv_table import CsvTable, read_csv_table
 from fpca.io.resample import to_fixed_rate
 from fpca.motion import MIN_FRAMES, Trial
-
-if TYPE_CHECKING:  # calibration reads its recordings with read_glove_csv
-    from fpca.io.calibration import GloveCalibration
 
 #: Most frames a recording may have once on its fixed grid (~2.8 h at 100 Hz): a clock whose span or spacing lies
 #: (a stray 1e9 s stamp, samples 1 ns apart) would otherwise ask for a grid of billions of frames.
@@ -118,6 +116,29 @@ def read_glove_csv(
     }
     trial = Trial(data, names, units, rate, label=label, source=table.source, meta=meta)
     return trial if calibration is None else calibration.apply(trial)
+
+
+def read_glove_calibration(
+    path: str | Path, *, time_column: str | int | None = "auto", frame_rate: float | None = None
+) -> GloveCalibration:
+    """The calibration of a glove from a CSV recording in which the hand opens and closes fully.
+
+    The file is read as by :func:`read_glove_csv` (``time_column`` and ``frame_rate`` as there); a frame
+    rate is not needed for calibration, so 1 Hz stands in when the file has no time column and none is given.
+    Each sensor's range is its min/max over the recording (:meth:`GloveCalibration.from_recording`).
+
+    Raises
+    ------
+    InputError
+        As :func:`read_glove_csv`; also a sensor whose range is zero (the hand did not open and close).
+    """
+    try:
+        recording = read_glove_csv(path, time_column=time_column, frame_rate=frame_rate)
+    except InputError as exc:
+        if exc.field != "frame_rate":
+            raise
+        recording = read_glove_csv(path, time_column=time_column, frame_rate=1.0)
+    return GloveCalibration.from_recording(recording)
 
 
 def _check_grid_size(times: np.ndarray, frame_rate: float | None, source: str) -> None:
