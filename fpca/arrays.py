@@ -9,15 +9,23 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
-def read_only(a: ArrayLike, dtype: type | None = None) -> NDArray:  # type: ignore[type-arg,unused-ignore]
-    """A private, read-only copy of ``a``: what frozen dataclasses store, so their values cannot change.
+def read_only(a: ArrayLike, dtype: type | None = None, *, copy: bool = True) -> NDArray:  # type: ignore[type-arg,unused-ignore]
+    """``a`` as a read-only array: what frozen dataclasses and caches store, so their values cannot change.
+
+    With ``copy=True`` (the default) a private copy, so that the caller's array stays theirs and writable.
+    ``copy=False`` marks ``a`` itself read-only (when it is an array of ``dtype`` already): for an array the
+    caller has just computed and no one else holds, such as a cached matrix, where a copy would only cost
+    time and memory.
 
     Examples
     --------
     >>> x = read_only([1.0, 2.0])
     >>> x.flags.writeable
     False
+    >>> y = np.zeros(2)
+    >>> read_only(y, copy=False) is y, y.flags.writeable
+    (True, False)
     """
-    out = np.array(a, dtype=dtype, copy=True)
+    out = np.array(a, dtype=dtype, copy=True) if copy else np.asarray(a, dtype=dtype)
     out.setflags(write=False)
     return out

@@ -57,18 +57,15 @@ class InequalityRows:
         HiGt = scipy.linalg.cho_solve(chol, G.T)
         HiAt = scipy.linalg.cho_solve(chol, A.T) if A.shape[0] else np.zeros((H.shape[0], 0))
         scale = np.maximum(np.linalg.norm(HiGt, axis=0) * np.linalg.norm(G, axis=1), 1e-300)
-        return cls(HiAt=_frozen(HiAt), S_e=_frozen(A @ HiAt), G=_frozen(np.array(G, dtype=np.float64, order="C")),
-                   HiGt=_frozen(HiGt), AHG=_frozen(A @ HiGt), names=names, offset=read_only(offset, np.float64),
-                   kinds=read_only(kinds, np.intp), joints=read_only(joints, np.intp),
-                   frames=read_only(frames, np.intp), row_scale=_frozen(scale),
-                   HiG=_frozen(np.ascontiguousarray(HiGt.T)), HiA=_frozen(np.ascontiguousarray(HiAt.T)),
+        # The products are computed here and held by no one else: frozen in place (copy=False), not copied.
+        return cls(HiAt=read_only(HiAt, copy=False), S_e=read_only(A @ HiAt, copy=False),
+                   G=read_only(np.array(G, dtype=np.float64, order="C"), copy=False),
+                   HiGt=read_only(HiGt, copy=False), AHG=read_only(A @ HiGt, copy=False), names=names,
+                   offset=read_only(offset, np.float64), kinds=read_only(kinds, np.intp),
+                   joints=read_only(joints, np.intp), frames=read_only(frames, np.intp),
+                   row_scale=read_only(scale, copy=False), HiG=read_only(np.ascontiguousarray(HiGt.T), copy=False),
+                   HiA=read_only(np.ascontiguousarray(HiAt.T), copy=False),
                    n_identity=_leading_identity_rows(G))
-
-
-def _frozen(a: FloatArray) -> FloatArray:
-    """``a`` (an array built here, owned by no one else) made read-only."""
-    a.setflags(write=False)
-    return a
 
 
 def _leading_identity_rows(G: FloatArray) -> int:

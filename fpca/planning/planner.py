@@ -89,12 +89,6 @@ class _LRU:
         return value
 
 
-def _frozen(a: FloatArray) -> FloatArray:
-    """``a`` (an array built here, owned by no one else) made read-only, before it is cached."""
-    a.setflags(write=False)
-    return a
-
-
 @dataclass(frozen=True, eq=False)
 class _Grid:
     """Everything that depends on the number of output frames only (read-only arrays).
@@ -155,17 +149,20 @@ class Planner:
         if cov.shape != (self.n_var, self.n_var) or not np.all(np.diag(cov) > 0):
             raise InputError(f"covariance must be ({self.n_var}, {self.n_var}) with a positive diagonal",
                              field="covariance")
-        self.scale = _frozen(np.sqrt(np.diag(cov)))  # D
+        # The arrays computed here and in the caches are held by no one else: frozen in place, not copied.
+        self.scale = read_only(np.sqrt(np.diag(cov)), copy=False)  # D
         correlation = cov / np.outer(self.scale, self.scale)
         precision = np.linalg.inv(correlation)
-        self.precision = _frozen((precision + precision.T) / (2 * np.mean(np.diag(precision))))  # R^-1, unit mean diag.
+        precision = (precision + precision.T) / (2 * np.mean(np.diag(precision)))
+        self.precision = read_only(precision, copy=False)  # R^-1, unit mean diagonal
         self.ridge = ridge
-        self._harmonics = _frozen(np.stack([k.harmonics for k in kernels.posture_kernels]))  # (K, L, n_basis)
-        self._means = _frozen(np.stack([k.mean for k in kernels.posture_kernels]))  # (K, n_basis)
+        self._harmonics = read_only(np.stack([k.harmonics for k in kernels.posture_kernels]),  # (K, L, n_basis)
+                                    copy=False)
+        self._means = read_only(np.stack([k.mean for k in kernels.posture_kernels]), copy=False)  # (K, n_basis)
         c = self.centroid.reshape(-1)
         #: The class's score region on the scaled weights z: (lower, upper), each shape (n_var,).
-        self.score_box = (_frozen((kernels.score_min.reshape(-1) - c) / self.scale),
-                          _frozen((kernels.score_max.reshape(-1) - c) / self.scale))
+        self.score_box = (read_only((kernels.score_min.reshape(-1) - c) / self.scale, copy=False),
+                          read_only((kernels.score_max.reshape(-1) - c) / self.scale, copy=False))
         self._grids = _LRU()
         self._structures = _LRU()
         self._hessians = _LRU()
@@ -183,9 +180,9 @@ class Planner:
         dJ = np.diff(J[0], axis=0).reshape(-1, self.n_var)
         H = dJ.T @ dJ
         H /= np.trace(H) / self.n_var
-        J = tuple(_frozen(a) for a in J)
-        x0 = tuple(_frozen(a) for a in x0)
-        return _Grid(n_frames, warp, (J[0], J[1], J[2]), (x0[0], x0[1], x0[2]), _frozen(H))
+        J = tuple(read_only(a, copy=False) for a in J)
+        x0 = tuple(read_only(a, copy=False) for a in x0)
+        return _Grid(n_frames, warp, (J[0], J[1], J[2]), (x0[0], x0[1], x0[2]), read_only(H, copy=False))
 
     def _design(self, tau: FloatArray, deriv: int, warp: Warp | None) -> FloatArray:
         """The basis's ``deriv``-th derivative per unit normalised real time at ``tau``, shape (n_t, n_basis).
@@ -223,9 +220,9 @@ class Planner:
             return self.precision
         H = grid.H_velocity + self.ridge * np.eye(self.n_var)
         if request.objective == "velocity":
-            return _frozen(H)
+            return read_only(H, copy=False)
         wv, wp = request.weights
-        return _frozen(np.asarray(wv * H + wp * self.precision))
+        return read_only(wv * H + wp * self.precision, copy=False)
 
     # ------------------------------------------------------------------ planning
     def plan(self, request: PlanRequest, warp: Warp | None = None) -> PlanResult:
@@ -332,8 +329,8 @@ class Planner:
                 named.append((shown, kind, frame, self.kernels.dof_names[d]))
                 if on_frame:
                     pinned.append((deriv, int(round(frame)), d))
-        return _Structure(_frozen(np.array(A).reshape(len(A), self.n_var)), _frozen(np.array(offset)), tuple(labels),
-                          tuple(pinned), key, tuple(named))
+        return _Structure(read_only(np.array(A).reshape(len(A), self.n_var), copy=False),
+                          read_only(np.array(offset), copy=False), tuple(labels), tuple(pinned), key, tuple(named))
 
     def _check_against_limits(self, structure: _Structure, values: FloatArray, limits: FloatArray | None) -> None:
         if limits is None:
@@ -360,7 +357,7 @@ class Planner:
         consistent redundant rows are fine and inconsistent ones show up as a residual)."""
         def build() -> FloatArray:
             HiAt = scipy.linalg.cho_solve(scipy.linalg.cho_factor(H), structure.A.T)
-            return _frozen(np.asarray(HiAt @ np.linalg.pinv(structure.A @ HiAt, rcond=1e-10, hermitian=True)))
+            return read_only(HiAt @ np.linalg.pinv(structure.A @ HiAt, rcond=1e-10, hermitian=True), copy=False)
 
         return self._structures.get_or(("gain", structure.key, request.objective, request.weights), build)
 
