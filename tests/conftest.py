@@ -1,7 +1,10 @@
-"""Shared fixtures: the real data root (``FPCA_DATA`` or ``../shared/data``), never the network."""
+"""Shared fixtures: the real data root (``FPCA_DATA`` or ``../shared/data``, never the network) and live services
+(``served_default``, ``served_kernel_set``: one ``fpca serve`` per test module that asks for one)."""
 
 from __future__ import annotations
 
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -9,12 +12,11 @@ from threadpoolctl import threadpool_limits
 
 from fpca.datasets.location import data_root as data_root_of
 from fpca.errors import DataNotFoundError
+from tests.support.service_process import ServiceProcess, start, start_with_kernel_set, wait_for_version
 
 # One BLAS/OpenMP thread, as the CLI and service run: the matrices are small, and threads oversubscribe
 # the 2 shared cores (measured: a recognition step 0.26 s alone, 18 s with threads under load).
 _THREAD_LIMIT = threadpool_limits(1)
-
-PROJECT_ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="session")
@@ -39,6 +41,31 @@ def west_dir(data_root: Path) -> Path:
 @pytest.fixture(scope="session")
 def bandai_dir(data_root: Path) -> Path:
     return data_root / "bandai-namco-2"
+
+
+@pytest.fixture(scope="module")
+def served_default(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[ServiceProcess]:
+    """``fpca serve`` on loopback with a fresh store, once its ``default`` kernel set is plannable (the build
+    from the 371 Bandai raises goes on: its report and recording attach later). Killed at teardown."""
+    svc = start(tmp_path_factory.mktemp("fpca-home"), data_root)
+    try:
+        wait_for_version(svc, "default")
+        yield svc
+    except BaseException:
+        print(svc.log()[-4000:], file=sys.stderr)
+        raise
+    finally:
+        svc.stop()
+
+
+@pytest.fixture(scope="module")
+def served_kernel_set(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[ServiceProcess]:
+    """A live service over a store pre-filled with ``default@1`` (see ``start_with_kernel_set``)."""
+    svc = start_with_kernel_set(tmp_path_factory.mktemp("fpca-home"), data_root)
+    try:
+        yield svc
+    finally:
+        svc.stop()
 
 
 # No silent skips: every test dependency is declared (pyproject's dev extra), so a skip means one is missing

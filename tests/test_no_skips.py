@@ -8,17 +8,17 @@ import subprocess
 import sys
 from pathlib import Path
 
-HERE = Path(__file__).parent
+from tests.support.paths import PROJECT_ROOT, TESTS_DIR
 
 
 def _pytest(folder: Path) -> tuple[int, str]:
     done = subprocess.run([sys.executable, "-m", "pytest", "-q", "-rs", "-p", "no:cacheprovider", str(folder)],
-                          capture_output=True, text=True, cwd=HERE.parent, timeout=300)
+                          capture_output=True, text=True, cwd=PROJECT_ROOT, timeout=300)
     return done.returncode, done.stdout
 
 
 def test_a_missing_module_stops_the_run(tmp_path: Path) -> None:
-    shutil.copy(HERE / "conftest.py", tmp_path / "conftest.py")
+    shutil.copy(TESTS_DIR / "conftest.py", tmp_path / "conftest.py")
     (tmp_path / "test_missing_module.py").write_text(
         'import pytest\npytest.importorskip("no_such_package_13")\n\ndef test_never():\n    pass\n')
     code, out = _pytest(tmp_path)
@@ -27,7 +27,7 @@ def test_a_missing_module_stops_the_run(tmp_path: Path) -> None:
 
 
 def test_a_skip_inside_a_test_fails_it(tmp_path: Path) -> None:
-    shutil.copy(HERE / "conftest.py", tmp_path / "conftest.py")
+    shutil.copy(TESTS_DIR / "conftest.py", tmp_path / "conftest.py")
     (tmp_path / "test_skips.py").write_text(
         "import pytest\n\ndef test_skip():\n    pytest.skip('rerun CLI not installed')\n\n"
         "@pytest.mark.xfail(reason='known', strict=True)\ndef test_xfail():\n    assert False\n\n"
