@@ -15,7 +15,7 @@ at the start, at a via frame (``round(0.3 * (n - 1))``) and at the end, velociti
    widened per request just enough (1e-3 rad) to contain that request's own constrained poses.
 
 Through the warp (objective ``warp``: amplitude-phase kernels of the same trials, landmark-registered, and the
-class's most likely warp through the via frame; :class:`fpca.planning.warp.WarpPlanner`):
+class's most likely warp through the via frame; :class:`fpca.planning.warp_planner.WarpPlanner`):
 
 1w. case 1's requests through the warp (one via fraction: one warp per n_frames);
 3w. case 3's requests through the warp;
@@ -51,7 +51,7 @@ from fpca.motion_kernels import ClassKernels, MotionKernels
 from fpca.planning.constraints import PlanError, PlanRequest, PlanResult, position, velocity
 from fpca.planning.planner import Planner
 from fpca.planning.promp_peer import ProMPPeer, promp_available
-from fpca.planning.warp import WarpPlanner
+from fpca.planning.warp_planner import WarpPlanner
 from fpca.preprocess import length_normalise
 from fpca.preprocess.normalise import resample
 

@@ -70,7 +70,7 @@ class KernelSet:
     posture_variance_ratio : array, shape (n_dof,), joint-space variance share of every principal posture
     info : read-only JSON-like description (source, motion, parameters, provenance); not in the digest
     classifier : read-only JSON-like description of the nearest-centroid classifier on the pooled scores
-        (feature layout, scale, centroids and outlier thresholds per class; see :mod:`fpca.kernel_build`)
+        (feature layout, scale, centroids and outlier thresholds per class; see :mod:`fpca.classify.trial`)
     phases : read-only mapping label -> PhaseKernels, the amplitude-phase kernels of the classes that have
         them (objective ``warp``); empty for sets of format 1 and 2
     """

@@ -9,6 +9,7 @@ planner an objective needs.
 """
 
 from fpca.planning.baselines import baseline, cubic_trajectory, linear_trajectory, quintic_trajectory
+from fpca.planning.class_planner import ClassPlanner
 from fpca.planning.constraints import (
     KINDS,
     OBJECTIVES,
@@ -23,7 +24,7 @@ from fpca.planning.constraints import (
 )
 from fpca.planning.planner import Planner
 from fpca.planning.prior import score_prior
-from fpca.planning.warp import ClassPlanner, WarpPlanner
+from fpca.planning.warp_planner import WarpPlanner
 
 __all__ = [
     "KINDS",

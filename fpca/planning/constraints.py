@@ -13,7 +13,7 @@ from fpca.arrays import FloatArray, read_only
 from fpca.errors import InputError
 
 KINDS = ("position", "velocity", "acceleration")
-OBJECTIVES = ("velocity", "map", "mix", "warp")  # warp: map in registered time (fpca.planning.warp)
+OBJECTIVES = ("velocity", "map", "mix", "warp")  # warp: map in registered time (fpca.planning.warp_planner)
 
 
 class PlanError(InputError):

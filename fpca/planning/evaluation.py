@@ -31,7 +31,7 @@ from fpca.planning.metrics import (
 )
 from fpca.planning.planner import Planner
 from fpca.planning.promp_peer import ProMPPeer, promp_available
-from fpca.planning.warp import WarpPlanner
+from fpca.planning.warp_planner import WarpPlanner
 from fpca.registration.landmarks import hand_positions, via_frame
 from fpca.registration.register import landmark_times
 

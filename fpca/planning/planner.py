@@ -229,7 +229,7 @@ class Planner:
         """Solve one request; raises :class:`PlanError` naming the constraint that cannot be met.
 
         ``warp`` maps the request's normalised real time to the kernels' registered time (see
-        :mod:`fpca.planning.warp`); constraints, limits and the returned trajectory are in real time.
+        :mod:`fpca.planning.warp_planner`); constraints, limits and the returned trajectory are in real time.
         """
         start = time.perf_counter()
         if request.objective == "warp" and warp is None:

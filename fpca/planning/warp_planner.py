@@ -16,11 +16,10 @@ from collections.abc import Mapping
 
 from fpca.arrays import FloatArray
 from fpca.errors import InputError
-from fpca.kernel_set import KernelSet
 from fpca.motion_kernels import ClassKernels
 from fpca.planning.constraints import PlanRequest, PlanResult
 from fpca.planning.planner import _LRU, Planner
-from fpca.registration.phase import PhaseKernels, PhaseModel
+from fpca.registration.phase import PhaseModel
 from fpca.registration.warp import Warp
 
 
@@ -78,36 +77,3 @@ class WarpPlanner:
         """The class's mean amplitude through its most likely warp, shape (n_frames, n_dof)."""
         via = None if via_frame is None else via_frame / (n_frames - 1)
         return self.amplitude.mean_trajectory(n_frames, self.phase.most_likely_warp(via))
-
-
-class ClassPlanner:
-    """One class's planners behind one ``plan``: objective ``warp`` through the class's amplitude-phase
-    kernels, every other objective through its kernels in linear time (:class:`Planner`).
-
-    Parameters
-    ----------
-    kernels : the class's kernels (linear time)
-    phase : its amplitude-phase kernels, or None (kernel sets of format 1 and 2)
-    """
-
-    def __init__(self, kernels: ClassKernels, phase: PhaseKernels | None = None) -> None:
-        self.planner = Planner(kernels)
-        self.warp = None if phase is None else WarpPlanner(phase.amplitude, phase.phase)
-        self.kernels = kernels
-
-    @classmethod
-    def of(cls, kernel_set: KernelSet, label: str) -> ClassPlanner:
-        return cls(kernel_set[label], kernel_set.phases.get(label))
-
-    def plan(self, request: PlanRequest, landmarks: Mapping[str, float] | None = None) -> PlanResult:
-        """Plan with the request's objective; ``landmarks`` (objective ``warp`` only): frames of landmarks
-        the caller knows (see :meth:`WarpPlanner.warp_for`)."""
-        if request.objective != "warp":
-            if landmarks:
-                raise InputError("landmarks are for objective 'warp'", field="landmarks")
-            return self.planner.plan(request)
-        if self.warp is None:
-            raise InputError(f"class {self.kernels.label!r} has no amplitude-phase kernels (kernel sets of format "
-                             "3 built from recordings with landmarks have them); plan it with 'map'",
-                             field="objective")
-        return self.warp.plan(request, landmarks)
