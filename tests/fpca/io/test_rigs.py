@@ -24,9 +24,8 @@ from fpca.io.rig_units import detect_unit
 from fpca.io.skeleton import ArmDetectionError, axis_name, find_arm, mirror_reflection, name_tokens
 from fpca.planning.evaluation import hand_positions
 from tests.data.rigs.make_rigs import EXPECTED
-from tests.support.paths import RIGS_DIR
+from tests.support.paths import RIGS_DIR as RIGS
 
-RIGS = RIGS_DIR
 SIDE_SPELLINGS = {"right": {"S": "R", "Side": "Right"}, "left": {"S": "L", "Side": "Left"}}
 # EXPECTED: the chain a user of each rig would name, written beside the rig it describes (not by the search).
 UP = {"bandai": "Y", "cmu": "Y", "mixamo": "Y", "collar": "Y", "zup": "Z", "metres": "Y"}
@@ -179,26 +178,6 @@ def test_mirrored_left_arm_of_a_real_raise_starts_like_the_right(data_root: Path
         motion = read_bvh(f.path)
         starts.append(arm_dof(motion, side="left")[0] - arm_dof(motion)[0])
     assert np.degrees(np.median(np.abs(starts), axis=0)).max() < 10.0
-
-
-def test_a_build_reads_the_arm_and_side_its_options_name(tmp_path: Path) -> None:
-    from service.datasets import check_upload, load_uploaded
-    from service.jobs import _arm
-    from service.schemas import BuildOptions
-    from service.settings import Settings
-
-    raw = (RIGS / "ambiguous.bvh").read_bytes()
-    settings = Settings(home=tmp_path, host="127.0.0.1", token=None)
-    assert check_upload([("ambiguous.bvh", raw)], settings) == [("ambiguous.bvh", raw)]  # its arm is chosen later
-    options = BuildOptions.model_validate({"arm": "L_Clavicle2,L_UpperArm2,L_Forearm2,L_Hand2", "side": "left"})
-    files = [{"name": "ambiguous.bvh", "sha256": "0" * 64}]
-    ms = load_uploaded(files, lambda _sha: RIGS / "ambiguous.bvh", None, None, _arm(options))
-    assert ms.dof_names == ("shoulder_x_left", "shoulder_y_left", "shoulder_z_left", "elbow_flexion_left")
-    assert ms[0].meta["arm"].hand == "L_Hand2"  # type: ignore[union-attr]
-    with pytest.raises(InputError, match="ambiguous right arm"):
-        load_uploaded(files, lambda _sha: RIGS / "ambiguous.bvh", None, None, _arm(BuildOptions()))
-    with pytest.raises(ValueError, match="side"):
-        BuildOptions.model_validate({"side": "middle"})
 
 
 def _t_pose_arm(side: str, sign: int) -> str:

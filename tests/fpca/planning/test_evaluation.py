@@ -1,9 +1,9 @@
-"""The held-out evaluation protocol and the `fpca evaluate` / `fpca plan` commands, on real raises."""
+"""The held-out evaluation protocol on real raises (the `fpca evaluate` / `fpca plan` commands: in
+tests/service/cli/test_evaluate_and_plan.py)."""
 
 from __future__ import annotations
 
 import gzip
-import json
 from pathlib import Path
 
 import bvhio  # a declared test dependency (the peers extra)
@@ -12,10 +12,8 @@ import pytest
 
 from fpca.datasets.bandai import load_bandai
 from fpca.errors import InputError
-from fpca.io.bvh import read_bvh
 from fpca.motion import MotionSet, Trial
 from fpca.planning.evaluation import EvaluationConfig, evaluate, holdout_split, reach_task
-from service.cli import main
 
 
 @pytest.fixture(scope="module")
@@ -103,63 +101,6 @@ def test_planners_meet_the_task_and_beat_the_polynomials(split) -> None:  # type
     assert all(np.isfinite(t.hand_rmse_cm["map"]) for t in report.trials)
     # Minimum jerk is the quintic's defining property; linear segments kink at the via point.
     assert s["quintic"]["median_jerk"] < s["optimal"]["median_jerk"] < s["linear"]["median_jerk"]
-
-
-def test_evaluate_json_has_the_documented_layout(data_root: Path, tmp_path: Path,
-                                                 capsys: pytest.CaptureFixture[str]) -> None:
-    code = main(["evaluate", "--train", "bandai", "--data", str(data_root), "--styles", "elderly", "--holdout", "0.2",
-                 "--json", "--out", str(tmp_path)])
-    assert code == 0
-    doc = json.loads(capsys.readouterr().out)
-    trial = doc["trials"][0]
-    assert {"name", "class", "n_frames", "sse", "hand_rmse_cm", "max_residual"} <= set(trial)
-    assert {"optimal", "map", "quintic", "cubic", "linear", "mean", "promp"} <= set(trial["sse"])
-    for method in ("optimal", "promp"):
-        assert {"median_sse", "mean_sse", "median_hand_rmse_cm"} <= set(doc["summary"][method])
-    side = next(tmp_path.glob("*_side_by_side.bvh"))
-    assert len(read_bvh(side).skeleton.joints) == 5 * 22 + 1
-
-
-def test_plan_command_writes_json_csv_and_bvh(data_root: Path, tmp_path: Path,
-                                              capsys: pytest.CaptureFixture[str]) -> None:
-    kernels = tmp_path / "kernels"
-    assert main(["analyze", "bandai", "--data", str(data_root), "--styles", "normal", "--no-recognition",
-                 "--n-harmonics", "20", "--out", str(kernels)]) == 0
-    capsys.readouterr()
-    trial = load_bandai(data_root, "raise-up-right-hand", styles=("normal",))[0]
-    x = trial.data
-    pose = lambda v: ",".join(f"{a:.10f}" for a in v)  # noqa: E731
-    base = ["plan", str(kernels), "--class", "normal", "--n-frames", str(trial.n_frames), "--frame-rate", "30",
-            "--start", pose(x[0]), "--via", f"30:{pose(x[30])}", "--end", pose(x[-1]), "--zero-velocity",
-            "--no-score-bounds"]
-    assert main([*base, "--out", str(tmp_path / "plan.json")]) == 0
-    doc = json.loads((tmp_path / "plan.json").read_text())
-    assert doc["max_residual"] <= 1e-8 and len(doc["trajectory"]) == trial.n_frames
-    assert main([*base, "--out", str(tmp_path / "plan.csv")]) == 0
-    rows = (tmp_path / "plan.csv").read_text().splitlines()
-    assert rows[0].startswith("time,shoulder_x_right") and len(rows) == trial.n_frames + 1
-    assert main([*base, "--out", str(tmp_path / "plan.bvh"), "--reference", trial.source]) == 0
-    from fpca.io.arm import arm_dof
-
-    back = arm_dof(read_bvh(tmp_path / "plan.bvh"))
-    np.testing.assert_allclose(back, np.array(doc["trajectory"]), atol=1e-6 * np.ptp(back))
-
-
-@pytest.mark.parametrize("extra, message", [
-    (["--start", "0,0,0"], "--start: 3 values for 4 joints"),
-    (["--via", "x:0,0,0,0"], "expected FRAME:v1,v2"),
-    (["--class", "clumsy"], "unknown motion class 'clumsy'"),
-])
-def test_plan_command_errors_name_the_argument(data_root: Path, tmp_path: Path, extra: list[str], message: str,
-                                               capsys: pytest.CaptureFixture[str]) -> None:
-    kernels = tmp_path / "k"
-    main(["analyze", "bandai", "--data", str(data_root), "--styles", "normal", "--no-recognition",
-          "--out", str(kernels)])
-    capsys.readouterr()
-    argv = ["plan", str(kernels), "--class", "normal", "--n-frames", "50", "--start", "0,0,0,0", "--end", "0,0,0,0"]
-    code = main(argv + extra)
-    err = capsys.readouterr().err
-    assert code == 2 and message in err and "Traceback" not in err
 
 
 def test_evaluation_of_glove_grasps_without_a_skeleton(data_root: Path) -> None:

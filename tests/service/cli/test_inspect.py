@@ -13,9 +13,7 @@ from fpca.datasets.bandai import list_bandai
 from fpca.io.bvh import format_bvh, read_bvh
 from fpca.io.inspection import MAX_LISTED, _jumps, inspect_recording
 from service.cli import main
-from tests.support.paths import RIGS_DIR
-
-RIGS = RIGS_DIR
+from tests.support.paths import RIGS_DIR as RIGS
 
 
 def inspect_json(argv: list[str], capsys: pytest.CaptureFixture[str]) -> dict[str, object]:

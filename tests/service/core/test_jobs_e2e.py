@@ -1,7 +1,7 @@
 """The service as a real process on loopback: upload real recordings, build through a job while reading its
 progress events, plan over HTTP and over Zenoh from another process (bit-identical), build again (version 2,
-version 1 unchanged), restart and plan against ``name@1``; a build killed with SIGKILL leaves no version and
-reads ``interrupted`` after the restart, and the store's integrity check passes."""
+version 1 unchanged), restart and plan against ``name@1``. A build killed mid-way, and the store it leaves, are
+tested in tests/service/store/test_store_faults.py."""
 
 from __future__ import annotations
 
@@ -13,12 +13,11 @@ from pathlib import Path
 from typing import Any
 
 import httpx
-import pytest
 
 from fpca.datasets.bandai import list_bandai
 from tests.support.paths import PROJECT_ROOT
 from tests.support.requests import thesis_task
-from tests.support.service_process import ServiceProcess, http_json, start, store_check, wait_until
+from tests.support.service_process import ServiceProcess, http_json, start
 
 NO_DEFAULT = {"FPCA_BUILD_DEFAULT": "false"}
 STYLES = ("normal", "elderly")
@@ -126,34 +125,3 @@ def test_upload_build_plan_on_both_transports_rebuild_restart(tmp_path: Path, da
         assert plan_over_zenoh(svc, "fpca/v1/plan/raises/1", task)["trajectory"] == again.json()["trajectory"]
     finally:
         svc.stop()
-
-
-@pytest.mark.parametrize("stage", ["reading"])
-def test_a_build_killed_mid_way_leaves_no_version_and_reads_interrupted(tmp_path: Path, data_root: Path,
-                                                                        stage: str) -> None:
-    home = tmp_path / "home"
-    svc = start(home, data_root, NO_DEFAULT)
-    try:
-        r = httpx.post(f"{svc.base_url}/v1/kernel-sets/doomed/builds",
-                       json={"dataset": "bandai-namco-2/raise-up-right-hand"}, timeout=30)
-        assert r.status_code == 202, r.text
-        job_url = r.json()["job"]["url"]
-        wait_until(lambda: http_json(svc.base_url + job_url)[1]["stage"] == stage, 300, interval=0.02,
-                   message=f"the build reaching stage {stage}")
-    finally:
-        svc.kill()  # SIGKILL to the server and its build worker, mid-build
-    assert not (home / "tmp").exists() or all(p.is_file() for p in (home / "tmp").iterdir())
-
-    svc = start(home, data_root, NO_DEFAULT)
-    try:
-        status, job = http_json(svc.base_url + job_url)
-        assert status == 200 and job["state"] == "interrupted", job
-        assert job["result"] is None and job["error"]["code"] == "interrupted"
-        status, body = http_json(f"{svc.base_url}/v1/kernel-sets/doomed/versions/latest")
-        assert status == 404 and body["code"] == "not_found"
-        assert http_json(f"{svc.base_url}/v1/kernel-sets")[1] == {"kernel_sets": []}
-    finally:
-        svc.stop()
-    checked = store_check(home)
-    assert checked.returncode == 0, checked.stdout + checked.stderr
-    assert not list((home / "tmp").iterdir())

@@ -1,11 +1,12 @@
-"""Faults of a real ``fpca serve`` process, and what survives them.
+"""The store under faults of a real ``fpca serve`` process, and what survives them.
 
-Every test starts from a copy of one store holding ``default@1`` (kernels of the real Bandai normal and elderly
-raises) and ``default@2`` (normal only), then: SIGKILL mid-build, SIGKILL mid-upload (while the body streams
-and while the files are checked and stored), a full disk (``RLIMIT_FSIZE`` on the service process, SIGXFSZ
-ignored, so writes fail with EFBIG) and a flipped byte in a stored blob. After each, a restart must serve every
-complete version (the store check passes, each plans), nothing half-written is visible, and the damaged
-version (only it) is refused.
+SIGKILL while a build reads its recordings, over an empty store: no version appears, the job reads ``interrupted``
+after the restart. Every other test starts from a copy of one store holding ``default@1`` (kernels of the real
+Bandai normal and elderly raises) and ``default@2`` (normal only), then: SIGKILL mid-build, SIGKILL mid-upload
+(while the body streams and while the files are checked and stored), a full disk (``RLIMIT_FSIZE`` on the service
+process, SIGXFSZ ignored, so writes fail with EFBIG) and a flipped byte in a stored blob. After each, a restart
+must serve every complete version (the store check passes, each plans), nothing half-written is visible, and the
+damaged version (only it) is refused.
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ import signal
 import socket
 import threading
 import time
-from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -100,6 +100,37 @@ def assert_whole_after_restart(home: Path, data_root: Path, request: dict[str, A
 
 
 # ------------------------------------------------------------------------------------------ SIGKILL
+
+
+@pytest.mark.parametrize("stage", ["reading"])
+def test_a_build_killed_mid_way_leaves_no_version_and_reads_interrupted(tmp_path: Path, data_root: Path,
+                                                                        stage: str) -> None:
+    home = tmp_path / "home"
+    svc = start(home, data_root, NO_DEFAULT)
+    try:
+        r = httpx.post(f"{svc.base_url}/v1/kernel-sets/doomed/builds",
+                       json={"dataset": "bandai-namco-2/raise-up-right-hand"}, timeout=30)
+        assert r.status_code == 202, r.text
+        job_url = r.json()["job"]["url"]
+        wait_until(lambda: http_json(svc.base_url + job_url)[1]["stage"] == stage, 300, interval=0.02,
+                   message=f"the build reaching stage {stage}")
+    finally:
+        svc.kill()  # SIGKILL to the server and its build worker, mid-build
+    assert not (home / "tmp").exists() or all(p.is_file() for p in (home / "tmp").iterdir())
+
+    svc = start(home, data_root, NO_DEFAULT)
+    try:
+        status, job = http_json(svc.base_url + job_url)
+        assert status == 200 and job["state"] == "interrupted", job
+        assert job["result"] is None and job["error"]["code"] == "interrupted"
+        status, body = http_json(f"{svc.base_url}/v1/kernel-sets/doomed/versions/latest")
+        assert status == 404 and body["code"] == "not_found"
+        assert http_json(f"{svc.base_url}/v1/kernel-sets")[1] == {"kernel_sets": []}
+    finally:
+        svc.stop()
+    checked = store_check(home)
+    assert checked.returncode == 0, checked.stdout + checked.stderr
+    assert not list((home / "tmp").iterdir())
 
 
 def test_sigkill_during_a_build_leaves_every_complete_version_and_no_half_one(home: Path, data_root: Path,
@@ -269,35 +300,3 @@ def test_a_flipped_byte_makes_that_version_refused_and_the_others_served(home: P
         svc.stop()
     checked = store_check(home)
     assert checked.returncode == 1 and "corrupt" in checked.stdout
-
-
-
-def test_a_store_that_refuses_to_record_a_failure_does_not_stall_the_build_lane(tmp_path: Path,
-                                                                               monkeypatch: pytest.MonkeyPatch) -> None:
-    # a full disk while a failed build is recorded: the write fails, but the lane is freed so the next build runs
-    # (before, the exception escaped the worker's reader thread and every later build stayed queued)
-    from service.jobs import JobManager
-    from service.store import StoreFull
-
-    store = Store(tmp_path / "home")
-    try:
-        manager = JobManager(Service(Settings(home=tmp_path / "home"), store))  # workers not started
-        lane = manager._lanes["build"]
-        first, second = (store.create_job("build", "default", {"dataset": "x"})["id"] for _ in range(2))
-        manager._specs |= {first: {"name": "default"}, second: {"name": "default"}}
-        lane.running, lane.queue = first, deque([second])
-        started: list[str] = []
-        lane.conn = type("Pipe", (), {"send": lambda _self, message: started.append(message[1])})()
-
-        def full(job_id: str, **fields: Any) -> None:
-            raise StoreFull("no space left on device")
-
-        monkeypatch.setattr(store, "update_job", full)
-        manager._on_message(("failed", first, {"code": "internal", "message": "boom"}))
-        assert lane.running is None and not started  # freed; the second could not be marked running either
-        assert list(lane.queue) == [second]  # so it waits, first in line
-        monkeypatch.undo()
-        manager._next("build")  # the disk has room again: the queued build starts
-        assert started == [second] and lane.running == second and store.job(second)["state"] == "running"
-    finally:
-        store.close()

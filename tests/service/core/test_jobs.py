@@ -1,0 +1,45 @@
+"""The job manager without worker processes: its lanes (one running job each, the rest queued) keep moving
+when the store fails to record a job's outcome."""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from service.handlers import Service
+from service.settings import Settings
+from service.store import Store
+
+
+def test_a_store_that_refuses_to_record_a_failure_does_not_stall_the_build_lane(tmp_path: Path,
+                                                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    # a full disk while a failed build is recorded: the write fails, but the lane is freed so the next build runs
+    # (before, the exception escaped the worker's reader thread and every later build stayed queued)
+    from service.jobs import JobManager
+    from service.store import StoreFull
+
+    store = Store(tmp_path / "home")
+    try:
+        manager = JobManager(Service(Settings(home=tmp_path / "home"), store))  # workers not started
+        lane = manager._lanes["build"]
+        first, second = (store.create_job("build", "default", {"dataset": "x"})["id"] for _ in range(2))
+        manager._specs |= {first: {"name": "default"}, second: {"name": "default"}}
+        lane.running, lane.queue = first, deque([second])
+        started: list[str] = []
+        lane.conn = type("Pipe", (), {"send": lambda _self, message: started.append(message[1])})()
+
+        def full(job_id: str, **fields: Any) -> None:
+            raise StoreFull("no space left on device")
+
+        monkeypatch.setattr(store, "update_job", full)
+        manager._on_message(("failed", first, {"code": "internal", "message": "boom"}))
+        assert lane.running is None and not started  # freed; the second could not be marked running either
+        assert list(lane.queue) == [second]  # so it waits, first in line
+        monkeypatch.undo()
+        manager._next("build")  # the disk has room again: the queued build starts
+        assert started == [second] and lane.running == second and store.job(second)["state"] == "running"
+    finally:
+        store.close()
