@@ -173,17 +173,6 @@ def forward_kinematics(motion: BvhMotion, joints: Sequence[str] | None = None) -
     return {sk.joints[i].name: pos[i] for i in wanted}
 
 
-def global_rotations(motion: BvhMotion, joint: str) -> Rotation:
-    """Per-frame rotation of a joint's frame relative to the world."""
-    sk = motion.skeleton
-    out: Rotation | None = None
-    for i in sk.chain(sk.index(joint)):
-        r = motion.local_rotations(i)
-        out = r if out is None else out * r
-    assert out is not None
-    return out
-
-
 # --------------------------------------------------------------------------------------------- reading
 
 # Limits of what the reader accepts (an InputError names the one exceeded); they bound its time and memory.

@@ -215,14 +215,6 @@ def check_limits(q: ArrayLike, arm: NaoArm = NAO_RIGHT, *, tol: float = 0.0) -> 
     return out
 
 
-def clip_to_limits(q: ArrayLike, arm: NaoArm = NAO_RIGHT) -> FloatArray:
-    """Joint angles clipped into the arm's limits, shape (n, 4), rad (a new array)."""
-    return np.clip(as_joint_array(q), arm.lower, arm.upper)
-
-
-# --------------------------------------------------------------------------------------------- evaluation
-
-
 # --------------------------------------------------------------------------------------------- the thesis task
 
 
