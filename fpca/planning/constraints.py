@@ -227,10 +227,11 @@ class PlanResult:
     trajectory : array (n_frames, n_dof), rad
     velocities, accelerations : arrays (n_frames, n_dof), rad/s and rad/s^2 (analytic spline derivatives)
     weights : array (n_postures, n_harmonics), the harmonic scores w
-    objective : value of the objective at the solution
-    method : "closed-form" (equality-only fast path) or "piqp"
+    objective : name of the objective planned with, one of :data:`OBJECTIVES` (the request's)
+    objective_value : value of that objective at the solution (``z' H z`` of the scaled weights)
+    method : "closed-form" (equality-only fast path), "active-set" or "piqp"
     status : "solved" or PIQP's status name
-    iterations : PIQP iterations summed over limit rounds (0 for the closed form)
+    iterations : active-set iterations, or PIQP iterations summed over limit rounds (0 for the closed form)
     solve_time_s : wall time of ``plan``
     residual_labels, residual_targets, residual_achieved : per constrained joint value: (constraint, kind,
         frame, joint), the target and the achieved value; ``residuals`` gives them as objects
@@ -241,7 +242,8 @@ class PlanResult:
     trajectory: FloatArray
     derivative: Callable[[int], FloatArray] = field(repr=False)  # r -> r-th time derivative, per second^r
     weights: FloatArray
-    objective: float
+    objective: str
+    objective_value: float
     method: str
     status: str
     iterations: int
@@ -283,7 +285,8 @@ class PlanResult:
         return {
             "n_frames": self.n_frames, "frame_rate": self.frame_rate, "dof_names": list(self.dof_names),
             "trajectory": self.trajectory.tolist(), "velocities": self.velocities.tolist(),
-            "weights": self.weights.tolist(), "objective": self.objective, "method": self.method,
+            "weights": self.weights.tolist(), "objective": self.objective,
+            "objective_value": self.objective_value, "method": self.method,
             "status": self.status, "iterations": self.iterations, "solve_time_s": self.solve_time_s,
             "max_residual": self.max_residual,
             "residuals": [{"constraint": r.constraint, "kind": r.kind, "frame": r.frame, "joint": r.joint,

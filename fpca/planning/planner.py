@@ -257,8 +257,8 @@ class Planner:
                 else:
                     z, status, iterations, limit_frames = self._solve_qp(H, structure, b, grid, request, T, limits)
                     method = "piqp"
-        return self._result(z, grid, structure, values, T, H, method, status, iterations, limit_frames,
-                            time.perf_counter() - start)
+        return self._result(z, grid, structure, values, T, H, request.objective, method, status, iterations,
+                            limit_frames, time.perf_counter() - start)
 
     def _checked_limits(self, request: PlanRequest) -> FloatArray | None:
         if request.joint_limits is None:
@@ -544,8 +544,8 @@ class Planner:
 
     # ------------------------------------------------------------------ result
     def _result(self, z: FloatArray, grid: _Grid, structure: _Structure, values: FloatArray, T: float,
-                H: FloatArray, method: str, status: str, iterations: int, limit_frames: tuple[int, ...],
-                elapsed: float) -> PlanResult:
+                H: FloatArray, objective: str, method: str, status: str, iterations: int,
+                limit_frames: tuple[int, ...], elapsed: float) -> PlanResult:
         shape = grid.x0[0].shape
 
         def derivative(r: int) -> FloatArray:
@@ -553,10 +553,10 @@ class Planner:
 
         achieved = structure.A @ z + structure.offset if structure.A.shape[0] else np.zeros(0)
         w = (self.centroid.reshape(-1) + self.scale * z).reshape(self.centroid.shape)
-        return PlanResult(trajectory=derivative(0), derivative=derivative, weights=w, objective=float(z @ H @ z),
-                          method=method, status=status, iterations=iterations, solve_time_s=elapsed,
-                          residual_labels=structure.named, residual_targets=values, residual_achieved=achieved,
-                          limit_frames=limit_frames, frame_rate=(grid.n_frames - 1) / T,
+        return PlanResult(trajectory=derivative(0), derivative=derivative, weights=w, objective=objective,
+                          objective_value=float(z @ H @ z), method=method, status=status, iterations=iterations,
+                          solve_time_s=elapsed, residual_labels=structure.named, residual_targets=values,
+                          residual_achieved=achieved, limit_frames=limit_frames, frame_rate=(grid.n_frames - 1) / T,
                           dof_names=self.kernels.dof_names)
 
     def mean_trajectory(self, n_frames: int, warp: Warp | None = None) -> FloatArray:
