@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fpca.classify import classify_frames, trial_scores
 from fpca.datasets.bandai import load_bandai
 from fpca.errors import InputError
-from fpca.kernel_build import BuildConfig, build_kernel_set, class_planning_kernels, classify_frames, trial_scores
+from fpca.kernel_build import BuildConfig, build_kernel_set, class_planning_kernels
 from fpca.kernel_set import KernelSet
 from fpca.motion import MotionSet
 from fpca.motion_kernels import POOLED

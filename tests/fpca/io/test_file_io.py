@@ -14,17 +14,16 @@ from fpca.errors import DataNotFoundError, InputError
 from fpca.io.arm import read_arm_trial
 from fpca.io.atomic import atomic_write_text, atomic_writer
 from fpca.io.bvh import read_bvh
-from fpca.io.calibration import GloveCalibration
 from fpca.io.csv_table import read_csv_table
 from fpca.io.curves_csv import read_curves_csv
-from fpca.io.glove_csv import read_glove_csv
+from fpca.io.glove_csv import read_glove_calibration, read_glove_csv
 from fpca.io.west_mat import load_mat_variable, read_west_cell
 from fpca.robot.export import read_trajectory
 from tests.support.paths import MALFORMED_DIR
 
 READERS: dict[str, Callable[[Path], object]] = {
     "glove csv": lambda p: read_glove_csv(p, frame_rate=60.0),
-    "glove calibration": GloveCalibration.from_recording,
+    "glove calibration": read_glove_calibration,
     "curves csv": read_curves_csv,
     "csv table": read_csv_table,
     "bvh": read_bvh,

@@ -29,7 +29,7 @@ from hypothesis import strategies as st
 from fpca.errors import InputError
 from fpca.io.calibration import GloveCalibration
 from fpca.io.csv_table import read_csv_table
-from fpca.io.glove_csv import MAX_FRAMES, read_glove_csv
+from fpca.io.glove_csv import MAX_FRAMES, read_glove_calibration, read_glove_csv
 from fpca.io.text_file import read_json
 from fpca.io.west_mat import load_mat_variable, read_west_cell
 from fpca.motion import MIN_FRAMES
@@ -182,7 +182,7 @@ def test_calibration_ranges_are_valid_or_refused(mins: list[float], maxs: list[f
 def test_calibration_recordings_read_or_refuse(glove_seed: str, tmp_path: Path, data: st.DataObject) -> None:
     path = tmp_path / "calibration.csv"
     path.write_text(data.draw(csv_mutations(glove_seed)))
-    cal = read_or_refuse(GloveCalibration.from_recording, path)
+    cal = read_or_refuse(read_glove_calibration, path)
     if cal is not None:
         assert np.isfinite(cal.mins).all() and (cal.maxs > cal.mins).all()
 

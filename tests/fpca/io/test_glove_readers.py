@@ -11,7 +11,7 @@ import scipy.io
 from fpca.datasets.west import load_west, load_west_by_subject
 from fpca.errors import InputError
 from fpca.io.calibration import GloveCalibration
-from fpca.io.glove_csv import read_glove_csv
+from fpca.io.glove_csv import read_glove_calibration, read_glove_csv
 from fpca.io.resample import resample_uniform
 from fpca.io.west_mat import WEST_DOF_NAMES, WEST_OBJECTS, read_west_cell
 from fpca.motion import Trial
@@ -157,7 +157,7 @@ def test_csv_calibration_workflow(tmp_path: Path) -> None:
     t = np.arange(20) / 60.0
     opening = np.column_stack([t, 100 + 400 * np.abs(np.sin(3 * t)), 50 + 10 * t])
     cal_path = write_csv(tmp_path / "calibration.csv", ["t", "thumb", "index"], opening)
-    calibration = GloveCalibration.from_recording(cal_path)
+    calibration = read_glove_calibration(cal_path)
     np.testing.assert_allclose(calibration.mins, opening[:, 1:].min(axis=0))
     trial = read_glove_csv(
         write_csv(tmp_path / "grasp.csv", ["t", "thumb", "index"], opening), calibration=calibration

@@ -5,8 +5,7 @@ from __future__ import annotations
 import pytest
 
 from fpca.errors import DataNotFoundError, InputError
-from fpca.io.calibration import GloveCalibration
-from fpca.io.glove_csv import read_glove_csv
+from fpca.io.glove_csv import read_glove_calibration, read_glove_csv
 from fpca.io.west_mat import read_west_cell
 from tests.support.paths import MALFORMED_DIR as MALFORMED
 
@@ -63,7 +62,7 @@ def test_time_that_does_not_increase() -> None:
 def test_zero_range_sensor_in_calibration() -> None:
     path = MALFORMED / "glove_flat_calibration.csv"
     with pytest.raises(InputError) as err:
-        GloveCalibration.from_recording(path)
+        read_glove_calibration(path)
     assert "zero range sensor 'index_mp'" in str(err.value) and path.name in str(err.value)
 
 

@@ -14,9 +14,9 @@ from fpca.errors import InputError
 from fpca.kernel_build import BuildConfig, build_kernel_set, class_phase_kernels
 from fpca.kernel_set import KernelSet
 from fpca.motion import MotionSet
-from fpca.planning import Constraint, Planner, PlanRequest
+from fpca.planning import ClassPlanner, Constraint, Planner, PlanRequest
 from fpca.planning.evaluation import holdout_split, reach_task
-from fpca.planning.warp import ClassPlanner, WarpPlanner, request_via_time
+from fpca.planning.warp_planner import WarpPlanner, request_via_time
 from fpca.registration import landmark_times
 from fpca.registration.phase import PhaseKernels
 
