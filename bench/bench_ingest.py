@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
+sys.path.insert(0, str(ROOT))  # the service harness of the tests: tests/support/service_process.py
 
 RATE_HZ = 120.0
 PLAN_HZ = 20.0
@@ -154,8 +154,6 @@ def plan_body(base_url: str) -> bytes:
 def in_process_cost(frames: np.ndarray, n_trials: int = 20, n_frames: int = 240) -> dict[str, float]:
     """The ingest worker's time per frame without Zenoh (µs): the protocol, the writes (one transaction per 6
     messages of every trial, as at 120 Hz with 50 ms flushes) and the live view, JSON against binary."""
-    from service_process import free_port
-
     from service.handlers import Service
     from service.ingest.recorder import Recorder
     from service.ingest.streams import TrialStreams
@@ -163,6 +161,7 @@ def in_process_cost(frames: np.ndarray, n_trials: int = 20, n_frames: int = 240)
     from service.schemas import encode_frames
     from service.settings import Settings
     from service.store import Store
+    from tests.support.service_process import free_port
 
     out = {}
     for encoding in ("json", "binary"):
@@ -199,7 +198,7 @@ def ms(a: list[float] | np.ndarray) -> dict[str, float]:
 
 
 def run_case(svc: Any, session: Any, body: bytes, glove: Any, n: int, seconds: float, binary: bool) -> dict[str, Any]:
-    from service_process import http_json, wait_until
+    from tests.support.service_process import http_json, wait_until
 
     with PlanLoop(session, body) as alone:  # the baseline of this case, just before it
         time.sleep(max(2.0, seconds / 2))
@@ -259,10 +258,10 @@ def main() -> int:
     args = p.parse_args()
 
     import zenoh
-    from service_process import start_with_kernel_set
 
     from clients.zenoh_client import zenoh_config
     from fpca.datasets.location import data_root
+    from tests.support.service_process import start_with_kernel_set
 
     root = data_root(None)
     glove = glove_frames(root)

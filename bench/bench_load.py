@@ -3,8 +3,9 @@ kernel-set builds run; throughput, median, p99, max and errors (targets: zero er
 
 Run ``python bench/bench_load.py [--duration S] [--rate R] [--http-clients N] [--zenoh-clients N] [--json]``.
 It fills a fresh store with ``default@1`` (kernels of the real Bandai normal and elderly raises, built in this
-process), starts ``fpca serve`` on free loopback ports (no default build), then runs the same client processes
-in four phases of ``--duration`` seconds:
+process) and starts ``fpca serve`` on free loopback ports (no default build, no live recording) with the tests'
+harness (``tests/support/service_process.py``: its own process group, stopped at the end), then runs the same
+client processes in four phases of ``--duration`` seconds:
 
 1. quiet, back to back: every client sends its next request as soon as the last is answered. This saturates
    the service (4 clients on 2 cores): its throughput is the figure, its latency is the queue (Little's law).
@@ -37,19 +38,20 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_service import (  # noqa: E402 - the sibling benchmark's server and transports, reused
+ROOT = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(ROOT / "bench"), str(ROOT)]
+from bench_service import (  # noqa: E402 - the sibling benchmark's transports, reused
     DATASET,
     PLAN_KEY,
     PLAN_PATH,
     TERMINAL,
     Http,
-    Server,
     ZenohQuery,
     thesis_requests,
-    wait_for,
     zenoh_session,
 )
+
+from tests.support.service_process import ServiceProcess, start_with_kernel_set  # noqa: E402 - the tests' harness
 
 TARGET_P99_MS = 20.0
 LOAD_SET = "load"
@@ -106,14 +108,14 @@ def client_main(transport: str, port: int, endpoint: str, requests: list[bytes],
         session.close()
 
 
-def run_clients(server: Server, requests: list[bytes], n_http: int, n_zenoh: int, duration: float,
+def run_clients(server: ServiceProcess, requests: list[bytes], n_http: int, n_zenoh: int, duration: float,
                 rate: float = 0.0, during: Any = None) -> dict[str, dict[str, Any]]:
     ctx = mp.get_context("spawn")
     out = ctx.Queue()
     start_at = time.time() + 8.0  # every client connected and warm before the window opens
     kinds = ["http"] * n_http + ["zenoh"] * n_zenoh
-    procs = [ctx.Process(target=client_main, args=(kind, server.port, server.endpoint, requests, duration, start_at,
-                                                   rate, k / len(kinds), out))
+    procs = [ctx.Process(target=client_main, args=(kind, server.port, server.zenoh_endpoint, requests, duration,
+                                                   start_at, rate, k / len(kinds), out))
              for k, kind in enumerate(kinds)]
     for p in procs:
         p.start()
@@ -138,7 +140,8 @@ def run_clients(server: Server, requests: list[bytes], n_http: int, n_zenoh: int
     return by_kind
 
 
-def keep_building(server: Server, start_at: float, duration: float, log: list[dict[str, Any]]) -> threading.Thread:
+def keep_building(server: ServiceProcess, start_at: float, duration: float,
+                  log: list[dict[str, Any]]) -> threading.Thread:
     """A thread that keeps one build of the 371 raises (with its report) running through the window."""
 
     def loop() -> None:
@@ -165,21 +168,6 @@ def keep_building(server: Server, start_at: float, duration: float, log: list[di
     return thread
 
 
-def seed_store(home: Path, data: str | None) -> None:
-    from fpca.datasets.bandai import load_bandai
-    from fpca.kernel_build import build_kernel_set
-    from service.handlers import Service
-    from service.settings import Settings
-    from service.store import Store
-
-    store = Store(home)
-    try:
-        ks = build_kernel_set(load_bandai(data, styles=["normal", "elderly"]))
-        Service(Settings(home=home), store).create_version("default", ks, {"dataset": "bench_load: normal, elderly"})
-    finally:
-        store.close()
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0, help="seconds per phase (default 20)")
@@ -198,14 +186,10 @@ def main(argv: list[str] | None = None) -> int:
     data = str(data_root(args.data))
     requests = [json.dumps(r).encode() for r in thesis_requests(data, 200, (60, 75, 90), seed=7)]
     with tempfile.TemporaryDirectory(prefix="fpca-bench-load-") as tmp:
-        home = Path(tmp) / "home"
-        seed_store(home, data)
-        os.environ["FPCA_BUILD_DEFAULT"] = "false"
-        os.environ["FPCA_RERUN_LIVE"] = "none"
-        server = Server(home, data)
-        server.start()
+        # default@1 built in this process, then the service over it (returns once /v1/ready answers)
+        server = start_with_kernel_set(Path(tmp) / "home", Path(data), {"FPCA_RERUN_LIVE": "none"},
+                                       ready_timeout=180.0)
         try:
-            wait_for(lambda: Http(server.port, timeout=5).call("GET", "/v1/ready")[0] == 200, 180, "ready", server)
             phases: dict[str, dict[str, Any]] = {}
             builds: list[dict[str, Any]] = []
             for rate in (0.0, args.rate):

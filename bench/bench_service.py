@@ -1,8 +1,9 @@
 """Benchmark: the service end to end (``fpca serve``: HTTP and Zenoh), beside the in-process planner and the floors.
 
 Run ``python bench/bench_service.py [--requests N] [--json] [--no-build] [--profile]``. It starts ``fpca serve``
-on free loopback ports over a fresh store (its own process group, stopped at the end), waits for the
-``default`` kernel set (first start: a build job of the 371 Bandai raises) and for that job to end, then:
+with the tests' harness (``tests/support/service_process.py``: free loopback ports, a fresh store, its own process
+group, stopped at the end), waits for the ``default`` kernel set (first start: a build job of the 371 Bandai
+raises) and for that job to end, then:
 
 1. plan latency of the thesis task on the ``normal`` kernels (start / via / end poses of real ``normal``
    trials: frame 0, the frame of maximal hand height, the last frame, placed at frames 0 / n//2 / n-1 of an
@@ -40,20 +41,19 @@ import os
 import pstats
 import re
 import shutil
-import signal
-import socket
-import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable, Iterator, MutableMapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from tests.support.service_process import ServiceProcess, start, wait_until  # noqa: E402 - the harness the tests use
+
 LABEL = "normal"
 FRAME_RATE = 30.0
 DEFAULT_SET = "default"
@@ -81,59 +81,15 @@ def verdict(value: float, target: float) -> str:
 
 
 # ---------------------------------------------------------------------------------------- the server
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
-
-
-@dataclass
-class Server:
-    """``fpca serve`` in its own process group, on loopback ports."""
-
-    home: Path
-    data: str
-    port: int = field(default_factory=free_port)
-    zenoh_port: int = field(default_factory=free_port)
-    process: subprocess.Popen[bytes] | None = None
-    log_path: Path | None = None
-
-    @property
-    def endpoint(self) -> str:
-        return f"tcp/127.0.0.1:{self.zenoh_port}"
-
-    def start(self) -> None:
-        env = {**os.environ, "FPCA_HOME": str(self.home), "FPCA_DATA": self.data, "FPCA_TOKEN": "",
-               "FPCA_HOST": "127.0.0.1"}
-        self.log_path = self.home / "serve.log"
-        exe = Path(sys.executable).with_name("fpca")
-        cmd = [str(exe), "serve", "--host", "127.0.0.1", "--port", str(self.port), "--zenoh-listen", self.endpoint]
-        with open(self.log_path, "ab") as log:
-            self.process = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT,
-                                            start_new_session=True)
-
-    def stop(self) -> None:
-        p = self.process
-        if p is None or p.poll() is not None:
-            return
-        with contextlib.suppress(ProcessLookupError):
-            os.kill(p.pid, signal.SIGINT)  # uvicorn shuts down: the lifespan closes zenoh, the job worker, the store
-        try:
-            p.wait(20)
-        except subprocess.TimeoutExpired:
-            with contextlib.suppress(ProcessLookupError):
-                os.killpg(p.pid, signal.SIGKILL)
-            p.wait(10)
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(p.pid, signal.SIGKILL)  # whatever of our group is left (the build worker)
-
-    def log_tail(self, n: int = 30) -> str:
-        if self.log_path is None or not self.log_path.exists():
-            return ""
-        return "\n".join(self.log_path.read_text(errors="replace").splitlines()[-n:])
-
-    def alive(self) -> bool:
-        return self.process is not None and self.process.poll() is None
+@contextlib.contextmanager
+def running_server(home: Path, data: str) -> Iterator[ServiceProcess]:
+    """``fpca serve`` over the store ``home`` in its own process group on free loopback ports (the tests' harness:
+    returns once ``/v1/ready`` answers; SIGTERM, then SIGKILL of the group, at the end)."""
+    server = start(home, data)
+    try:
+        yield server
+    finally:
+        server.stop()
 
 
 class Http:
@@ -166,19 +122,14 @@ class Http:
         self.conn.close()
 
 
-def wait_for(check: Callable[[], bool], timeout: float, what: str, server: Server, interval: float = 0.2) -> float:
-    start = time.perf_counter()
-    while True:
-        try:
-            if check():
-                return time.perf_counter() - start
-        except (OSError, http.client.HTTPException):
-            pass
-        if not server.alive():
-            raise RuntimeError(f"the service exited while waiting for {what}:\n{server.log_tail()}")
-        if time.perf_counter() - start > timeout:
-            raise RuntimeError(f"timed out after {timeout:.0f} s waiting for {what}:\n{server.log_tail()}")
-        time.sleep(interval)
+def wait_for(check: Callable[[], bool], timeout: float, what: str, server: ServiceProcess,
+             interval: float = 0.2) -> None:
+    """Until ``check()`` is true (exceptions count as not yet); RuntimeError with the service's log tail when it
+    times out or the service exits."""
+    try:
+        wait_until(check, timeout, interval=interval, message=f"waiting for {what}", process=server.process)
+    except AssertionError as exc:
+        raise RuntimeError(f"{exc}:\n{server.log_tail()}") from None
 
 
 def http_ok(port: int, path: str) -> bool:
@@ -781,16 +732,6 @@ def breakdown(columns: dict[str, list[float]]) -> dict[str, float]:
 
 
 # ---------------------------------------------------------------------------------------- main
-@contextlib.contextmanager
-def running_server(home: Path, data: str) -> Iterator[Server]:
-    server = Server(home, data)
-    server.start()
-    try:
-        yield server
-    finally:
-        server.stop()
-
-
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--requests", type=int, default=1000, help="requests per case (default 1000)")
@@ -825,9 +766,8 @@ def main(argv: list[str] | None = None) -> int:
         docs = thesis_requests(args.data, args.requests, args.n_frames, args.seed)
         bodies = [json.dumps(d).encode() for d in docs]
         with running_server(home, args.data) as server:
-            started = time.perf_counter()
-            result["port"], result["endpoint"] = server.port, server.endpoint
-            wait_for(lambda: http_ok(server.port, "/v1/health"), 120, "the service to answer", server)
+            started = server.started_at  # when the process started (it is ready now)
+            result["port"], result["endpoint"] = server.port, server.zenoh_endpoint
             say(f"service up on :{server.port}; waiting for the default kernel set (a build on first start)")
             wait_for(lambda: http_ok(server.port, f"/v1/kernel-sets/{DEFAULT_SET}/versions/latest"), args.timeout,
                      "the default kernel set", server, interval=0.1)
@@ -849,7 +789,7 @@ def main(argv: list[str] | None = None) -> int:
             result["kernel_set"] = f"{meta['name']}@{meta['version']} ({meta['digest'][:12]})"
             result["weights"] = int(ck.n_postures * ck.n_harmonics)
             requests = [local.library_request(d) for d in docs]
-            session = zenoh_session(server.endpoint)
+            session = zenoh_session(server.zenoh_endpoint)
             zplan, zping = ZenohQuery(session, PLAN_KEY), ZenohQuery(session, PING_KEY)
             try:
                 say(f"1-2. latency: {len(bodies)} requests x {len(LATENCY_COLUMNS)} paths")
@@ -869,7 +809,7 @@ def main(argv: list[str] | None = None) -> int:
                 "http_ratio": med["http_plan"] / med["planner"], "zenoh_ratio": med["zenoh_plan"] / med["planner"]}
             result["breakdown"] = breakdown(columns)
             say("3. throughput")
-            result["throughput"] = [throughput_case(t, str(server.port) if t == "http" else server.endpoint,
+            result["throughput"] = [throughput_case(t, str(server.port) if t == "http" else server.zenoh_endpoint,
                                                     bodies, k)
                                     for t in ("http", "zenoh") for k in sorted(set(args.clients) | {1})]
             if not args.no_build:

@@ -136,7 +136,7 @@ class ServiceProcess:
         self.stop()
 
 
-def start(home: Path, data_root: Path | None, extra_env: Mapping[str, str] | None = None, *,
+def start(home: Path | str, data_root: Path | str | None, extra_env: Mapping[str, str] | None = None, *,
           ready_timeout: float = 120.0, attempts: int = 3,
           preexec: Callable[[], None] | None = None) -> ServiceProcess:
     """Start ``fpca serve`` bound to 127.0.0.1 on free ports (HTTP and Zenoh) with store ``home`` and data
@@ -198,7 +198,8 @@ def wait_for_version(svc: ServiceProcess, name: str = "default", timeout: float 
 
 
 def start_with_kernel_set(home: Path, data_root: Path, extra_env: Mapping[str, str] | None = None, *,
-                          name: str = "default", styles: tuple[str, ...] = ("normal", "elderly")) -> ServiceProcess:
+                          name: str = "default", styles: tuple[str, ...] = ("normal", "elderly"),
+                          ready_timeout: float = 120.0) -> ServiceProcess:
     """``fpca serve`` over a store that already holds ``name@1``: kernels of real Bandai raises of ``styles``,
     built in this process (seconds) instead of by the service's default build. No default build runs."""
     from fpca.datasets.bandai import load_bandai
@@ -213,7 +214,7 @@ def start_with_kernel_set(home: Path, data_root: Path, extra_env: Mapping[str, s
         Service(Settings(home=home), store).create_version(name, kernel_set, {"dataset": f"test: {', '.join(styles)}"})
     finally:
         store.close()
-    return start(home, data_root, {"FPCA_BUILD_DEFAULT": "false", **(extra_env or {})})
+    return start(home, data_root, {"FPCA_BUILD_DEFAULT": "false", **(extra_env or {})}, ready_timeout=ready_timeout)
 
 
 def store_check(home: Path) -> subprocess.CompletedProcess[str]:
