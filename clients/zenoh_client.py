@@ -28,6 +28,7 @@ import re
 import threading
 import time
 from collections.abc import Callable, Sequence
+from functools import partial
 from typing import Any, TypeVar
 
 import zenoh
@@ -91,7 +92,7 @@ def _nobody_answered(exc: FpcaApiError) -> bool:
 class Subscription:
     """A live subscription; :meth:`close` ends it (the client's close ends them all)."""
 
-    def __init__(self, owner: FpcaZenohClient, subscriber: Any, key: str) -> None:
+    def __init__(self, owner: FpcaZenohClient, subscriber: zenoh.Subscriber[None], key: str) -> None:
         self._owner, self._subscriber, self.key = owner, subscriber, key
 
     def close(self) -> None:
@@ -125,14 +126,14 @@ class FpcaZenohClient:
         self.retry = retry
         self.retried = 0  # attempts beyond the first, over the client's life (benchmarks and tests read it)
         try:
-            self.session: Any = zenoh.open(zenoh_config(mode, self.endpoints, _endpoints(listen)))
+            self.session: zenoh.Session = zenoh.open(zenoh_config(mode, self.endpoints, _endpoints(listen)))
         except zenoh.ZError as exc:
             raise FpcaApiError.unavailable(f"cannot open a zenoh {mode} session to {', '.join(self.endpoints)}: "
                                            f"{exc}") from None
         self._lock = threading.Lock()
-        self._queriers: dict[str, Any] = {}
+        self._queriers: dict[str, zenoh.Querier] = {}
         self._subscriptions: list[Subscription] = []
-        self._events: queue.Queue[tuple[Callable[[Any], None], Any] | None] = queue.Queue()
+        self._events: queue.Queue[Callable[[], None] | None] = queue.Queue()  # callbacks bound to their value
         self._dispatcher: threading.Thread | None = None
         self._closed = False
 
@@ -167,7 +168,7 @@ class FpcaZenohClient:
         return f"FpcaZenohClient({self.endpoints!r}, mode={self.mode!r})"
 
     # ------------------------------------------------------------------ queries
-    def _querier(self, key: str) -> Any:
+    def _querier(self, key: str) -> zenoh.Querier:
         """One declared querier per key (repeated plans skip the per-get declaration: measured faster)."""
         found = self._queriers.get(key)
         if found is not None:
@@ -270,13 +271,13 @@ class FpcaZenohClient:
         return self._subscribe(f"{ROOT}/jobs/{_chunk(job_id, 'job id')}", JobOut, callback)
 
     def _subscribe(self, key: str, model: type[M], callback: Callable[[M], None]) -> Subscription:
-        def on_sample(sample: Any) -> None:  # on zenoh's thread: parse and hand over, never block
+        def on_sample(sample: zenoh.Sample) -> None:  # on zenoh's thread: parse and hand over, never block
             try:
                 value = model.model_validate_json(sample.payload.to_bytes())
             except Exception:  # noqa: BLE001 - a malformed publication must not kill the subscription
                 log.warning("ignoring a malformed publication on %s", sample.key_expr, exc_info=True)
                 return
-            self._events.put((callback, value))
+            self._events.put(partial(callback, value))
 
         with self._lock:
             if self._closed:
@@ -294,11 +295,10 @@ class FpcaZenohClient:
 
     def _dispatch(self) -> None:
         while True:
-            item = self._events.get()
-            if item is None:
+            deliver = self._events.get()
+            if deliver is None:
                 return
-            callback, value = item
             try:
-                callback(value)
+                deliver()
             except Exception:  # noqa: BLE001 - one failing callback must not stop the others
                 log.exception("a subscription callback raised")

@@ -1,6 +1,8 @@
-"""Array type aliases and the read-only copy every immutable value in the package holds."""
+"""Array type aliases, and read_only: the read-only arrays that the package's immutable values hold."""
 
 from __future__ import annotations
+
+from typing import Any, TypeVar, overload
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -8,8 +10,16 @@ from numpy.typing import ArrayLike, NDArray
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
+_Scalar = TypeVar("_Scalar", bound=np.generic)
 
-def read_only(a: ArrayLike, dtype: type | None = None, *, copy: bool = True) -> NDArray:  # type: ignore[type-arg,unused-ignore]
+
+@overload
+def read_only(a: NDArray[_Scalar], dtype: None = None, *, copy: bool = True) -> NDArray[_Scalar]: ...
+@overload
+def read_only(a: ArrayLike, dtype: type[_Scalar], *, copy: bool = True) -> NDArray[_Scalar]: ...
+@overload
+def read_only(a: ArrayLike, dtype: None = None, *, copy: bool = True) -> NDArray[Any]: ...  # dtype of the values
+def read_only(a: ArrayLike, dtype: type[np.generic] | None = None, *, copy: bool = True) -> NDArray[Any]:
     """``a`` as a read-only array: what frozen dataclasses and caches store, so their values cannot change.
 
     With ``copy=True`` (the default) a private copy, so that the caller's array stays theirs and writable.

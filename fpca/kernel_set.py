@@ -167,7 +167,7 @@ class KernelSet:
         arrays = {**self._arrays(), "header": np.frombuffer(json.dumps(header, sort_keys=True).encode(),
                                                             dtype=np.uint8)}
         buf = io.BytesIO()
-        np.savez(buf, **arrays)  # type: ignore[arg-type]
+        np.savez(buf, **arrays)  # type: ignore[arg-type]  # numpy's stub fears a key "allow_pickle"; keys are names
         return buf.getvalue()
 
     @classmethod

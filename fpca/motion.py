@@ -7,7 +7,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from fpca.arrays import FloatArray  # re-exported: `from fpca.motion import FloatArray` still works
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
 
 KNOWN_UNITS = frozenset({"rad", "deg", "unit", "m", "cm", "mm", "N"})

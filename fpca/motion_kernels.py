@@ -156,7 +156,8 @@ class ClassKernels:
         coefs = np.stack([k.harmonics[:n] for k in self.posture_kernels])  # (K, n, n_basis)
         means = np.stack([k.mean for k in self.posture_kernels])  # (K, n_basis)
         total = np.einsum("...kl,klb->...kb", scores[..., :n], coefs) + means  # (..., K, n_basis)
-        return np.einsum("tb,...kb->...tk", design, total)
+        curves: FloatArray = np.einsum("tb,...kb->...tk", design, total)  # (..., n_t, K)
+        return curves
 
     def trajectories(self, scores: FloatArray, t: FloatArray, deriv: int = 0,
                      n_harmonics: int | None = None) -> FloatArray:
@@ -169,7 +170,7 @@ class ClassKernels:
         return self.trajectories(np.zeros((self.n_postures, self.n_harmonics)), t)
 
 
-class MotionKernels(TransformerMixin, BaseEstimator):  # type: ignore[misc,unused-ignore]
+class MotionKernels(TransformerMixin, BaseEstimator):  # type: ignore[misc]  # scikit-learn is untyped: Any bases
     """Estimator: principal postures + FPCA per posture, per class and pooled (scikit-learn contract).
 
     ``fit`` takes a :class:`~fpca.motion.MotionSet` (or a sequence of trials, as scikit-learn's

@@ -23,7 +23,7 @@ from fpca.motion import MotionSet, Trial
 from fpca.params import Interval, validate_params
 
 
-class PrincipalPostures(TransformerMixin, BaseEstimator):  # type: ignore[misc,unused-ignore]
+class PrincipalPostures(TransformerMixin, BaseEstimator):  # type: ignore[misc]  # scikit-learn is untyped: Any bases
     """PCA of stacked frames, with the number of postures chosen by explained variance (scikit-learn's
     estimator contract: keyword-only parameters, validated in ``fit``).
 

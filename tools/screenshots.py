@@ -25,6 +25,7 @@ import urllib.parse
 from collections.abc import Iterator
 from contextlib import contextmanager, suppress
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -94,7 +95,8 @@ class Chromium:
         self._id = 0
         self._pending = b""
 
-    def call(self, method: str, params: dict[str, object] | None = None, session: str | None = None) -> dict:
+    def call(self, method: str, params: dict[str, object] | None = None,
+             session: str | None = None) -> dict[str, Any]:  # the reply's JSON "result" object
         self._id += 1
         message: dict[str, object] = {"id": self._id, "method": method, "params": params or {}}
         if session is not None:

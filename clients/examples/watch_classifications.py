@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import queue
+from collections.abc import Callable
 from typing import Any
 
 import zenoh
@@ -32,8 +33,8 @@ def describe(event: TrialEventOut) -> str:
     return f"{head}: class {c.label}{' (OUTLIER)' if c.outlier else ''} by {ref}; distances {nearest}"
 
 
-def _queue_as(kind: str, events: queue.Queue[tuple[str, dict[str, Any]]]) -> Any:
-    def on_sample(sample: Any) -> None:
+def _queue_as(kind: str, events: queue.Queue[tuple[str, dict[str, Any]]]) -> Callable[[zenoh.Sample], None]:
+    def on_sample(sample: zenoh.Sample) -> None:
         events.put((kind, json.loads(sample.payload.to_bytes())))
 
     return on_sample

@@ -128,7 +128,8 @@ class KMeansHierarchy:
         z = (feats - self.feature_mean) / self.feature_scale
         zc = (centroids - self.feature_mean) / self.feature_scale
         d2 = ((z[:, None, :] - zc[None, :, :]) ** 2).sum(axis=2)
-        return np.argmin(d2, axis=1).astype(np.int64)
+        nearest: IntArray = np.argmin(d2, axis=1).astype(np.int64)
+        return nearest
 
     def taxonomy_text(self) -> str:
         """The groups for every k with their member classes counted, as a plain-text taxonomy."""
@@ -257,7 +258,7 @@ def _contingency(parent: IntArray, child: IntArray, k_parent: int, k_child: int)
 
 
 def _majority_parents(table: IntArray) -> IntArray:
-    parents = np.argmax(table, axis=0).astype(np.int64)
+    parents: IntArray = np.argmax(table, axis=0).astype(np.int64)
     parents[table.sum(axis=0) == 0] = -1
     return parents
 

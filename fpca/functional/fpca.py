@@ -30,7 +30,7 @@ from fpca.functional.smoothing import smoother_for
 from fpca.params import Interval, validate_params
 
 
-class FunctionalPCA(TransformerMixin, BaseEstimator):  # type: ignore[misc,unused-ignore]
+class FunctionalPCA(TransformerMixin, BaseEstimator):  # type: ignore[misc]  # scikit-learn is untyped: Any bases
     """Functional PCA estimator (scikit-learn's contract: a keyword-only parameter, validated in ``fit``).
 
     Parameters
@@ -92,7 +92,8 @@ class FunctionalPCA(TransformerMixin, BaseEstimator):  # type: ignore[misc,unuse
         fd = _check_fd(fd)
         if fd.basis != self.basis_:
             raise InputError(f"curves are in {fd.basis}, but the FPCA was fitted in {self.basis_}")
-        return (fd.coefs - self.mean_) @ self.basis_.gram @ self.harmonics_.T
+        scores: FloatArray = (fd.coefs - self.mean_) @ self.basis_.gram @ self.harmonics_.T
+        return scores
 
     def inverse_transform(self, scores: ArrayLike) -> FunctionalData:
         """Curves ``mean + sum_k scores[:, k] xi_k`` from scores, shape (n_curves, n_components)."""
@@ -169,7 +170,7 @@ def fit_fpca_from_samples(
 def _sign_convention(harmonics: FloatArray) -> FloatArray:
     """+1 or -1 per row so that each row's largest-|value| entry becomes positive, shape (n_rows,)."""
     peak = np.argmax(np.abs(harmonics), axis=1)
-    signs = np.sign(harmonics[np.arange(harmonics.shape[0]), peak])
+    signs: FloatArray = np.sign(harmonics[np.arange(harmonics.shape[0]), peak])
     signs[signs == 0] = 1.0
     return signs
 

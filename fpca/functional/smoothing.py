@@ -79,7 +79,9 @@ class Smoother:
 
     def _factor(self, lam: float) -> tuple[FloatArray, bool]:
         try:
-            return scipy.linalg.cho_factor(self._btb + lam * self._penalty, lower=True, check_finite=False)
+            factor: tuple[FloatArray, bool] = scipy.linalg.cho_factor(self._btb + lam * self._penalty, lower=True,
+                                                                      check_finite=False)
+            return factor
         except np.linalg.LinAlgError as exc:
             raise InputError(
                 f"the smoothing system is singular at lambda={lam:g} ({self.n_samples} samples for "
@@ -138,7 +140,9 @@ class Smoother:
 
     def gcv(self, Y: ArrayLike, lam: float) -> FloatArray:
         """GCV criterion of each curve at ``lam``, shape (n_curves,)."""
-        return self.smooth(Y, lam).gcv  # type: ignore[return-value]
+        gcv = self.smooth(Y, lam).gcv
+        assert gcv is not None  # smooth always computes it (only curves made elsewhere may lack it)
+        return gcv
 
     def choose_lambda(self, Y: ArrayLike) -> float:
         """Lambda minimising the curves' summed GCV: a log grid, then a bounded refinement in log10.

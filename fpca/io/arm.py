@@ -240,7 +240,8 @@ def elbow_flexion(motion: BvhMotion, arm: ArmJoints) -> FloatArray:
     forearm = motion.local_rotations(arm.forearm).apply(forearm_local)
     cross = np.linalg.norm(np.cross(upper, forearm), axis=1)
     dot = np.einsum("ij,ij->i", upper, forearm)
-    return np.arctan2(cross, dot)
+    angle: FloatArray = np.arctan2(cross, dot)
+    return angle
 
 
 def gimbal_margin(rot: Rotation, order: str) -> float:

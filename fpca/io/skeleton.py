@@ -479,7 +479,8 @@ def mirror_reflection(motion: BvhMotion, left: Limb, right: Limb | None) -> tupl
         lateral_world = pose.positions[left.upper_arm] - pose.positions[left.branch]
         local = pose.rotations[left.shoulder].T @ lateral_world
         axis = int(np.argmax(np.abs(local)))
-        return tuple(-1.0 if d == axis else 1.0 for d in range(3))  # type: ignore[return-value]
+        signs = [-1.0 if d == axis else 1.0 for d in range(3)]
+        return signs[0], signs[1], signs[2]
     first = motion.with_frames(motion.frames[:1])
     pairs = [(first.local_translations(r)[0], first.local_translations(le)[0])
              for r, le in ((right.upper_arm, left.upper_arm), (right.forearm, left.forearm),

@@ -104,7 +104,8 @@ def feasible(g: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
 @numba.njit(cache=True, nogil=True)
 def _row_dot(G: FloatArray, i: int, v: FloatArray, n_identity: int) -> float:  # pragma: no cover - compiled
     """g_i . v (a lookup for the leading identity rows)."""
-    return v[i] if i < n_identity else np.dot(G[i], v)
+    out: float = v[i] if i < n_identity else np.dot(G[i], v)
+    return out
 
 
 @numba.njit(cache=True, nogil=True)

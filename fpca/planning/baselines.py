@@ -23,8 +23,8 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import ArrayLike
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
-from fpca.motion import FloatArray
 
 BASELINES = ("linear", "cubic", "quintic")
 
@@ -278,7 +278,8 @@ def _piecewise_hermite(
     segment = np.clip(np.searchsorted(knots, frame, side="right") - 1, 0, spans.size - 1)
     s = (frame - knots[segment]) / spans[segment]
     basis = _monomial_derivatives(s, 2 * order + 2, derivative)
-    values = np.einsum("fc,fcd->fd", basis, coefficients[segment]) * (rate / spans[segment, None]) ** derivative
+    per_second = (rate / spans[segment, None]) ** derivative  # d/ds -> d/dt on each frame's segment
+    values: FloatArray = np.einsum("fc,fcd->fd", basis, coefficients[segment]) * per_second
     if derivative <= order:
         # The polynomials meet the knots only to rounding; constraints should hold to the bit.
         values[knots] = knot_derivatives[derivative]

@@ -38,7 +38,7 @@ import time
 from collections import OrderedDict
 from collections.abc import Callable, Hashable
 from dataclasses import dataclass
-from typing import Any, TypeVar
+from typing import Generic, TypeVar
 
 import numpy as np
 import piqp
@@ -58,12 +58,11 @@ IntArray = NDArray[np.intp]
 EQ_TOL = 1e-9  # equality residual accepted from the feasibility check (DOF units)
 MAX_LIMIT_ROUNDS = 8
 _CACHE = 64
-_T = TypeVar("_T")
-_MISSING = object()
+_V = TypeVar("_V")
 
 
-class _LRU:
-    """A small, thread-safe least-recently-used cache of immutable values built on first use.
+class _LRU(Generic[_V]):
+    """A small, thread-safe least-recently-used cache of immutable values (of one type) built on first use.
 
     The lock guards the dictionary only: building a value (up to a few milliseconds) runs outside it, so
     lookups of other keys never wait for a build. Two threads missing the same key both build it; the first
@@ -71,15 +70,14 @@ class _LRU:
     """
 
     def __init__(self) -> None:
-        self._items: OrderedDict[Hashable, Any] = OrderedDict()
+        self._items: OrderedDict[Hashable, _V] = OrderedDict()
         self._lock = threading.Lock()
 
-    def get_or(self, key: Hashable, build: Callable[[], _T]) -> _T:
+    def get_or(self, key: Hashable, build: Callable[[], _V]) -> _V:
         with self._lock:
-            value = self._items.get(key, _MISSING)
-            if value is not _MISSING:
+            if key in self._items:
                 self._items.move_to_end(key)
-                return value
+                return self._items[key]
         built = build()
         with self._lock:
             value = self._items.setdefault(key, built)
@@ -163,10 +161,11 @@ class Planner:
         #: The class's score region on the scaled weights z: (lower, upper), each shape (n_var,).
         self.score_box = (read_only((kernels.score_min.reshape(-1) - c) / self.scale, copy=False),
                           read_only((kernels.score_max.reshape(-1) - c) / self.scale, copy=False))
-        self._grids = _LRU()
-        self._structures = _LRU()
-        self._hessians = _LRU()
-        self._active_sets = _LRU()
+        self._grids: _LRU[_Grid] = _LRU()
+        self._structures: _LRU[_Structure] = _LRU()
+        self._gains: _LRU[FloatArray] = _LRU()
+        self._hessians: _LRU[FloatArray] = _LRU()
+        self._active_sets: _LRU[InequalityRows] = _LRU()
 
     # ------------------------------------------------------------------ precomputation
     def grid(self, n_frames: int, warp: Warp | None = None) -> _Grid:
@@ -359,7 +358,7 @@ class Planner:
             HiAt = scipy.linalg.cho_solve(scipy.linalg.cho_factor(H), structure.A.T)
             return read_only(HiAt @ np.linalg.pinv(structure.A @ HiAt, rcond=1e-10, hermitian=True), copy=False)
 
-        return self._structures.get_or(("gain", structure.key, request.objective, request.weights), build)
+        return self._gains.get_or((structure.key, request.objective, request.weights), build)
 
     def _raise_unmeetable(self, structure: _Structure, residual: FloatArray) -> None:
         worst = int(np.argmax(np.abs(residual)))

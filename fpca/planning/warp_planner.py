@@ -46,7 +46,7 @@ class WarpPlanner:
         self.phase = phase
         self.amplitude = Planner(kernels, shrinkage=shrinkage, local_variance=local_variance)
         self.kernels = kernels
-        self._warps = _LRU()  # the most likely warp per via time, built once
+        self._warps: _LRU[Warp] = _LRU()  # the most likely warp per via time, built once
 
     def warp_for(self, request: PlanRequest, landmarks: Mapping[str, float] | None = None) -> Warp:
         """The warp of a request: landmark frames given in ``landmarks`` (name -> frame, fractional allowed)

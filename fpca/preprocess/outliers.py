@@ -196,7 +196,8 @@ def _squared_distance(x: FloatArray, method: str, random_state: int) -> FloatArr
     if method == "mad":
         # Too few trials for a covariance: treat scores as independent (FPC scores are uncorrelated).
         per_score = np.column_stack([_robust_z(x[:, k]) for k in range(x.shape[1])])
-        return np.sum(per_score**2, axis=1)
+        squared: FloatArray = np.sum(per_score**2, axis=1)
+        return squared
     try:
         with warnings.catch_warnings():
             # A rank-deficient class only warns in scikit-learn; its distances would be meaningless.
@@ -205,7 +206,8 @@ def _squared_distance(x: FloatArray, method: str, random_state: int) -> FloatArr
             mcd = MinCovDet(random_state=random_state).fit(x)
     except (ValueError, RuntimeWarning, UserWarning, np.linalg.LinAlgError):
         return None
-    return np.maximum(mcd.mahalanobis(x), 0.0)
+    squared = np.maximum(mcd.mahalanobis(x), 0.0)  # scikit-learn's mahalanobis gives squared distances
+    return squared
 
 
 @lru_cache(maxsize=64)
@@ -232,7 +234,8 @@ def _robust_z(values: FloatArray) -> FloatArray:
         scale = 1.2533 * float(np.mean(np.abs(deviation)))
     if scale <= 1e-12 * (1.0 + abs(median)):
         return np.zeros_like(values)
-    return deviation / scale
+    z: FloatArray = deviation / scale
+    return z
 
 
 def _validated(

@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from functools import partial
-from typing import Any, overload
+from typing import Any, TypeGuard, overload
 
 import numpy as np
 from scipy.signal import savgol_filter
@@ -188,7 +188,7 @@ def segment(
     detector = partial(detect_movement, **detect)
     if isinstance(trials, Trial):
         if _is_range(ranges):
-            return _cut(trials, ranges, detector)  # type: ignore[arg-type]
+            return _cut(trials, ranges, detector)
         return _cut(trials, _ranges_for(MotionSet([trials]), ranges)[0], detector)
     per_trial = _ranges_for(trials, ranges)
     return MotionSet(_cut(t, r, detector) for t, r in zip(trials, per_trial, strict=True))
@@ -200,7 +200,7 @@ _DETECT_OPTIONS = frozenset(
 )
 
 
-def _is_range(value: object) -> bool:
+def _is_range(value: object) -> TypeGuard[FrameRange]:
     return isinstance(value, tuple | list) and len(value) == 2 and all(
         isinstance(v, int | np.integer) for v in value
     )
@@ -228,6 +228,7 @@ def _ranges_for(trials: MotionSet, ranges: Ranges | FrameRange | None) -> list[F
     listed = list(ranges)
     if len(listed) != len(names):
         raise InputError(f"{len(listed)} ranges for {len(names)} trials", field="ranges")
+    # A single (start, stop) given for a set lists two ints here: _check_range refuses each when the trial is cut.
     return listed  # type: ignore[return-value]
 
 

@@ -21,7 +21,7 @@ from fpca.preprocess.normalise import length_normalise
 from fpca.preprocess.segment import segment
 
 
-class Preprocessor(TransformerMixin, BaseEstimator):  # type: ignore[misc,unused-ignore]
+class Preprocessor(TransformerMixin, BaseEstimator):  # type: ignore[misc]  # scikit-learn is untyped: Any bases
     """Segment each trial to its movement phase (optional), then resample to a common length.
 
     Parameters (keyword-only)

@@ -26,17 +26,28 @@ import time
 import tomllib
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 from cosmic_ray.commands.init import init
 from cosmic_ray.mutating import mutate_and_test
 from cosmic_ray.work_db import WorkDB, use_db
-from cosmic_ray.work_item import TestOutcome, WorkerOutcome
+from cosmic_ray.work_item import TestOutcome, WorkerOutcome, WorkItem, WorkResult
 
 ROOT = Path(__file__).resolve().parents[2]
 KILLED = {"killed", "timeout", "error"}
 HERE = Path(__file__).resolve().parent
 OUT = ROOT / "out" / "mutation"
+
+
+class Settings(TypedDict):
+    """The ``[settings]`` table of targets.toml."""
+
+    seed: int
+    sample_per_module: int
+    samples: dict[str, int]
+    timeout_factor: float
+    timeout_slack_s: float
+    exclude_operators: list[str]
 
 
 @dataclass
@@ -79,7 +90,7 @@ def baseline_seconds(tests: list[str]) -> float:
     return time.perf_counter() - t0
 
 
-def enumerate_mutants(module: str, files: list[str], exclude: list[re.Pattern[str]]) -> list:
+def enumerate_mutants(module: str, files: list[str], exclude: list[re.Pattern[str]]) -> list[WorkItem]:
     db_path = OUT / f"{module}.sqlite"
     db_path.unlink(missing_ok=True)
     with use_db(str(db_path), WorkDB.Mode.create) as db:
@@ -90,7 +101,7 @@ def enumerate_mutants(module: str, files: list[str], exclude: list[re.Pattern[st
                                         w.mutations[0].occurrence))
 
 
-def outcome_of(result) -> str:  # noqa: ANN001 - cosmic-ray's WorkResult
+def outcome_of(result: WorkResult) -> str:
     if result.worker_outcome == WorkerOutcome.NO_TEST:
         return "no-test"
     if result.worker_outcome != WorkerOutcome.NORMAL:
@@ -113,7 +124,7 @@ def equivalent_reason(m: Mutant, equivalents: list[dict[str, object]]) -> str:
     return ""
 
 
-def run_module(module: str, targets: dict[str, list[str]], settings: dict, args: argparse.Namespace,
+def run_module(module: str, targets: dict[str, list[str]], settings: Settings, args: argparse.Namespace,
                equivalents: list[dict[str, object]]) -> list[Mutant]:
     exclude = [re.compile(p) for p in settings["exclude_operators"]]
     previous = {(m["file"], m["operator"], m["occurrence"]): Mutant(**m) for m in load_results(module)}
@@ -162,7 +173,7 @@ def run_module(module: str, targets: dict[str, list[str]], settings: dict, args:
     return ordered
 
 
-def key_of(w) -> tuple[str, str, int]:  # noqa: ANN001 - cosmic-ray's WorkItem
+def key_of(w: WorkItem) -> tuple[str, str, int]:
     s = w.mutations[0]
     return str(s.module_path), s.operator_name, s.occurrence
 
@@ -203,7 +214,7 @@ def survivors_text(all_results: dict[str, list[Mutant]], equivalent: bool) -> st
     return "\n".join(out) or "(none)"
 
 
-def write_report(path: Path, all_results: dict[str, list[Mutant]], settings: dict) -> None:
+def write_report(path: Path, all_results: dict[str, list[Mutant]], settings: Settings) -> None:
     text = f"""# Mutation testing of the core
 
 `make mutation` (`tools/mutation/run.py`, cosmic-ray {_version()}): a seeded random sample of the mutants of
@@ -246,7 +257,8 @@ def main() -> None:
     parser.add_argument("--report", type=Path, help="write the Markdown report here (e.g. docs/MUTATION.md)")
     args = parser.parse_args()
     config = tomllib.loads((HERE / "targets.toml").read_text())
-    settings, modules = config["settings"], config["modules"]
+    settings: Settings = config["settings"]
+    modules: dict[str, dict[str, list[str]]] = config["modules"]
     chosen = args.modules or list(modules)
     unknown = sorted(set(chosen) - set(modules))
     if unknown:
