@@ -386,7 +386,7 @@ def test_active_set_and_piqp_reach_the_same_optimum(planner: Planner, kernels: C
             slow = Planner(kernels).plan(request)
         assert slow.method == "piqp"
         np.testing.assert_allclose(fast.trajectory, slow.trajectory, atol=1e-6)
-        assert fast.objective <= slow.objective + 1e-7 * max(1.0, slow.objective)
+        assert fast.objective_value <= slow.objective_value + 1e-7 * max(1.0, slow.objective_value)
         checked += 1
     assert checked >= 3
 

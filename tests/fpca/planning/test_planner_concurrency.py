@@ -101,8 +101,8 @@ def _outcome(planner: Planner, request: PlanRequest) -> Outcome:
         r = planner.plan(request)
     except PlanError as exc:
         return ("refused", str(exc), exc.constraint)
-    return ("planned", r.method, r.status, r.iterations, r.limit_frames, r.objective, r.trajectory, r.velocities,
-            r.weights, r.residual_achieved)
+    return ("planned", r.method, r.status, r.iterations, r.limit_frames, r.objective, r.objective_value, r.trajectory,
+            r.velocities, r.weights, r.residual_achieved)
 
 
 def _assert_identical(got: Outcome, expected: Outcome, where: str) -> None:
