@@ -65,17 +65,17 @@ class Constraint:
     def __post_init__(self) -> None:
         values = read_only(np.asarray(self.values, dtype=np.float64).reshape(-1))
         object.__setattr__(self, "values", values)
-        where = self.label
         if self.kind not in KINDS:
-            raise InputError(f"constraint {where}: kind must be one of {KINDS}, got {self.kind!r}", field="kind")
+            raise InputError(f"constraint {self.label}: kind must be one of {KINDS}, got {self.kind!r}", field="kind")
         if (self.frame is None) == (self.time is None):
-            raise InputError(f"constraint {where}: give exactly one of frame or time", field="frame")
+            raise InputError(f"constraint {self.label}: give exactly one of frame or time", field="frame")
         if self.frame is not None and (isinstance(self.frame, bool) or not isinstance(self.frame, Integral)):
-            raise InputError(f"constraint {where}: frame must be an integer, got {self.frame!r}", field="frame")
+            raise InputError(f"constraint {self.label}: frame must be an integer, got {self.frame!r}", field="frame")
         if self.time is not None and not 0.0 <= float(self.time) <= 1.0:
-            raise InputError(f"constraint {where}: normalised time {self.time} is outside [0, 1]", field="time")
+            raise InputError(f"constraint {self.label}: normalised time {self.time} is outside [0, 1]", field="time")
         if np.isinf(values).any():
-            raise InputError(f"constraint {where}: values must be finite (NaN leaves a joint free)", field="values")
+            raise InputError(f"constraint {self.label}: values must be finite (NaN leaves a joint free)",
+                             field="values")
 
     def _key(self) -> tuple[object, ...]:
         return (self.kind, _array_key(self.values), self.frame, self.time, self.name)
@@ -208,7 +208,7 @@ class ConstraintResidual:
 
     constraint: str
     kind: str
-    frame: float  # fractional when the constraint was given in normalised time
+    frame: int | float  # an integer; fractional only when the constraint was given in normalised time between frames
     joint: str
     target: float
     achieved: float
@@ -234,7 +234,8 @@ class PlanResult:
     iterations : active-set iterations, or PIQP iterations summed over limit rounds (0 for the closed form)
     solve_time_s : wall time of ``plan``
     residual_labels, residual_targets, residual_achieved : per constrained joint value: (constraint, kind,
-        frame, joint), the target and the achieved value; ``residuals`` gives them as objects
+        frame (an integer unless given by a time between frames), joint), the target and the achieved value;
+        ``residuals`` gives them as objects
     limit_frames : frames on which joint-limit rows were imposed (PIQP path)
     frame_rate : Hz
     """
@@ -248,7 +249,7 @@ class PlanResult:
     status: str
     iterations: int
     solve_time_s: float
-    residual_labels: tuple[tuple[str, str, float, str], ...]
+    residual_labels: tuple[tuple[str, str, int | float, str], ...]
     residual_targets: FloatArray
     residual_achieved: FloatArray
     limit_frames: tuple[int, ...]
@@ -280,16 +281,3 @@ class PlanResult:
     @property
     def n_frames(self) -> int:
         return int(self.trajectory.shape[0])
-
-    def to_dict(self) -> dict[str, object]:
-        return {
-            "n_frames": self.n_frames, "frame_rate": self.frame_rate, "dof_names": list(self.dof_names),
-            "trajectory": self.trajectory.tolist(), "velocities": self.velocities.tolist(),
-            "weights": self.weights.tolist(), "objective": self.objective,
-            "objective_value": self.objective_value, "method": self.method,
-            "status": self.status, "iterations": self.iterations, "solve_time_s": self.solve_time_s,
-            "max_residual": self.max_residual,
-            "residuals": [{"constraint": r.constraint, "kind": r.kind, "frame": r.frame, "joint": r.joint,
-                           "target": r.target, "achieved": r.achieved, "residual": r.residual}
-                          for r in self.residuals],
-        }

@@ -325,7 +325,7 @@ class Planner:
                 A.append(J_r[d] * T**-deriv)
                 offset.append(x0_r[d] * T**-deriv)
                 labels.append((label, kind, frame, d))
-                named.append((shown, kind, frame, self.kernels.dof_names[d]))
+                named.append((shown, kind, int(round(frame)) if on_frame else frame, self.kernels.dof_names[d]))
                 if on_frame:
                     pinned.append((deriv, int(round(frame)), d))
         return _Structure(read_only(np.array(A).reshape(len(A), self.n_var), copy=False),
