@@ -28,8 +28,9 @@ from typing import Any
 import numpy as np
 import zenoh
 
-from clients.zenoh_client import _chunk, _endpoints, zenoh_config
+from clients.zenoh_client import _chunk, _endpoints
 from service.schemas import FRAMES_ENCODING, encode_frames
+from service.zenoh_config import Mode, zenoh_config
 
 ROOT = "fpca/v1"
 
@@ -107,8 +108,8 @@ class Replayed:
 class Replayer:
     """A Zenoh session that streams trials (one publisher and one liveliness token per trial)."""
 
-    def __init__(self, connect: str | Sequence[str], mode: str = "client") -> None:
-        self.session = zenoh.open(zenoh_config(mode, _endpoints(connect)))
+    def __init__(self, connect: str | Sequence[str], mode: Mode = "client") -> None:
+        self.session = zenoh.open(zenoh_config(mode=mode, connect=_endpoints(connect)))
 
     def replay(self, trial: ReplayTrial, dataset: str, *, rate: float = 1.0, binary: bool = False,
                frames_per_message: int = 1, token: str | None = None, classify_with: str | None = None,

@@ -6,7 +6,7 @@
         plan = fpca.plan("default", {"class": "normal", "n_frames": 90, "frame_rate": 30, "constraints": [...]})
         fpca.subscribe_versions("default", lambda ref: print("new version", ref.version, ref.digest))
 
-Keys (``service/zenoh_node.py``): ``fpca/v1/plan/{name}/{version|latest}``, ``fpca/v1/classify/...``,
+Keys (``service/zenoh/node.py``): ``fpca/v1/plan/{name}/{version|latest}``, ``fpca/v1/classify/...``,
 ``fpca/v1/kernel-sets[/{name}[/{version|latest}]]``, ``fpca/v1/blobs/{digest}``, ``fpca/v1/ping``; publications
 ``fpca/v1/events/kernel-sets/{name}`` and ``fpca/v1/jobs/{id}``; liveliness tokens ``fpca/v1/nodes/{id}``.
 
@@ -47,6 +47,7 @@ from service.schemas import (
     VersionList,
     parse_ref,
 )
+from service.zenoh_config import Mode, zenoh_config
 
 log = logging.getLogger("fpca.clients.zenoh")
 ROOT = "fpca/v1"
@@ -64,17 +65,6 @@ def _chunk(value: str, what: str) -> str:
 def _endpoints(value: str | Sequence[str]) -> list[str]:
     items = value.split(",") if isinstance(value, str) else list(value)
     return [e.strip() for e in items if e.strip()]
-
-
-def zenoh_config(mode: str, connect: Sequence[str], listen: Sequence[str] = ()) -> zenoh.Config:
-    """An explicit configuration: scouting off (no multicast, no gossip), only the given endpoints (the defaults
-    listen on every interface and multicast, and take ~0.5 s to open)."""
-    if mode not in ("client", "peer"):
-        raise ValueError(f"mode is 'client' or 'peer', got {mode!r}")
-    conf: dict[str, Any] = {"mode": mode, "connect": {"endpoints": list(connect)},
-                            "listen": {"endpoints": list(listen)},
-                            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}
-    return zenoh.Config.from_json5(json.dumps(conf))
 
 
 def _request_json(request: BaseModel | dict[str, Any]) -> bytes:
@@ -118,7 +108,7 @@ class FpcaZenohClient:
     query waits for its replies (each attempt); ``retry``: how queries nobody answered are retried. Opening in
     client mode fails at once (``unavailable``) when nothing listens."""
 
-    def __init__(self, connect: str | Sequence[str] = "tcp/127.0.0.1:7447", mode: str = "client",
+    def __init__(self, connect: str | Sequence[str] = "tcp/127.0.0.1:7447", mode: Mode = "client",
                  timeout: float = 5.0, *, listen: str | Sequence[str] = (), retry: RetryPolicy = DEFAULT_RETRY) -> None:
         self.endpoints = _endpoints(connect)
         self.mode = mode
@@ -126,7 +116,8 @@ class FpcaZenohClient:
         self.retry = retry
         self.retried = 0  # attempts beyond the first, over the client's life (benchmarks and tests read it)
         try:
-            self.session: zenoh.Session = zenoh.open(zenoh_config(mode, self.endpoints, _endpoints(listen)))
+            self.session: zenoh.Session = zenoh.open(zenoh_config(mode=mode, connect=self.endpoints,
+                                                                  listen=_endpoints(listen)))
         except zenoh.ZError as exc:
             raise FpcaApiError.unavailable(f"cannot open a zenoh {mode} session to {', '.join(self.endpoints)}: "
                                            f"{exc}") from None

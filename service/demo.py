@@ -11,14 +11,18 @@ import numpy as np
 
 from fpca.io.arm_export import write_arm_bvh
 from fpca.io.atomic import atomic_write_text
+from fpca.kernel_set import KernelSet
 from fpca.motion import MotionSet
 from fpca.motion_kernels import MotionKernels
 from fpca.planning.constraints import PlanRequest, PlanResult, position, velocity
-from fpca.planning.evaluation import EvaluationReport, evaluate, hand_positions, holdout_split
+from fpca.planning.evaluation import EvaluationReport, evaluate, holdout_split
 from fpca.planning.metrics import path_straightness, velocity_profile
 from fpca.planning.planner import Planner
 from fpca.preprocess import length_normalise
+from fpca.registration.landmarks import hand_positions
+from service.core.wire import plan_document
 from service.recording import record_evaluation_trial, record_nao_task, record_plans
+from service.schemas import KernelSetRef
 
 DEMO_STYLE = "normal"
 
@@ -55,7 +59,8 @@ def novel_motion(ms: MotionSet, out: Path, style: str = DEMO_STYLE, seed: int = 
     bvh = write_arm_bvh(out / f"novel_{style}.bvh", reference.meta["bvh"], result.trajectory,  # type: ignore[arg-type]
                         reference.meta["arm"],  # type: ignore[arg-type]
                         frame_time=1.0 / result.frame_rate)
-    atomic_write_text(out / f"novel_{style}.json", json.dumps(result.to_dict()))
+    ref = KernelSetRef(name=f"demo-{style}", digest=KernelSet.from_estimator(kernels).digest)
+    atomic_write_text(out / f"novel_{style}.json", plan_document(result, style, ref).decode())
     hand = hand_positions(reference, result.trajectory)
     record_plans({"optimal": result}, plan_id=f"novel_{style}", hand_paths={"optimal": hand} if hand is not None
                  else None, path=out / f"novel_{style}.rrd", trial=reference)

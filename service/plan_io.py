@@ -1,9 +1,8 @@
-"""Planned trajectories in files: JSON (everything), CSV (timestamped joint angles) or BVH (written into a
-recorded skeleton). Requests are parsed by the wire schema (:class:`service.schemas.PlanRequestIn`)."""
+"""Planned trajectories in files: JSON (the plan document, :class:`service.schemas.PlanResultOut`), CSV
+(timestamped joint angles) or BVH (written into a recorded skeleton)."""
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -28,10 +27,11 @@ def result_csv(result: PlanResult) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_result(result: PlanResult, path: str | Path, reference: str | Path | None = None,
+def write_result(result: PlanResult, document: bytes, path: str | Path, reference: str | Path | None = None,
                  arm: ArmSelection | None = None) -> Path:
-    """Write a plan atomically as .json, .csv or .bvh[.gz] (the arm motion written into the skeleton of the
-    ``reference`` BVH file, into its ``arm``: by default the right arm found by the skeleton); the suffix decides."""
+    """Write a plan atomically as .json (its plan ``document``), .csv or .bvh[.gz] (the arm motion written into the
+    skeleton of the ``reference`` BVH file, into its ``arm``: by default the right arm found by the skeleton); the
+    suffix decides."""
     path = Path(path)
     if path.name.endswith((".bvh", ".bvh.gz")):
         from fpca.io.arm_export import write_arm_bvh
@@ -44,5 +44,5 @@ def write_result(result: PlanResult, path: str | Path, reference: str | Path | N
     if path.suffix == ".csv":
         return atomic_write_text(path, result_csv(result))
     if path.suffix == ".json":
-        return atomic_write_text(path, json.dumps(result.to_dict(), indent=1))
+        return atomic_write_text(path, document.decode())
     raise InputError(f"output must end in {', '.join(OUTPUT_SUFFIXES)}", source=path)

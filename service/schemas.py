@@ -21,6 +21,8 @@ import re
 import struct
 from typing import Annotated, Any, Literal
 
+import numpy as np
+import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
 
 API_PREFIX = "/v1"
@@ -108,15 +110,20 @@ class PlanRequestIn(WireModel):
 
 
 class KernelSetRef(WireModel):
+    """A kernel set's version: ``name@version`` and its digest; a local plan's (the CLI on a file) has the
+    ``path`` it was loaded from and no version."""
+
     name: str
-    version: int
+    version: int | None = None
     digest: str
+    path: str | None = None
 
 
 class ResidualOut(WireModel):
     constraint: str
     kind: str
-    frame: float
+    frame: int | float = Field(description="the constrained frame: an integer, fractional only for a constraint "
+                                           "given by a time between two frames")
     joint: str
     target: float
     achieved: float
@@ -405,21 +412,17 @@ class TrialEventOut(WireModel):
     classification: TrialClassification | None = None
 
 
-def encode_frames(seq: int, frames: Any) -> bytes:
+def encode_frames(seq: int, frames: npt.ArrayLike) -> bytes:
     """A binary frames message: the 24-byte header (``FRAMES_HEADER``) then the frames as little-endian float64,
     frame after frame. ``frames``: a float64 array (n_frames, n_dof)."""
-    import numpy as np
-
     data = np.ascontiguousarray(frames, dtype="<f8")
     if data.ndim != 2:
         raise ValueError(f"frames must be (n_frames, n_dof), got shape {data.shape}")
     return FRAMES_HEADER.pack(FRAMES_MAGIC, data.shape[0], data.shape[1], 0, seq) + data.tobytes()
 
 
-def decode_frames(payload: bytes) -> tuple[int, Any]:
+def decode_frames(payload: bytes) -> tuple[int, npt.NDArray[np.float64]]:
     """(seq, frames (n_frames, n_dof) float64) of a binary frames message; ValueError naming what is wrong."""
-    import numpy as np
-
     if len(payload) < FRAMES_HEADER.size:
         raise ValueError(f"binary frames: {len(payload)} bytes, shorter than the {FRAMES_HEADER.size}-byte header")
     magic, n_frames, n_dof, _reserved, seq = FRAMES_HEADER.unpack_from(payload)

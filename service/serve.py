@@ -8,7 +8,7 @@ import uuid
 
 import uvicorn
 
-from service.api import create_app
+from service.app import create_app
 from service.settings import Settings
 
 

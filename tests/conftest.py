@@ -4,8 +4,9 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Iterator
+from collections.abc import Generator, Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 from threadpoolctl import threadpool_limits
@@ -13,6 +14,9 @@ from threadpoolctl import threadpool_limits
 from fpca.datasets.location import data_root as data_root_of
 from fpca.errors import DataNotFoundError
 from tests.support.service_process import ServiceProcess, start, start_with_kernel_set, wait_for_version
+
+if TYPE_CHECKING:
+    import pluggy  # pytest's plugin manager: the hook wrappers' result type
 
 # One BLAS/OpenMP thread, as the CLI and service run: the matrices are small, and threads oversubscribe
 # the 2 shared cores (measured: a recognition step 0.26 s alone, 18 s with threads under load).
@@ -78,7 +82,8 @@ def _skip_reason(longrepr: object) -> str:
 
 
 @pytest.hookimpl(hookwrapper=True)
-def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]):  # type: ignore[no-untyped-def]
+def pytest_runtest_makereport(
+        item: pytest.Item, call: pytest.CallInfo[None]) -> Generator[None, pluggy.Result[pytest.TestReport], None]:
     report = (yield).get_result()
     if report.skipped and not hasattr(report, "wasxfail"):
         report.outcome = "failed"
@@ -86,7 +91,8 @@ def pytest_runtest_makereport(item: pytest.Item, call: pytest.CallInfo[None]):  
 
 
 @pytest.hookimpl(hookwrapper=True)
-def pytest_make_collect_report(collector: pytest.Collector):  # type: ignore[no-untyped-def]
+def pytest_make_collect_report(
+        collector: pytest.Collector) -> Generator[None, pluggy.Result[pytest.CollectReport], None]:
     report = (yield).get_result()
     if report.skipped:
         report.outcome = "failed"

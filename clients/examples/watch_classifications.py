@@ -17,8 +17,9 @@ from typing import Any
 
 import zenoh
 
-from clients.zenoh_client import _endpoints, zenoh_config
+from clients.zenoh_client import _endpoints
 from service.schemas import TrialEventOut
+from service.zenoh_config import zenoh_config
 
 
 def describe(event: TrialEventOut) -> str:
@@ -47,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--count", type=int, default=0, help="exit after this many trials (0: run until Ctrl-C)")
     args = p.parse_args(argv)
     events: queue.Queue[tuple[str, dict[str, Any]]] = queue.Queue()
-    with zenoh.open(zenoh_config("client", _endpoints(args.connect))) as session:
+    with zenoh.open(zenoh_config(mode="client", connect=_endpoints(args.connect))) as session:
         for kind in ("trials", "errors"):
             session.declare_subscriber(f"fpca/v1/events/{kind}/{args.dataset}/*", _queue_as(kind, events))
         print(f"watching fpca/v1/events/trials/{args.dataset}/* on {args.connect}", flush=True)

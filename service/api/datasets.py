@@ -8,10 +8,11 @@ from fastapi import APIRouter, Depends, Path, Request
 from fastapi.responses import Response
 from starlette.datastructures import UploadFile
 
-from service.api.deps import ServiceDep, require_token
+from service.api.deps import ServiceDep, require_token, service
 from service.api.errors import ERROR_RESPONSES
-from service.handlers import Service, ServiceError
+from service.core.errors import ServiceError
 from service.schemas import DatasetList, DatasetOut, IngestDatasetOut
+from service.store import StoreError
 
 router = APIRouter(tags=["datasets"])
 UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-data": {"schema": {
@@ -24,7 +25,7 @@ UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-dat
              responses={k: ERROR_RESPONSES[k] for k in (400, 401, 403, 413, 422)},
              summary="upload recordings (.bvh, .bvh.gz, glove .csv, .mat) as one dataset")
 async def upload(request: Request) -> Response:
-    svc: Service = request.app.state.service
+    svc = service(request)
     limits = svc.settings
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > limits.max_upload_bytes + 1024 * 1024:
@@ -51,32 +52,28 @@ async def upload(request: Request) -> Response:
     unknown = sorted(set(form.keys()) - {"files"})
     if unknown:
         raise ServiceError(422, "invalid_request", f"unknown form field(s) {unknown}; send 'files'", field=unknown[0])
-    dataset = svc.add_dataset(files)
+    dataset = svc.datasets.add(files)
     return Response(dataset.model_dump_json(), status_code=201, media_type="application/json",
                     headers={"Location": f"/v1/datasets/{dataset.id}"})
 
 
 @router.get("/v1/datasets", response_model=DatasetList)
 def list_datasets(svc: ServiceDep) -> DatasetList:
-    return svc.list_datasets()
+    return svc.datasets.list_all()
 
 
 @router.get("/v1/datasets/{dataset_id}", response_model=DatasetOut | IngestDatasetOut,
             responses={404: ERROR_RESPONSES[404]}, summary="an uploaded dataset, or an ingest dataset (its trials)")
 def dataset(dataset_id: Annotated[str, Path(pattern=r"^[A-Za-z0-9._-]{1,100}$")],
             svc: ServiceDep) -> DatasetOut | IngestDatasetOut:
-    from service.api.ingest import ingest_dataset
-
-    found = None if svc.store.dataset(dataset_id) is not None else ingest_dataset(svc, dataset_id)
-    return found if found is not None else svc.dataset(dataset_id)
+    found = None if svc.store.dataset(dataset_id) is not None else svc.ingest.dataset_out(dataset_id)
+    return found if found is not None else svc.datasets.get(dataset_id)
 
 
 @router.get("/v1/recordings/{sha}", response_class=Response, responses={
     200: {"content": {"application/octet-stream": {}}}, 404: ERROR_RESPONSES[404]},
     summary="a stored Rerun recording (of a plan asked with record: true)")
 def recording(sha: Annotated[str, Path(pattern=r"^[0-9a-f]{64}$")], svc: ServiceDep) -> Response:
-    from service.store import StoreError
-
     try:
         data = svc.store.get_blob(sha)
     except StoreError:

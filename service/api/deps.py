@@ -7,7 +7,8 @@ from typing import Annotated
 
 from fastapi import Depends, Request
 
-from service.handlers import Service, ServiceError
+from service.core.errors import ServiceError
+from service.core.service import Service
 
 
 def service(request: Request) -> Service:
@@ -20,7 +21,7 @@ ServiceDep = Annotated[Service, Depends(service)]
 
 def require_token(request: Request) -> None:
     """Mutating calls need ``Authorization: Bearer <FPCA_TOKEN>`` when a token is configured."""
-    token = request.app.state.service.settings.token
+    token = service(request).settings.token
     if not token:
         return
     header = request.headers.get("authorization", "")
@@ -33,7 +34,7 @@ def require_token(request: Request) -> None:
 
 async def json_body(request: Request) -> bytes:
     """The raw JSON body, at most the configured size (413), for the handlers to validate strictly."""
-    limit = request.app.state.service.settings.max_body_bytes
+    limit = service(request).settings.max_body_bytes
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > limit:
         raise ServiceError(413, "too_large", f"request body of {declared} bytes; at most {limit}")

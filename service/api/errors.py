@@ -10,7 +10,7 @@ from fastapi.responses import Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
-from service.handlers import ServiceError, field_path, from_store_error
+from service.core.errors import ServiceError, field_path, from_store_error
 from service.schemas import ErrorBody
 from service.store import StoreError
 

@@ -6,7 +6,8 @@ from fastapi import APIRouter, Request
 from fastapi.responses import Response
 
 import fpca
-from service.api.deps import ServiceDep
+from service.api.deps import ServiceDep, service
+from service.metrics import MEDIA_TYPE
 from service.schemas import Health, Ready
 
 router = APIRouter(tags=["health"])
@@ -27,8 +28,8 @@ def ready(svc: ServiceDep) -> Response:
     except Exception as exc:  # noqa: BLE001 - readiness reports, never raises
         store_ok = False
         problems.append(f"store: {exc}")
-    problems += [f"store check: {p}" for p in svc.store_problems]  # corrupt versions are refused, others served
-    zenoh_ok = svc.zenoh_up or not svc.settings.zenoh_enabled
+    problems += [f"store check: {p}" for p in svc.status.store_problems]  # corrupt versions refused, others served
+    zenoh_ok = svc.status.zenoh_up or not svc.settings.zenoh_enabled
     if not zenoh_ok:
         problems.append("zenoh session is not open")
     body = Ready(ready=store_ok and zenoh_ok, store=store_ok, zenoh=zenoh_ok, role=svc.settings.role,
@@ -39,4 +40,4 @@ def ready(svc: ServiceDep) -> Response:
 @router.get("/metrics", summary="Prometheus metrics", response_class=Response,
             responses={200: {"content": {"text/plain": {}}, "description": "Prometheus text format"}})
 def metrics(request: Request) -> Response:
-    return request.app.state.metrics.render(request.app.state.service.store)
+    return Response(request.app.state.metrics.render(service(request).store), media_type=MEDIA_TYPE)

@@ -1,7 +1,7 @@
 """Ingest datasets over HTTP: a trial's frames (JSON, CSV or BVH), a whole trial in one request, sealing.
 
 ``GET /v1/datasets/{dataset}`` answers for ingest datasets too (the route in :mod:`service.api.datasets`
-asks :func:`ingest_dataset` when the id is no upload). The streams themselves arrive over Zenoh
+asks the recorder when the id is no upload). The streams themselves arrive over Zenoh
 (:mod:`service.ingest`).
 """
 
@@ -14,18 +14,12 @@ from fastapi.responses import Response
 
 from service.api.deps import ServiceDep, json_body, require_token
 from service.api.errors import ERROR_RESPONSES
-from service.handlers import Service, not_found
-from service.ingest.recorder import recorder_of
+from service.core.errors import not_found, require_primary
 from service.schemas import NAME_PATTERN, IngestDatasetOut, IngestTrialIn, TrialFramesOut, TrialOut
 
 router = APIRouter(prefix="/v1/datasets", tags=["ingest"])
 DatasetArg = Annotated[str, Path(pattern=NAME_PATTERN, description="an ingest dataset's name (or sealed id)")]
 TrialArg = Annotated[str, Path(pattern=NAME_PATTERN, description="the trial's name")]
-
-
-def ingest_dataset(svc: Service, dataset: str) -> IngestDatasetOut | None:
-    """The ingest dataset named ``dataset`` (or sealed as that id), or None."""
-    return recorder_of(svc).dataset_out(dataset)
 
 
 @router.get("/{dataset}/trials/{trial}", response_model=TrialFramesOut, responses={
@@ -34,7 +28,7 @@ def ingest_dataset(svc: Service, dataset: str) -> IngestDatasetOut | None:
     summary="a trial's frames as received: json, csv (a time column t, then one column per DOF) or bvh")
 def trial(dataset: DatasetArg, trial: TrialArg, svc: ServiceDep,
           format: Literal["json", "csv", "bvh"] = Query("json", description="bvh needs a skeleton")) -> Response:
-    body, media = recorder_of(svc).trial_document(dataset, trial, format)
+    body, media = svc.ingest.trial_document(dataset, trial, format)
     return Response(body, media_type=media)
 
 
@@ -43,8 +37,8 @@ def trial(dataset: DatasetArg, trial: TrialArg, svc: ServiceDep,
              responses={k: ERROR_RESPONSES[k] for k in (400, 401, 403, 409, 413, 422)},
              summary="a whole trial in one request (the stream's start document and its frames); classified")
 def post_trial(dataset: DatasetArg, doc: IngestTrialIn, svc: ServiceDep) -> Response:
-    svc.require_primary()  # trials are stored where builds run
-    out = recorder_of(svc).post_trial(dataset, doc.model_dump(by_alias=True, exclude_unset=True))
+    require_primary(svc.settings)  # trials are stored where builds run
+    out = svc.ingest.post_trial(dataset, doc.model_dump(by_alias=True, exclude_unset=True))
     return Response(out.model_dump_json(by_alias=True), status_code=201, media_type="application/json",
                     headers={"Location": f"/v1/datasets/{dataset}/trials/{out.trial}"})
 
@@ -53,8 +47,7 @@ def post_trial(dataset: DatasetArg, doc: IngestTrialIn, svc: ServiceDep) -> Resp
              responses={k: ERROR_RESPONSES[k] for k in (401, 403, 404, 409)},
              summary="freeze an ingest dataset: no new trials; content-addressed id and digest of its complete trials")
 def seal(dataset: DatasetArg, svc: ServiceDep) -> IngestDatasetOut:
-    svc.require_primary()
-    found = recorder_of(svc).storage.dataset(dataset)
-    if found is None:
+    require_primary(svc.settings)
+    if svc.ingest.storage.dataset(dataset) is None:
         raise not_found(f"no ingest dataset {dataset!r}", field="dataset")
-    return recorder_of(svc).seal(dataset)
+    return svc.ingest.seal(dataset)

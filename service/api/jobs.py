@@ -10,9 +10,8 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Depends, Path, Query, Request
 from fastapi.responses import StreamingResponse
 
-from service.api.deps import ServiceDep, require_token
+from service.api.deps import ServiceDep, require_token, service
 from service.api.errors import ERROR_RESPONSES
-from service.handlers import Service
 from service.schemas import JobList, JobOut
 
 router = APIRouter(prefix="/v1/jobs", tags=["jobs"])
@@ -23,26 +22,26 @@ KEEPALIVE_S = 15.0
 
 @router.get("", response_model=JobList, summary="recent jobs (builds and reports), newest first")
 def list_jobs(svc: ServiceDep, limit: Annotated[int, Query(ge=1, le=1000)] = 100) -> JobList:
-    return svc.list_jobs(limit)
+    return svc.builds.list_jobs(limit)
 
 
 @router.get("/{job_id}", response_model=JobOut, responses={404: ERROR_RESPONSES[404]})
 def job(job_id: JobArg, svc: ServiceDep) -> JobOut:
-    return svc.job(job_id)
+    return svc.builds.job(job_id)
 
 
 @router.delete("/{job_id}", response_model=JobOut, dependencies=[Depends(require_token)],
                responses={k: ERROR_RESPONSES[k] for k in (401, 403, 404, 409)}, summary="cancel a job")
 def cancel(job_id: JobArg, svc: ServiceDep) -> JobOut:
-    return svc.cancel_job(job_id)
+    return svc.builds.cancel(job_id)
 
 
 @router.get("/{job_id}/events", response_class=StreamingResponse, responses={
     200: {"content": {"text/event-stream": {}}, "description": "one `job` event per change, until it ends"},
     404: ERROR_RESPONSES[404]}, summary="progress as server-sent events")
 async def events(request: Request, job_id: JobArg) -> StreamingResponse:
-    svc: Service = request.app.state.service
-    first = svc.job(job_id)  # 404 before the stream starts
+    svc = service(request)
+    first = svc.builds.job(job_id)  # 404 before the stream starts
     loop = asyncio.get_running_loop()
     queue: asyncio.Queue[dict[str, Any]] = asyncio.Queue()
 
@@ -50,7 +49,7 @@ async def events(request: Request, job_id: JobArg) -> StreamingResponse:
         if kind == "job" and payload.get("id") == job_id:
             loop.call_soon_threadsafe(queue.put_nowait, payload)
 
-    unsubscribe = svc.subscribe(on_event)
+    unsubscribe = svc.events.subscribe(on_event)
 
     async def stream() -> AsyncIterator[bytes]:
         try:

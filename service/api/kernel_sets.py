@@ -1,16 +1,23 @@
-"""Kernel sets: list, versions, show, download, the build's recording; plan and classify against a version."""
+"""Kernel sets: list, versions, show, download, the build's recording; plan and classify against a version.
+
+Plans are the hot path: :data:`PLAN_ROUTE` serves them as a plain Starlette route, ahead of the documented
+FastAPI route (which describes it in the OpenAPI document and answers the same way): no dependency solving,
+no response model, the plan document written as the use case returns it (bench/bench_service.py).
+"""
 
 from __future__ import annotations
 
 import asyncio
+import re
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Path, Request
 from fastapi.responses import Response
+from starlette.routing import Route
 
-from service.api.deps import ServiceDep, json_body, require_token
+from service.api.deps import ServiceDep, json_body, require_token, service
 from service.api.errors import ERROR_RESPONSES
-from service.handlers import Service
+from service.core.errors import ServiceError
 from service.schemas import (
     NAME_PATTERN,
     ClassifyResultOut,
@@ -23,9 +30,11 @@ from service.schemas import (
 )
 
 router = APIRouter(prefix="/v1/kernel-sets", tags=["kernel sets"])
+VERSION_PATTERN = r"^([0-9]{1,9}|latest)$"
 NameArg = Annotated[str, Path(pattern=NAME_PATTERN, description="kernel set name")]
-VersionArg = Annotated[str, Path(pattern=r"^([0-9]{1,9}|latest)$", description="a version number or `latest`")]
+VersionArg = Annotated[str, Path(pattern=VERSION_PATTERN, description="a version number or `latest`")]
 JSON = "application/json"
+_PATH_PARAMS = (("name", re.compile(NAME_PATTERN)), ("version", re.compile(VERSION_PATTERN)))
 
 
 def _body(model: str) -> dict[str, object]:
@@ -34,25 +43,25 @@ def _body(model: str) -> dict[str, object]:
 
 @router.get("", response_model=KernelSetList, summary="every kernel set and its latest version")
 def list_kernel_sets(svc: ServiceDep) -> KernelSetList:
-    return svc.list_kernel_sets()
+    return svc.kernel_sets.list_all()
 
 
 @router.get("/{name}/versions", response_model=VersionList, responses={404: ERROR_RESPONSES[404]})
 def versions(name: NameArg, svc: ServiceDep) -> VersionList:
-    return svc.versions(name)
+    return svc.kernel_sets.versions(name)
 
 
 @router.get("/{name}/versions/{version}", response_model=KernelSetVersionOut,
             responses={404: ERROR_RESPONSES[404]}, summary="a version: digest, classes, DOF, provenance, report")
 def show(name: NameArg, version: VersionArg, svc: ServiceDep) -> KernelSetVersionOut:
-    return svc.show(name, version)
+    return svc.kernel_sets.show(name, version)
 
 
 @router.get("/{name}/versions/{version}/kernel-set.npz", response_class=Response,
             responses={200: {"content": {"application/octet-stream": {}}}, 404: ERROR_RESPONSES[404]},
             summary="the kernel set file (fpca.kernel_set.KernelSet.from_bytes reads it)")
 def download(name: NameArg, version: VersionArg, svc: ServiceDep) -> Response:
-    row, data = svc.kernel_set_bytes(name, version)
+    row, data = svc.kernel_sets.blob(name, version)
     return Response(data, media_type="application/octet-stream", headers={
         "Content-Disposition": f'attachment; filename="{row.name}-{row.version}.npz"', "X-Fpca-Digest": row.digest})
 
@@ -62,7 +71,7 @@ def download(name: NameArg, version: VersionArg, svc: ServiceDep) -> Response:
             summary="the build's Rerun recording (attached when the report is done)")
 def analysis_recording(name: NameArg, version: VersionArg,
                        svc: ServiceDep) -> Response:
-    return Response(svc.artifact_bytes(name, version, "analysis.rrd"), media_type="application/octet-stream")
+    return Response(svc.kernel_sets.artifact(name, version, "analysis.rrd"), media_type="application/octet-stream")
 
 
 @router.post("/{name}/versions/{version}/plan", response_class=Response, openapi_extra=_body("PlanRequestIn"),
@@ -70,10 +79,30 @@ def analysis_recording(name: NameArg, version: VersionArg,
                         404: ERROR_RESPONSES[404], 413: ERROR_RESPONSES[413], 422: ERROR_RESPONSES[422]},
              summary="plan a humanlike trajectory")
 async def plan(request: Request, name: NameArg, version: VersionArg) -> Response:
-    svc: Service = request.app.state.service
-    body = await json_body(request)
-    data = await asyncio.wrap_future(svc.on_lane(svc.plan, name, version, body))
+    return await _plan(request, name, version)
+
+
+async def _plan(request: Request, name: str, version: str) -> Response:
+    svc = service(request)
+    outcome = svc.plans.answer(name, version, await json_body(request))
+    data = outcome if isinstance(outcome, bytes) else await asyncio.wrap_future(outcome)
     return Response(data, media_type=JSON)
+
+
+async def _plan_route(request: Request) -> Response:
+    """``POST /v1/kernel-sets/{name}/versions/{version}/plan`` without FastAPI's per-request machinery; the path
+    parameters are checked as the documented route checks them (422 naming ``path.name`` / ``path.version``)."""
+    request.scope["route"] = PLAN_ROUTE  # the metrics' route label
+    params = request.path_params
+    for key, pattern in _PATH_PARAMS:
+        if not pattern.match(params[key]):
+            raise ServiceError(422, "invalid_request", f"path.{key}: String should match pattern "
+                                                       f"'{pattern.pattern}'", field=f"path.{key}")
+    return await _plan(request, params["name"], params["version"])
+
+
+PLAN_ROUTE = Route("/v1/kernel-sets/{name}/versions/{version}/plan", _plan_route, methods=["POST"],
+                   include_in_schema=False)
 
 
 @router.post("/{name}/versions/{version}/classify", response_model=ClassifyResultOut,
@@ -81,9 +110,9 @@ async def plan(request: Request, name: NameArg, version: VersionArg) -> Response
              responses={400: ERROR_RESPONSES[400], 404: ERROR_RESPONSES[404], 413: ERROR_RESPONSES[413],
                         422: ERROR_RESPONSES[422]}, summary="the class of one trial")
 async def classify(request: Request, name: NameArg, version: VersionArg) -> Response:
-    svc: Service = request.app.state.service
+    svc = service(request)
     body = await json_body(request)
-    result = await asyncio.wrap_future(svc.on_lane(svc.classify, name, version, body))
+    result = await asyncio.wrap_future(svc.lane.submit(svc.classifications.classify, name, version, body))
     return Response(result.model_dump_json(by_alias=True), media_type=JSON)
 
 
@@ -92,8 +121,8 @@ async def classify(request: Request, name: NameArg, version: VersionArg) -> Resp
              responses={k: ERROR_RESPONSES[k] for k in (400, 401, 403, 404, 409, 413, 422)},
              summary="build a new version from a dataset (a job)")
 async def build(request: Request, name: NameArg) -> Response:
-    svc: Service = request.app.state.service
-    job = svc.submit_build(name, await json_body(request))
+    svc = service(request)
+    job = svc.builds.submit(name, await json_body(request))
     url = f"/v1/jobs/{job.id}"
     body = JobAccepted(job=JobRef(id=job.id, url=url))
     return Response(body.model_dump_json(), status_code=202, media_type=JSON, headers={"Location": url})

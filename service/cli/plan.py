@@ -1,9 +1,11 @@
 """``fpca plan``: a humanlike trajectory from a kernel set, for a request file or a task given by flags.
 
 Both ways build the wire model (:class:`service.schemas.PlanRequestIn`, the request document the HTTP API
-and Zenoh take too) and turn it into the library's request with the handlers' own checks, so the CLI
-accepts exactly what the service accepts. Errors name where the problem is: the request file and the
-field path (``req.json: constraints[2].values: ...``), or the flag (``--start: 3 values for 4 joints``).
+and Zenoh take too) and plan it on the service's own path (:func:`service.core.plans.solve`, every objective),
+writing the same plan document (:func:`service.core.wire.plan_document`; a local plan's ``kernel_set`` names the
+path it was loaded from). So the CLI accepts exactly what the service accepts and answers what it answers.
+Errors name where the problem is: the request file and the field path (``req.json: constraints[2].values:
+...``), or the flag (``--start: 3 values for 4 joints``).
 """
 
 from __future__ import annotations
@@ -12,13 +14,17 @@ import argparse
 import json
 import math
 import re
-from collections.abc import Sequence
+import sys
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from fpca.errors import FpcaError, InputError
-from fpca.io.text_file import read_json
+from fpca.io.atomic import atomic_write_text
+from fpca.io.text_file import parse_json, read_json, read_text
+from fpca.kernel_set import KernelSet
+from fpca.planning import ClassPlanner, PlanRequest, PlanResult
 from service.cli.options import (
     add_arm_options,
     add_recording_options,
@@ -27,14 +33,15 @@ from service.cli.options import (
     positive_or_none,
     recording_target,
 )
+from service.core.errors import ServiceError, parse
+from service.core.plans import checked_request, plan_checked
+from service.core.wire import plan_document
+from service.plan_io import write_result
+from service.schemas import KernelSetRef, PlanRequestIn, PlanResultOut
 
 if TYPE_CHECKING:
     from fpca.io.arm import ArmSelection
-    from fpca.kernel_set import KernelSet
-    from fpca.planning import PlanRequest
-    from service.handlers import ServiceError
     from service.recording import RecordingTarget
-    from service.schemas import PlanRequestIn
 
 Pose = tuple[float | None, ...]  # None leaves a joint free
 POSE_FLAGS = ("--start", "--end", "--via")
@@ -154,14 +161,16 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     pl.add_argument("--class", dest="label", metavar="CLASS",
                     help="motion class (default: the request's, or the only one)")
     pl.add_argument("--request", help="plan request JSON (the format: service/schemas.py, PlanRequestIn)")
-    pl.add_argument("--n-frames", type=int)
+    pl.add_argument("--n-frames", type=int, help="frames of the plan (with --start and --end)")
     pl.add_argument("--frame-rate", type=float, help="Hz (default: the class's median duration)")
     pl.add_argument("--start", help="start pose v1,v2,... (rad; 'nan' leaves a joint free)")
     pl.add_argument("--via", action="append", help="FRAME:v1,v2,... (repeatable)")
     pl.add_argument("--end", help="end pose")
     pl.add_argument("--zero-velocity", action="store_true", help="zero velocity at every constrained frame")
     pl.add_argument("--degrees", action="store_true", help="poses and limits in degrees")
-    pl.add_argument("--objective", choices=["map", "velocity", "mix"], help="default map (the held-out winner)")
+    pl.add_argument("--objective", choices=["map", "velocity", "mix", "warp"],
+                    help="map (default: the held-out winner), velocity (the thesis's velocity shape), mix, or warp "
+                         "(map in registered time; kernel sets with amplitude-phase kernels)")
     pl.add_argument("--score-bounds", action=argparse.BooleanOptionalAction,
                     help="keep the plan inside the class's score region (default: off)")
     pl.add_argument("--joint-limits", help="JSON file of [lower, upper] pairs, or 'nao'")
@@ -181,32 +190,45 @@ def run(opts: PlanOptions) -> int:
             raise flag_error("--rerun", "records a local plan; ask a service for a recording with \"record\": true "
                              "in the request (or watch its live stream with `fpca view`)")
         return run_remote(opts)
-    from fpca.kernel_set import KernelSet
-    from fpca.planning import Planner
-    from service.plan_io import write_result
-
     ks = KernelSet.load(opts.kernels)
-    if opts.request is not None:
-        label, request = request_from_file(opts.request, ks, opts.label)
-    else:
-        label, request = request_from_flags(opts, ks)
-    result = Planner(ks[label]).plan(request)
+    label, result, document = plan_locally(opts, ks)
     if opts.out is not None:
-        write_result(result, opts.out, opts.reference, opts.arm)
+        write_result(result, document, opts.out, opts.reference, opts.arm)
     if opts.rerun is not None:
         _record(result, label, opts.rerun, opts.reference)
     if opts.json or opts.out is None:
-        print(json.dumps(result.to_dict()))
+        print(document.decode())
     else:
         print(f"planned {result.n_frames} frames for {label!r} ({result.method}, {result.solve_time_s * 1e3:.2f} ms, "
               f"max residual {result.max_residual:.2e}) -> {opts.out}")
     return 0
 
 
-def _record(result: Any, label: str, target: RecordingTarget, reference: Path | None) -> None:
-    """The plan per DOF with its velocities and constraints (and, with a reference BVH, the bodies moving)."""
-    import sys
+def plan_locally(opts: PlanOptions, ks: KernelSet) -> tuple[str, PlanResult, bytes]:
+    """(class, plan, plan document) of the request file or flags against a local kernel set, on the service's
+    plan path (:mod:`service.core.plans`); errors name the file and field, or the flag."""
+    if opts.request is not None:
+        path = opts.request
+        label, request = request_from_file(path, ks, opts.label)
+        located: Callable[[ServiceError], InputError] = lambda exc: _in_file(exc, path)  # noqa: E731
+    else:
+        label, request, flags = _request_and_flags(opts, ks)
+        located = lambda exc: _as_flag(exc, flags)  # noqa: E731
+    try:
+        result = plan_checked(ClassPlanner.of(ks, label), request)
+        return label, result, plan_document(result, label, local_ref(ks, opts.kernels))
+    except ServiceError as exc:
+        raise located(exc) from None
 
+
+def local_ref(ks: KernelSet, path: Path) -> KernelSetRef:
+    """The ``kernel_set`` of a local plan: the file's name, its digest and path, no version."""
+    name = path.name.removesuffix(".npz") if path.name != "kernel_set.npz" else path.parent.name
+    return KernelSetRef(name=name or "local", digest=ks.digest, path=str(path))
+
+
+def _record(result: PlanResult, label: str, target: RecordingTarget, reference: Path | None) -> None:
+    """The plan per DOF with its velocities and constraints (and, with a reference BVH, the bodies moving)."""
     from fpca.io.arm import read_arm_trial
     from service.recording import PLAN_APPLICATION_ID
     from service.recording.plans import PlanLayout
@@ -235,8 +257,6 @@ def run_remote(opts: PlanOptions) -> int:
     if opts.out is not None:
         if opts.out.suffix not in {".json", ".csv"}:
             raise flag_error("--out", "with --remote, write .json or .csv")
-        from fpca.io.atomic import atomic_write_text
-
         atomic_write_text(opts.out, text if opts.out.suffix == ".json" else _csv(result))
     if opts.json or opts.out is None:
         print(text)
@@ -247,7 +267,7 @@ def run_remote(opts: PlanOptions) -> int:
     return 0
 
 
-def _csv(result: Any) -> str:
+def _csv(result: PlanResultOut) -> str:
     lines = [",".join(["time", *result.dof_names])]
     lines += [",".join([f"{t:.6f}", *(f"{v:.10g}" for v in row)]) for t, row in zip(result.times, result.trajectory,
                                                                                   strict=True)]
@@ -259,31 +279,24 @@ def _csv(result: Any) -> str:
 
 def read_request(path: Path) -> PlanRequestIn:
     """The wire request of a JSON file; InputError naming the file (and the line, or the field path)."""
-    from fpca.io.text_file import parse_json, read_text
-    from service.handlers import ServiceError, parse
-    from service.schemas import PlanRequestIn
-
     text = read_text(path)
     parse_json(text, path)
     try:
-        request: PlanRequestIn = parse(PlanRequestIn, text)
+        return parse(PlanRequestIn, text)
     except ServiceError as exc:
         raise _in_file(exc, path) from None
-    return request
 
 
 def request_from_file(path: Path, ks: KernelSet, label: str | None = None) -> tuple[str, PlanRequest]:
-    """(class, library request) of a request file checked against ``ks``; ``label`` (``--class``) overrides
-    the file's class."""
-    from service.handlers import ServiceError, class_label, wire_plan_request
-
+    """(class, library request) of a request file checked against ``ks`` as the service checks it; ``label``
+    (``--class``) overrides the file's class. InputError naming the file and field."""
     request = read_request(path)
+    if label is not None:
+        request = request.model_copy(update={"label": _known_class(ks, label)})
     try:
-        label = class_label(ks, request.label) if label is None else _known_class(ks, label)
-        plan_request = wire_plan_request(request, ks)
+        return checked_request(ks, request)
     except ServiceError as exc:
         raise _in_file(exc, path) from None
-    return label, plan_request
 
 
 def _in_file(exc: ServiceError, path: Path) -> InputError:
@@ -323,18 +336,22 @@ def request_document(opts: PlanOptions, n_dof: int) -> tuple[dict[str, Any], lis
 
 
 def request_from_flags(opts: PlanOptions, ks: KernelSet) -> tuple[str, PlanRequest]:
-    """(class, library request) of the task given by flags; errors name the flag."""
-    from service.handlers import ServiceError, class_label, parse, wire_plan_request
-    from service.schemas import PlanRequestIn
+    """(class, library request) of the task given by flags, checked as the service checks it; errors name the
+    flag."""
+    label, request, _ = _request_and_flags(opts, ks)
+    return label, request
 
+
+def _request_and_flags(opts: PlanOptions, ks: KernelSet) -> tuple[str, PlanRequest, list[str]]:
     doc, flags = request_document(opts, len(ks.dof_names))
     try:
-        request: PlanRequestIn = parse(PlanRequestIn, json.dumps(doc))
-        label = class_label(ks, None) if request.label is None else _known_class(ks, request.label)
-        plan_request = wire_plan_request(request, ks)
+        wire = parse(PlanRequestIn, json.dumps(doc))
+        if wire.label is not None:
+            _known_class(ks, wire.label)
+        label, request = checked_request(ks, wire)
     except ServiceError as exc:
         raise _as_flag(exc, flags) from None
-    return label, plan_request
+    return label, request, flags
 
 
 def _as_flag(exc: ServiceError, constraint_flags: Sequence[str]) -> InputError:

@@ -9,13 +9,20 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, ParamSpec, TypeVar
 
+from clients import FpcaApiError, FpcaClient
 from fpca.errors import FpcaError, InputError
+from service.schemas import JobOut
 
 DEFAULT_URL = "http://127.0.0.1:8000"
+
+
+P = ParamSpec("P")
+T = TypeVar("T")
 
 
 class RemoteError(FpcaError):
@@ -26,16 +33,12 @@ def remote_url(given: str | None) -> str:
     return given or os.environ.get("FPCA_URL") or DEFAULT_URL
 
 
-def client(url: str | None) -> Any:
-    from clients import FpcaClient
-
+def client(url: str | None) -> FpcaClient:
     return FpcaClient(remote_url(url), token=os.environ.get("FPCA_TOKEN") or None)
 
 
-def call(fn: Any, *args: Any, **kwargs: Any) -> Any:
+def call(fn: Callable[P, T], *args: P.args, **kwargs: P.kwargs) -> T:
     """A client call; its FpcaApiError as one line naming the field."""
-    from clients import FpcaApiError
-
     try:
         return fn(*args, **kwargs)
     except FpcaApiError as exc:
@@ -120,14 +123,14 @@ def run_build(opts: BuildOptions) -> int:
     return 0
 
 
-def _progress_bar() -> Any:
+def _progress_bar() -> Callable[[JobOut], None] | None:
     if not sys.stderr.isatty():
         return None
     from tqdm import tqdm
 
     bar = tqdm(total=100, unit="%", leave=False)
 
-    def update(job: Any) -> None:
+    def update(job: JobOut) -> None:
         bar.set_description(job.stage)
         bar.update(int(job.progress * 100) - bar.n)
 

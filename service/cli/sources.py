@@ -42,4 +42,5 @@ def _arm_info(arm: ArmSelection | None) -> dict[str, object]:
 def _file_bar(files: Iterable[Path]) -> Iterable[Path]:
     from tqdm import tqdm
 
-    return tqdm(list(files), desc="reading", unit="file", leave=False)
+    bar: Iterable[Path] = tqdm(list(files), desc="reading", unit="file", leave=False)
+    return bar

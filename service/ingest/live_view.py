@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 import rerun as rr
@@ -72,16 +72,29 @@ def log_frames(live: LiveRecording | None, dataset: str, trial: str, first_seq: 
     live.log(write)
 
 
+class LiveTrial(Protocol):
+    """What the live view needs of a trial being received (``service.core.ingest.OpenTrial`` is one)."""
+
+    @property
+    def dataset(self) -> str: ...
+    @property
+    def trial(self) -> str: ...
+    @property
+    def frame_rate(self) -> float: ...
+    @property
+    def skeleton(self) -> Skeleton | None: ...
+
+
 class LiveBuffer:
     """Stored frames waiting to be logged live, per trial: sent every ``LIVE_INTERVAL_S`` (and when a trial
     ends), so a viewer sees a 4 Hz update of every trial whatever the frame rate."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._pending: dict[tuple[str, str], tuple[Any, int, list[np.ndarray]]] = {}
+        self._pending: dict[tuple[str, str], tuple[LiveTrial, int, list[np.ndarray]]] = {}
         self._due = 0.0
 
-    def add(self, trial: Any, first_seq: int, frames: np.ndarray) -> None:
+    def add(self, trial: LiveTrial, first_seq: int, frames: np.ndarray) -> None:
         with self._lock:
             key = (trial.dataset, trial.trial)
             if key in self._pending:
@@ -89,7 +102,7 @@ class LiveBuffer:
             else:
                 self._pending[key] = (trial, first_seq, [frames])
 
-    def send(self, live: LiveRecording | None, ended: Any = None) -> None:
+    def send(self, live: LiveRecording | None, ended: LiveTrial | None = None) -> None:
         """Log what is due: everything once the interval has passed, else only the ``ended`` trial's frames."""
         now = time.monotonic()
         with self._lock:

@@ -8,6 +8,7 @@ written here reads back bit-identical.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -78,3 +79,9 @@ def trial_bvh(row: TrialRow, frames: np.ndarray) -> str:
     out = [skeleton.rstrip("\n"), "MOTION", f"Frames: {len(frames)}", f"Frame Time: {1.0 / row.start['frame_rate']!r}"]
     out += [" ".join(map(repr, f.tolist())) for f in frames]
     return "\n".join(out) + "\n"
+
+
+def ingest_motion_set(source: dict[str, Any], styles: Sequence[str] | None) -> MotionSet:
+    """The motion set a build reads from an ingest dataset's complete trials (``{"name", "digest", "trials":
+    [(row, frames), ...]}``, :meth:`service.core.ingest.Recorder.build_source`), in the build worker."""
+    return motion_set(source["trials"], f"ingest dataset {source['name']!r}", styles)

@@ -61,7 +61,8 @@ def _centred(positions: FloatArray, motion: BvhMotion) -> FloatArray:
     """Positions with the root's horizontal start position at the origin (vertical axis kept)."""
     shift = positions[0, 0].copy()
     shift[vertical_axis(motion)] = 0.0
-    return positions - shift
+    centred: FloatArray = positions - shift
+    return centred
 
 
 def log_skeleton_animation(rec: rr.RecordingStream, entity: str, motion: BvhMotion, arm: ArmJoints,

@@ -32,7 +32,8 @@ from fpca.arrays import FloatArray
 from fpca.errors import InputError
 from fpca.motion import Trial
 from fpca.planning.constraints import ConstraintResidual, PlanResult
-from fpca.planning.evaluation import TrialEvaluation, hand_positions, reach_task
+from fpca.planning.evaluation import TrialEvaluation, reach_task
+from fpca.registration.landmarks import hand_positions
 from fpca.robot import NAO_JOINT_NAMES
 from service.recording.body import log_nao_bodies, log_trial_bodies, nao_eye, skeleton_of
 from service.recording.stream import (

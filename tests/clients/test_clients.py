@@ -126,7 +126,7 @@ def test_plan_takes_a_model_or_a_dict_and_pins_versions(client: FpcaClient | Fpc
     from_model = client.plan("default@latest", PlanRequestIn.model_validate(task))
     assert isinstance(from_model, PlanResultOut)
     assert from_dict.trajectory == from_model.trajectory
-    # residual labels name their constraint (today quoted, "'via'": see the report on service/handlers.py)
+    # residual labels name their constraint (the bare name, "via", not "'via'")
     assert all(any(name in r.constraint for r in from_dict.residuals) for name in ("start", "via", "end"))
     assert {r.kind for r in from_dict.residuals} == {"position", "velocity"}
     assert from_dict.max_residual < 1e-6

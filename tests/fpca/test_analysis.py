@@ -43,7 +43,7 @@ def test_report_tables_agree_with_independent_computations(raises: MotionSet, co
     doc = report.to_dict()
     assert doc["n_trials"] == 30 and doc["classes"] == list(STYLES) and doc["kernel_set_digest"] == \
         report.kernel_set.digest
-    assert set(doc["recognition"]) == {"fPC scores", "final-pose PCA"}
+    assert isinstance(doc["recognition"], dict) and set(doc["recognition"]) == {"fPC scores", "final-pose PCA"}
     assert report.recognition["fPC scores"][0].accuracy_mean > 1 / 3  # above chance for 3 styles
     assert report.hierarchy is not None and report.hierarchy.ks == (2, 3)
     assert report.kernel_set.info["source"] == "test" and report.kernel_set.info["segmented"] is True

@@ -32,7 +32,7 @@ def prepared(raw: MotionSet) -> MotionSet:
 
 def test_hyper_parameters_are_keyword_only_and_stored_unchanged() -> None:
     with pytest.raises(TypeError):
-        MotionKernels(4, 0.9)  # type: ignore[misc]
+        MotionKernels(4, 0.9)  # type: ignore[call-arg]  # positional hyper-parameters, on purpose
     mk = MotionKernels(n_harmonics=0, lam=-1.0)  # stored, not validated, until fit
     assert mk.get_params()["n_harmonics"] == 0 and mk.get_params()["lam"] == -1.0
     assert mk.set_params(n_harmonics=5) is mk and mk.n_harmonics == 5

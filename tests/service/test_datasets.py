@@ -8,12 +8,13 @@ from pathlib import Path
 import pytest
 
 from fpca.errors import InputError
+from fpca.io.arm import ArmJoints
 from tests.support.paths import RIGS_DIR as RIGS
 
 
 def test_a_build_reads_the_arm_and_side_its_options_name(tmp_path: Path) -> None:
-    from service.datasets import check_upload, load_uploaded
-    from service.jobs import _arm
+    from service.build_worker import _arm
+    from service.dataset_files import check_upload, load_uploaded
     from service.schemas import BuildOptions
     from service.settings import Settings
 
@@ -24,7 +25,8 @@ def test_a_build_reads_the_arm_and_side_its_options_name(tmp_path: Path) -> None
     files = [{"name": "ambiguous.bvh", "sha256": "0" * 64}]
     ms = load_uploaded(files, lambda _sha: RIGS / "ambiguous.bvh", None, None, _arm(options))
     assert ms.dof_names == ("shoulder_x_left", "shoulder_y_left", "shoulder_z_left", "elbow_flexion_left")
-    assert ms[0].meta["arm"].hand == "L_Hand2"  # type: ignore[union-attr]
+    arm = ms[0].meta["arm"]
+    assert isinstance(arm, ArmJoints) and arm.hand == "L_Hand2"
     with pytest.raises(InputError, match="ambiguous right arm"):
         load_uploaded(files, lambda _sha: RIGS / "ambiguous.bvh", None, None, _arm(BuildOptions()))
     with pytest.raises(ValueError, match="side"):

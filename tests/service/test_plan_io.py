@@ -13,7 +13,9 @@ from fpca.errors import InputError
 from fpca.kernel_set import KernelSet
 from fpca.planning import Planner
 from service.cli.plan import read_request, request_from_file
+from service.core.wire import plan_document
 from service.plan_io import result_csv, write_result
+from service.schemas import KernelSetRef
 
 CONSTRAINTS: list[dict[str, object]] = [
     {"kind": "position", "frame": 0, "values": [0.1, 0.2, 0.3, 0.4], "name": "start"},
@@ -116,12 +118,14 @@ def test_invalid_json_names_the_line(kernel_set: KernelSet, tmp_path: Path) -> N
 def test_a_plan_is_written_as_json_or_csv(kernel_set: KernelSet, tmp_path: Path) -> None:
     label, request = request_from_file(written(tmp_path, GOOD), kernel_set)
     result = Planner(kernel_set[label]).plan(request)
-    doc = json.loads(write_result(result, tmp_path / "plan.json").read_text())
+    document = plan_document(result, label, KernelSetRef(name="test", digest=kernel_set.digest))
+    assert write_result(result, document, tmp_path / "plan.json").read_bytes() == document  # the plan document
+    doc = json.loads(document)
     assert len(doc["trajectory"]) == 50 and doc["max_residual"] <= 1e-8
-    rows = write_result(result, tmp_path / "plan.csv").read_text().splitlines()
+    rows = write_result(result, document, tmp_path / "plan.csv").read_text().splitlines()
     assert rows == result_csv(result).splitlines() and len(rows) == 51
     assert rows[0] == "time," + ",".join(kernel_set.dof_names) and rows[2].startswith(f"{1 / 30:.6f},")
     with pytest.raises(InputError, match=r"plan.txt: output must end in .json, .csv"):
-        write_result(result, tmp_path / "plan.txt")
+        write_result(result, document, tmp_path / "plan.txt")
     with pytest.raises(InputError, match=r"needs --reference"):
-        write_result(result, tmp_path / "plan.bvh")
+        write_result(result, document, tmp_path / "plan.bvh")

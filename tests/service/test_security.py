@@ -24,10 +24,10 @@ from pydantic import ValidationError
 from fpca.datasets.bandai import list_bandai
 from fpca.errors import InputError
 from fpca.kernel_set import KernelSet
-from service.api import create_app
-from service.datasets import DatasetError, load_server_side
+from service.app import create_app
+from service.dataset_files import DatasetError, load_server_side
 from service.settings import Settings
-from service.zenoh_node import zenoh_config
+from service.zenoh_config import zenoh_config
 from tests.support.paths import PROJECT_ROOT
 
 TOKEN = "s3cret-token"
@@ -83,9 +83,10 @@ def test_mutating_calls_need_the_token_compared_in_constant_time(client: TestCli
         return real(a, b)
 
     monkeypatch.setattr("service.api.deps.hmac.compare_digest", spy)
-    calls = [("POST", "/v1/kernel-sets/x/builds", {"json": {"dataset": "west"}}),
-             ("POST", "/v1/datasets", {"files": [("files", ("a.csv", b"t\n0\n", "text/csv"))]}),
-             ("DELETE", "/v1/jobs/0123456789abcdef", {})]
+    calls: list[tuple[str, str, dict[str, Any]]] = [  # (method, path, the request's keyword arguments)
+        ("POST", "/v1/kernel-sets/x/builds", {"json": {"dataset": "west"}}),
+        ("POST", "/v1/datasets", {"files": [("files", ("a.csv", b"t\n0\n", "text/csv"))]}),
+        ("DELETE", "/v1/jobs/0123456789abcdef", {})]
     for method, path, kwargs in calls:
         r = client.request(method, path, **kwargs)
         assert r.status_code == 401 and r.json()["code"] == "unauthorized", (path, r.text)
@@ -219,14 +220,13 @@ def test_no_module_loads_pickles() -> None:
 
 
 def test_zenoh_listens_on_loopback_with_scouting_off_by_default(clean_env: None) -> None:
-    from clients.zenoh_client import zenoh_config as client_config
-    from service.zenoh_router import router_config
-
     settings = Settings()
     assert settings.zenoh_mode == "peer" and settings.endpoints("listen") == ["tcp/127.0.0.1:7447"]
     assert settings.endpoints("connect") == []
-    configs = [zenoh_config(settings.zenoh_mode, settings.endpoints("listen"), settings.endpoints("connect")),
-               client_config("client", ["tcp/127.0.0.1:7447"]), router_config(["tcp/127.0.0.1:7447"])]
+    configs = [zenoh_config(mode=settings.zenoh_mode, listen=settings.endpoints("listen"),
+                            connect=settings.endpoints("connect")),
+               zenoh_config(mode="client", connect=["tcp/127.0.0.1:7447"]),
+               zenoh_config(mode="router", listen=["tcp/127.0.0.1:7447"])]
     for conf in configs:
         assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
         assert json.loads(conf.get_json("scouting/gossip/enabled")) is False

@@ -1,5 +1,5 @@
 """The wire schema (service/schemas.py) at every bound and type: what it accepts, what it refuses, and that the
-refusal names the field. Requests are parsed with the handlers' own ``parse`` (what ``Service.plan``, the HTTP
+refusal names the field. Requests are parsed with the use cases' own ``parse`` (what ``Plans.plan``, the HTTP
 routes, Zenoh and ``fpca plan --request`` call), from JSON bytes and from parsed documents.
 
 Two bugs of the old request parser (``service/plan_io.request_from_dict``, before the wire schema) are pinned
@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import json
 import struct
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import pytest
+from pydantic import BaseModel
 
-from service.handlers import ServiceError, parse
+from service.core.errors import ServiceError, parse
 from service.schemas import (
     BuildOptions,
     BuildRequestIn,
@@ -34,6 +35,7 @@ from service.schemas import (
 
 START = {"kind": "position", "frame": 0, "values": [0.1, 0.2, None, 0.4], "name": "start"}
 GOOD: dict[str, Any] = {"n_frames": 50, "constraints": [START]}
+M = TypeVar("M", bound=BaseModel)
 
 
 def refused(model: type, doc: dict[str, Any]) -> ServiceError:
@@ -47,7 +49,7 @@ def refused(model: type, doc: dict[str, Any]) -> ServiceError:
     return from_dict.value
 
 
-def accepted(model: type, doc: dict[str, Any]) -> Any:
+def accepted(model: type[M], doc: dict[str, Any]) -> M:
     a, b = parse(model, doc), parse(model, json.dumps(doc).encode())
     assert a == b
     return a
@@ -172,7 +174,8 @@ def test_classify_request_bounds() -> None:
     assert accepted(ClassifyRequestIn, {"frames": [[0.0]] * 4}).units == "rad"
     for doc, field in (({"frames": [[0.0]] * 3}, "frames"), ({"frames": [[True]] * 4}, "frames"),
                        ({"frames": [[0.0]] * 4, "units": "m"}, "units")):
-        assert refused(ClassifyRequestIn, doc).body.field.startswith(field)
+        refused_field = refused(ClassifyRequestIn, doc).body.field
+        assert refused_field is not None and refused_field.startswith(field)
 
 
 def test_build_options_defaults_and_bounds() -> None:

@@ -11,8 +11,8 @@ from typing import Any
 
 import zenoh
 
-from clients.zenoh_client import zenoh_config
 from service.schemas import FRAMES_ENCODING
+from service.zenoh_config import zenoh_config
 
 
 class Rig:
@@ -20,12 +20,14 @@ class Rig:
 
     def __init__(self, endpoint: str, dataset: str) -> None:
         self.dataset = dataset
-        self.session = zenoh.open(zenoh_config("client", [endpoint]))
+        self.session = zenoh.open(zenoh_config(mode="client", connect=[endpoint]))
         self.events: queue.Queue[tuple[str, dict[str, Any]]] = queue.Queue()
         self.backlog: list[tuple[str, dict[str, Any]]] = []
         for kind in ("trials", "errors"):
-            self.session.declare_subscriber(f"fpca/v1/events/{kind}/{dataset}/*", lambda s, k=kind: self.events.put(
-                (k, json.loads(s.payload.to_bytes()))))
+            def put(sample: zenoh.Sample, k: str = kind) -> None:
+                self.events.put((k, json.loads(sample.payload.to_bytes())))
+
+            self.session.declare_subscriber(f"fpca/v1/events/{kind}/{dataset}/*", put)
 
     def send(self, trial: str, doc: dict[str, Any] | bytes, binary: bool = False) -> None:
         payload = doc if isinstance(doc, bytes) else json.dumps(doc).encode()

@@ -29,9 +29,12 @@ import urllib.request
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from tests.support.paths import PROJECT_ROOT
+
+if TYPE_CHECKING:
+    from fpca.kernel_set import KernelSet
 
 T = TypeVar("T")
 # Settings a developer's shell may carry that would change what the child does (the tests set their own).
@@ -46,9 +49,9 @@ def free_port() -> int:
         return int(s.getsockname()[1])
 
 
-def wait_until(predicate: Callable[[], T], timeout: float, interval: float = 0.1, message: str = "",
+def wait_until(predicate: Callable[[], T | None], timeout: float, interval: float = 0.1, message: str = "",
                process: subprocess.Popen[bytes] | None = None) -> T:
-    """The first truthy value of ``predicate()`` within ``timeout`` s (exceptions count as not yet); else
+    """The first truthy value of ``predicate()`` within ``timeout`` s (never None; exceptions count as not yet); else
     AssertionError with ``message`` and the last exception. Stops early when ``process`` has exited."""
     deadline = time.monotonic() + timeout
     last: BaseException | None = None
@@ -204,17 +207,23 @@ def start_with_kernel_set(home: Path, data_root: Path, extra_env: Mapping[str, s
     built in this process (seconds) instead of by the service's default build. No default build runs."""
     from fpca.datasets.bandai import load_bandai
     from fpca.kernel_build import build_kernel_set
-    from service.handlers import Service
-    from service.settings import Settings
+    kernel_set = build_kernel_set(load_bandai(data_root, styles=list(styles)))
+    store_kernel_set(home, name, kernel_set, {"dataset": f"test: {', '.join(styles)}"})
+    return start(home, data_root, {"FPCA_BUILD_DEFAULT": "false", **(extra_env or {})}, ready_timeout=ready_timeout)
+
+
+def store_kernel_set(home: Path, name: str, kernel_set: KernelSet, provenance: dict[str, Any]) -> None:
+    """Store ``kernel_set`` as the next version of ``name`` in the store at ``home`` (no service running)."""
+    from service.core.events import Events
+    from service.core.kernel_sets import KernelSets
+    from service.core.models import Models
     from service.store import Store
 
     store = Store(home)
     try:
-        kernel_set = build_kernel_set(load_bandai(data_root, styles=list(styles)))
-        Service(Settings(home=home), store).create_version(name, kernel_set, {"dataset": f"test: {', '.join(styles)}"})
+        KernelSets(store, Models(), Events()).create(name, kernel_set, provenance)
     finally:
         store.close()
-    return start(home, data_root, {"FPCA_BUILD_DEFAULT": "false", **(extra_env or {})}, ready_timeout=ready_timeout)
 
 
 def store_check(home: Path) -> subprocess.CompletedProcess[str]:

@@ -45,13 +45,13 @@ def _listening(port: int) -> bool:
 
 
 def start_router(folder: Path) -> Router:
-    """``python -m service.zenoh_router`` on a free loopback port; returns once it accepts connections."""
+    """``python -m service.zenoh.router`` on a free loopback port; returns once it accepts connections."""
     folder.mkdir(parents=True, exist_ok=True)
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     log_path = folder / "router.log"
     with open(log_path, "wb") as log:
-        process = subprocess.Popen([sys.executable, "-m", "service.zenoh_router", endpoint], cwd=PROJECT_ROOT,
+        process = subprocess.Popen([sys.executable, "-m", "service.zenoh.router", endpoint], cwd=PROJECT_ROOT,
                                    stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
                                    start_new_session=True)
     router = Router(endpoint, process, log_path)

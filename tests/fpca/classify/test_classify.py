@@ -8,7 +8,7 @@ and shuffled labels at chance.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Hashable, Sequence
 
 import numpy as np
 import pytest
@@ -338,16 +338,18 @@ def test_recognition_is_right_whatever_the_label_order() -> None:
     # k-fold tests every trial once: each class's row of the confusion holds exactly its own trials, on the
     # diagonal
     for i, c in enumerate(kfold.classes):
+        assert isinstance(c, str)
         assert kfold.confusion[i].sum() == sizes[c] == kfold.confusion[i, i], c
         assert kfold.per_class_accuracy[c] == 1.0
     assert unseen.confusion.sum() == len(y)
     for i, c in enumerate(unseen.classes):
+        assert isinstance(c, str)
         assert unseen.confusion[i].sum() == sizes[c]
 
 
 def test_renaming_and_reordering_classes_changes_nothing_but_the_names() -> None:
     X, y, _ = _interleaved()
-    rename = {"zeta": "a", "alpha": "b", "mu": "c", "beta": "d"}
+    rename: dict[Hashable, str] = {"zeta": "a", "alpha": "b", "mu": "c", "beta": "d"}
     base = kfold_recognition(X, y, seed=1)
     renamed = kfold_recognition(X, [rename[c] for c in y], seed=1)
     assert renamed.accuracies == base.accuracies
@@ -417,7 +419,7 @@ def test_unseen_class_takes_features_and_labels_by_name_and_options_by_keyword_o
     by_name = unseen_class_recognition(features=X, labels=y, seed=0)
     assert by_name.accuracies == unseen_class_recognition(X, y, seed=0).accuracies
     with pytest.raises(TypeError):
-        unseen_class_recognition(X, y, 2)  # type: ignore[misc]
+        unseen_class_recognition(X, y, 2)  # type: ignore[call-arg]  # an option passed positionally, on purpose
 
 
 def test_unseen_class_note_counts_stand_in_reference_groups_exactly() -> None:

@@ -19,6 +19,7 @@ from sklearn.model_selection import StratifiedKFold, StratifiedShuffleSplit
 
 import fpca.classify.features
 import fpca.classify.protocols
+from fpca.arrays import FloatArray, IntArray
 from fpca.classify import (
     evaluate_recognition,
     final_pose_features,
@@ -36,11 +37,12 @@ def overlapping_blobs(n_classes: int = 5, per_class: int = 12, seed: int = 3) ->
     return X, [f"c{c}" for c in range(n_classes) for _ in range(per_class)]
 
 
-def nearest_mean(X_train: np.ndarray, y_train: np.ndarray, X_test: np.ndarray) -> np.ndarray:
+def nearest_mean(X_train: FloatArray, y_train: IntArray, X_test: FloatArray) -> IntArray:
     """Class code of the nearest class mean, by explicit squared differences."""
     codes = np.unique(y_train)
     means = np.stack([X_train[y_train == c].mean(axis=0) for c in codes])
-    return codes[np.argmin(((X_test[:, None, :] - means[None]) ** 2).sum(axis=2), axis=1)]
+    nearest: IntArray = codes[np.argmin(((X_test[:, None, :] - means[None]) ** 2).sum(axis=2), axis=1)]
+    return nearest
 
 
 class Recorder:

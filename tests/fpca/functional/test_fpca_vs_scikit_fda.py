@@ -21,12 +21,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import skfda
+from numpy.typing import NDArray
 from skfda.misc.operators import LinearDifferentialOperator, gram_matrix
 from skfda.misc.regularization import L2Regularization
 from skfda.preprocessing.dim_reduction import FPCA
 from skfda.preprocessing.smoothing import BasisSmoother
 from skfda.representation.basis import BSplineBasis as SkBSplineBasis
 
+from fpca.arrays import FloatArray
 from fpca.fda_report import fda_report
 from fpca.functional import BSplineBasis, FunctionalData, FunctionalPCA, smooth_curves
 from fpca.io.curves_csv import read_curves_csv
@@ -119,13 +121,14 @@ def test_smoother_degrees_of_freedom_and_gcv_agree_with_scikit_fda_hat_matrix(re
     np.testing.assert_allclose(reference.ours.gcv, n * sse / (n - df) ** 2, rtol=1e-9)  # type: ignore[arg-type]
 
 
-def _well_separated(eigenvalues: np.ndarray, k: int) -> np.ndarray:
+def _well_separated(eigenvalues: FloatArray, k: int) -> NDArray[np.bool_]:
     """Whether each of the first k eigenvalues differs from its neighbours by > SEPARATION relative."""
     lam = eigenvalues[: k + 1]
     gaps = np.abs(np.diff(lam))
     left = np.concatenate([[np.inf], gaps[: k - 1]])
     right = gaps[:k]
-    return np.minimum(left, right) / lam[:k] > SEPARATION
+    separated: NDArray[np.bool_] = np.minimum(left, right) / lam[:k] > SEPARATION
+    return separated
 
 
 def _check_fpca_agreement(

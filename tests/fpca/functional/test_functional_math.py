@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+from numpy.typing import NDArray
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError, NotFittedError
 from fpca.functional import BSplineBasis, FunctionalData, FunctionalPCA, Smoother, smooth_curves
 from fpca.io.curves_csv import read_curves_csv
@@ -29,7 +32,7 @@ def _dense_quadrature(basis: BSplineBasis, panels: int = 2048) -> tuple[np.ndarr
     return np.concatenate(points), np.concatenate(weights)
 
 
-def _coefs_of(basis: BSplineBasis, f: np.ndarray, t: np.ndarray) -> np.ndarray:
+def _coefs_of(basis: BSplineBasis, f: FloatArray, t: FloatArray) -> NDArray[np.floating[Any]]:
     """Least-squares coefficients of samples f(t); exact when f lies in the spline space."""
     return np.linalg.lstsq(basis.design(t), f, rcond=None)[0]
 

@@ -6,6 +6,7 @@ import os
 import stat
 from collections.abc import Callable
 from pathlib import Path
+from typing import TypedDict
 
 import pytest
 
@@ -54,8 +55,16 @@ def test_a_missing_time_file_of_west_cells_is_data_not_found_too(tmp_path: Path)
         read_west_cell(x_path, tmp_path / "absent_t.mat")
 
 
+class _Where(TypedDict):
+    """InputError's keyword arguments that say where."""
+
+    source: str
+    line: int
+    field: str
+
+
 def test_data_not_found_names_the_place_like_input_error() -> None:
-    where = {"source": "a.csv", "line": 3, "field": "t"}
+    where: _Where = {"source": "a.csv", "line": 3, "field": "t"}
     assert str(DataNotFoundError("file not found", **where)) == "a.csv, line 3, field 't': file not found"
     assert str(DataNotFoundError("file not found", **where)) == str(InputError("file not found", **where))
 

@@ -10,6 +10,7 @@ of the rig would name (independent of the search); the expected hand paths are t
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -22,7 +23,7 @@ from fpca.io.arm_export import motion_with_arm_dof
 from fpca.io.bvh import BvhMotion, forward_kinematics, parse_bvh, read_bvh
 from fpca.io.rig_units import detect_unit
 from fpca.io.skeleton import ArmDetectionError, axis_name, find_arm, mirror_reflection, name_tokens
-from fpca.planning.evaluation import hand_positions
+from fpca.registration.landmarks import hand_positions
 from tests.data.rigs.make_rigs import EXPECTED
 from tests.support.paths import RIGS_DIR as RIGS
 
@@ -52,7 +53,9 @@ def test_the_arm_chain_is_found_on_every_rig_kind(kind: str, side: str) -> None:
     location = locate_arm(rig(kind), ArmSelection(side=side))
     assert location.joints.joints == expected_chain(kind, side)
     assert location.joints.side == side and location.found_by == "geometry"
-    assert axis_name(location.finding.up) == UP[kind]  # type: ignore[union-attr]
+    finding = location.finding
+    assert finding is not None and finding.up is not None
+    assert axis_name(finding.up) == UP[kind]
     assert location.warnings == ()
 
 
@@ -61,8 +64,12 @@ def test_the_length_unit_is_detected_and_hand_paths_are_in_cm(kind: str) -> None
     motion = rig(kind)
     trial = arm_trial(motion)
     assert trial.meta["unit"] == UNIT[kind]
-    in_file_unit = hand_path(motion, trial.meta["arm"])  # type: ignore[arg-type]
-    np.testing.assert_allclose(hand_positions(trial), CM_PER[UNIT[kind]] * in_file_unit, rtol=1e-12, atol=1e-9)
+    arm = trial.meta["arm"]
+    assert isinstance(arm, ArmJoints)
+    in_file_unit = hand_path(motion, arm)
+    hand = hand_positions(trial)
+    assert hand is not None
+    np.testing.assert_allclose(hand, CM_PER[UNIT[kind]] * in_file_unit, rtol=1e-12, atol=1e-9)
 
 
 @pytest.mark.parametrize("side", ["right", "left"])
@@ -167,7 +174,9 @@ def test_every_real_bandai_recording_gives_the_preset_chains(data_root: Path) ->
         right, left = locate_arm(motion), locate_arm(motion, ArmSelection(side="left"))
         assert right.joints == BANDAI_RIGHT and right.found_by == "geometry", path
         assert left.joints.joints == BANDAI_LEFT.joints and left.joints.mirror == (-1.0, -1.0, -1.0), path
-        assert axis_name(right.finding.up) == "Y" and axis_name(right.finding.forward) == "Z"  # type: ignore[union-attr]
+        finding = right.finding
+        assert finding is not None and finding.up is not None and finding.forward is not None, path
+        assert axis_name(finding.up) == "Y" and axis_name(finding.forward) == "Z"
 
 
 def test_mirrored_left_arm_of_a_real_raise_starts_like_the_right(data_root: Path) -> None:
@@ -205,7 +214,11 @@ def test_arms_along_one_axis_take_the_reflection_of_the_clavicles_axis() -> None
     assert mirror_reflection(motion, left.limb, right.limb) == (-1.0, 1.0, 1.0)
 
 
-def _joint_text(name: str, offset: tuple[float, float, float], children: list, depth: int) -> tuple[str, int]:
+Vec3 = tuple[float, float, float]
+Node = tuple[str, Vec3, list["Node"]]  # a joint of a BVH tree: (name, offset, children)
+
+
+def _joint_text(name: str, offset: Vec3, children: list[Node], depth: int) -> tuple[str, int]:
     """BVH text of a (name, offset, children) tree and its channel count: 6 channels at the root, 3 rotations below."""
     pad = "  " * depth
     channels = "6 Xposition Yposition Zposition" if depth == 0 else "3"
@@ -220,28 +233,28 @@ def _joint_text(name: str, offset: tuple[float, float, float], children: list, d
     return text + f"{pad}}}\n", n
 
 
-def _chain(joints: list[tuple[str, tuple[float, float, float]]]) -> tuple:
+def _chain(joints: Sequence[tuple[str, Vec3]]) -> Node:
     """Nested (name, offset, children) nodes of a chain, each joint the child of the one before."""
-    node: tuple = (*joints[-1], [])
+    node: Node = (*joints[-1], [])
     for name, offset in reversed(joints[:-1]):
         node = (name, offset, [node])
     return node
 
 
-def _body(chest: tuple[float, float, float], toe: tuple[float, float, float], finger: bool = False) -> BvhMotion:
+def _body(chest: Vec3, toe: Vec3, finger: bool = False) -> BvhMotion:
     """A T-pose (cm, world-aligned frames, facing +Z so the right arm is on -X): legs hang 45 + 40 + 40 cm from the
     root Torso, the arms branch at UpperChest (``chest`` from the root); arms 12 / 28 / 25 cm from a clavicle, with
     a 15 cm RightFinger/LeftFinger joint below the hand when ``finger``; a toe joint ``toe`` from each foot."""
-    def arm(side: str, sign: int) -> tuple:
+    def arm(side: str, sign: int) -> Node:
         joints = [(f"{side}Shoulder", (sign * 3, 10, 0)), (f"{side}Arm", (sign * 12, 0, 0)),
                   (f"{side}ForeArm", (sign * 28, 0, 0)), (f"{side}Hand", (sign * 25, 0, 0))]
         return _chain(joints + [(f"{side}Finger", (sign * 15, 0, 0))] * finger)
 
-    def leg(side: str, sign: int) -> tuple:
+    def leg(side: str, sign: int) -> Node:
         return _chain([(f"{side}UpLeg", (sign * 10, -45, 0)), (f"{side}Leg", (0, -40, 0)),
                        (f"{side}Foot", (0, -40, 0)), (f"{side}Toe", toe)])
 
-    tree = ("Torso", (0, 0, 0), [("UpperChest", chest, [arm("Left", 1), arm("Right", -1)]),
+    tree: Node = ("Torso", (0, 0, 0), [("UpperChest", chest, [arm("Left", 1), arm("Right", -1)]),
                                  leg("Left", 1), leg("Right", -1)])
     text, n = _joint_text(*tree, 0)
     return parse_bvh(f"HIERARCHY\n{text}MOTION\nFrames: 1\nFrame Time: 0.0333333\n{'0 ' * n}\n", "body.bvh")

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import simpson
 
+from fpca.arrays import FloatArray
 from fpca.errors import InputError
 from fpca.planning.baselines import (
     BASELINES,
@@ -36,7 +37,7 @@ POSES = np.array([[0.3, -1.0, 0.0], [1.2, 0.5, -0.4], [0.9, 0.5, 0.8], [-0.2, 1.
 N_FRAMES = 141
 
 
-def _min_jerk(s: np.ndarray) -> np.ndarray:
+def _min_jerk(s: FloatArray) -> FloatArray:
     return 10 * s**3 - 15 * s**4 + 6 * s**5
 
 
@@ -146,7 +147,8 @@ def test_minimum_jerk_peak_speed_is_at_the_segment_middle() -> None:
     ],
 )
 @pytest.mark.parametrize("name", BASELINES)
-def test_baselines_reject_bad_constraints(name: str, frames: list, poses: object, n_frames: int, field: str) -> None:
+def test_baselines_reject_bad_constraints(name: str, frames: list[float], poses: object, n_frames: int,
+                                          field: str) -> None:
     with pytest.raises(InputError) as caught:
         baseline(name, frames, poses, n_frames)  # type: ignore[arg-type]
     assert caught.value.field == field

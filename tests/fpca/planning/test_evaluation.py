@@ -17,12 +17,12 @@ from fpca.planning.evaluation import EvaluationConfig, evaluate, holdout_split, 
 
 
 @pytest.fixture(scope="module")
-def split(data_root: Path):  # type: ignore[no-untyped-def]
+def split(data_root: Path) -> tuple[MotionSet, MotionSet]:
     ms = load_bandai(data_root, "raise-up-right-hand", styles=("elderly", "feminine"))
     return holdout_split(ms, 0.3, seed=0)
 
 
-def test_holdout_split_is_per_class_and_disjoint(split) -> None:  # type: ignore[no-untyped-def]
+def test_holdout_split_is_per_class_and_disjoint(split: tuple[MotionSet, MotionSet]) -> None:
     train, test = split
     assert {t.name for t in train}.isdisjoint({t.name for t in test})
     assert test.labels.count("elderly") == round(0.3 * 36) and test.labels.count("feminine") == round(0.3 * 55)
@@ -49,7 +49,7 @@ def _forearm_length_cm(path: str) -> float:
     return float(np.linalg.norm([float(v) for v in offset.split()[1:4]]))
 
 
-def test_reach_task_takes_the_frame_of_maximal_hand_height(split, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_reach_task_takes_the_frame_of_maximal_hand_height(split: tuple[MotionSet, MotionSet], tmp_path: Path) -> None:
     """Bandai is Y-up: the via frame is where the hand (by bvhio) is highest in Y, on trials whose frame of
     maximal X (or Z) is another one."""
     checked = 0
@@ -63,18 +63,18 @@ def test_reach_task_takes_the_frame_of_maximal_hand_height(split, tmp_path: Path
     assert checked >= 3
 
 
-def test_hand_error_is_in_cm(split, monkeypatch: pytest.MonkeyPatch) -> None:  # type: ignore[no-untyped-def]
+def test_hand_error_is_in_cm(split: tuple[MotionSet, MotionSet], monkeypatch: pytest.MonkeyPatch) -> None:
     """A plan that is the recorded motion with the elbow bent 0.2 rad more moves the hand on a circle about
     the elbow: by the chord 2 L sin(0.1) on every frame, L the forearm's length in the file (22.3 cm), so the
     hand RMSE is that chord in cm (4.45), not in mm or m."""
     import fpca.planning.evaluation as evaluation
+    from fpca.planning.baselines import baseline as original  # the function evaluation imports and calls
 
     train, test = split
     trial = test.subset([0])[0]
     bend = np.array([0.0, 0.0, 0.0, 0.2])
-    original = evaluation.baseline
 
-    def bent_linear(name, frames, poses, n, derivative=0, frame_rate=None):  # type: ignore[no-untyped-def]
+    def bent_linear(name, frames, poses, n, derivative=0, frame_rate=None):
         if name != "linear":
             return original(name, frames, poses, n, derivative=derivative, frame_rate=frame_rate)
         return trial.data + bend if derivative == 0 else np.zeros_like(trial.data)
@@ -86,7 +86,7 @@ def test_hand_error_is_in_cm(split, monkeypatch: pytest.MonkeyPatch) -> None:  #
     assert report.summary()["linear"]["median_hand_rmse_cm"] == pytest.approx(expected, rel=1e-6)
 
 
-def test_planners_meet_the_task_and_beat_the_polynomials(split) -> None:  # type: ignore[no-untyped-def]
+def test_planners_meet_the_task_and_beat_the_polynomials(split: tuple[MotionSet, MotionSet]) -> None:
     train, test = split
     report = evaluate(train, test, EvaluationConfig())
     s = report.summary()

@@ -11,7 +11,15 @@ import pytest
 from fpca.datasets.bandai import load_bandai
 from fpca.errors import InputError
 from fpca.motion_kernels import ClassKernels, MotionKernels
-from fpca.planning.constraints import Constraint, PlanError, PlanRequest, acceleration, position, velocity
+from fpca.planning.constraints import (
+    Constraint,
+    PlanError,
+    PlanRequest,
+    PlanResult,
+    acceleration,
+    position,
+    velocity,
+)
 from fpca.planning.planner import Planner
 from fpca.planning.prior import score_prior
 from fpca.preprocess import length_normalise
@@ -46,7 +54,7 @@ def _sampled(kernels: ClassKernels, n_frames: int, seed: int) -> tuple[np.ndarra
     return s, kernels.trajectories(s, t), kernels.trajectories(s, t, deriv=1)
 
 
-def _assert_constraints_met(result, request: PlanRequest) -> None:  # type: ignore[no-untyped-def]
+def _assert_constraints_met(result: PlanResult, request: PlanRequest) -> None:
     assert result.max_residual <= EQ_TOL
     for con in request.constraints:
         if con.frame is None:
@@ -72,7 +80,8 @@ def test_plan_meets_start_via_end_position_velocity_and_acceleration(planner: Pl
 
 def test_numpy_integer_frames_are_frames(planner: Planner, kernels: ClassKernels) -> None:
     _, x, _ = _sampled(kernels, 60, seed=1)
-    result = planner.plan(PlanRequest(60, (position(x[0], np.int64(0)), position(x[-1], np.intp(59))), frame_rate=30.0))
+    numpy_frames = (position(x[0], np.int64(0)), position(x[-1], np.intp(59)))  # type: ignore[arg-type]  # on purpose
+    result = planner.plan(PlanRequest(60, numpy_frames, frame_rate=30.0))
     _assert_constraints_met(result, PlanRequest(60, (position(x[0], 0), position(x[-1], 59)), frame_rate=30.0))
 
 
@@ -207,7 +216,7 @@ def test_the_unconstrained_plan_is_the_class_mean_motion(planner: Planner, kerne
     assert result.method == "closed-form" and result.residuals == ()
 
 
-def _energies(result, kernels: ClassKernels, mean: np.ndarray) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+def _energies(result: PlanResult, kernels: ClassKernels, mean: np.ndarray) -> tuple[float, float]:
     """(velocity-shape energy: squared frame differences of the deviation from the mean motion; prior energy:
     the Mahalanobis norm of the scores' deviation from the centroid under score_prior)."""
     deviation = result.trajectory - mean
@@ -223,7 +232,7 @@ def test_mix_weights_trade_velocity_shape_against_likelihood(planner: Planner, k
     base = PlanRequest(80, (position(x[0], 0), position(x[30], 30), position(x[-1], 79), velocity(zero, 0)),
                        frame_rate=30.0, score_bounds=False)
 
-    def plan(objective: str, weights: tuple[float, float] = (1.0, 1.0)):  # type: ignore[no-untyped-def]
+    def plan(objective: str, weights: tuple[float, float] = (1.0, 1.0)) -> PlanResult:
         return planner.plan(PlanRequest(**{**base.__dict__, "objective": objective, "weights": weights}))
 
     np.testing.assert_allclose(plan("mix", (1.0, 0.0)).trajectory, plan("velocity").trajectory, atol=1e-9)
@@ -353,14 +362,15 @@ def test_constraints_outside_the_score_region_name_the_bound(planner: Planner, k
     (lambda x: PlanRequest(50, (Constraint("position", x[0], frame=0, time=0.0),)), r"exactly one of frame or time"),
     (lambda x: PlanRequest(50, (Constraint("position", np.full(4, np.inf), frame=0),)), r"must be finite"),
     (lambda x: PlanRequest(50, (Constraint("position", x[0], frame=True),)), r"frame must be an integer, got True"),
-    (lambda x: PlanRequest(50, (Constraint("position", x[0], frame=2.0),)), r"frame must be an integer, got 2.0"),
+    (lambda x: PlanRequest(50, (Constraint("position", x[0], frame=2.0),)),  # type: ignore[arg-type]  # a float
+     r"frame must be an integer, got 2.0"),
     (lambda x: PlanRequest(1), r"n_frames must be an integer >= 2"),
     (lambda x: PlanRequest(50, objective="fastest"), r"objective must be one of"),
     (lambda x: PlanRequest(50, frame_rate=-3.0), r"frame_rate must be positive"),
     (lambda x: PlanRequest(50, joint_limits=np.zeros((3, 2))), r"joint_limits must be \(4, 2\)"),
     (lambda x: PlanRequest(50, velocity_limits=np.zeros(4)), r"velocity_limits must be 4 positive"),
 ])
-def test_malformed_requests_get_a_specific_error(planner: Planner, kernels: ClassKernels, make, message) -> None:  # type: ignore[no-untyped-def]
+def test_malformed_requests_get_a_specific_error(planner: Planner, kernels: ClassKernels, make, message) -> None:
     _, x, _ = _sampled(kernels, 50, seed=0)
     with pytest.raises(InputError, match=message):
         planner.plan(make(x))
@@ -396,7 +406,7 @@ def test_a_failed_solve_reports_the_bare_solver_status(kernels: ClassKernels, mo
     its name, PIQP_MAX_ITER_REACHED, not the enum's repr 'Status.PIQP_MAX_ITER_REACHED'."""
     import piqp
 
-    class OneIteration(piqp.DenseSolver):
+    class OneIteration(piqp.DenseSolver):  # type: ignore[misc]  # piqp ships no types: its classes are Any
         def solve(self):
             self.settings.max_iter = 1
             return super().solve()

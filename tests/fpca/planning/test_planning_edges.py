@@ -11,4 +11,4 @@ from fpca.planning.baselines import baseline
 @pytest.mark.parametrize("poses", [[[{}, 1.0], [0.0, 1.0]], [["a", 1.0], [0.0, 1.0]], [[0.0, 1.0], [0.0]]])
 def test_non_numeric_poses_are_input_errors(poses: object) -> None:
     with pytest.raises(InputError, match="poses must be a numeric array"):
-        baseline("quintic", [0, 10], poses, 11)
+        baseline("quintic", [0, 10], poses, 11)  # type: ignore[arg-type]  # non-numeric poses on purpose

@@ -59,7 +59,7 @@ def test_warp_plan_velocities_are_the_time_derivative_of_its_trajectory(split: t
     task = reach_task(trial)
     n = 2001  # the same task on a fine grid: finite differences then approximate the derivative closely
     via = round(task.frames[1] / (trial.n_frames - 1) * (n - 1))
-    on_fine = {0: 0, task.frames[1]: via, trial.n_frames - 1: n - 1}
+    on_fine: dict[int | None, int] = {0: 0, task.frames[1]: via, trial.n_frames - 1: n - 1}
     request = PlanRequest(n, tuple(Constraint(c.kind, c.values, frame=on_fine[c.frame], name=c.name)
                                    for c in task.constraints), duration=trial.duration, objective="warp")
     result = WarpPlanner(normal_phase.amplitude, normal_phase.phase).plan(request)
@@ -139,7 +139,7 @@ def _as_format(data: bytes, fmt: str) -> bytes:
     header["format"] = fmt
     arrays["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)
     buf = io.BytesIO()
-    np.savez(buf, **arrays)  # type: ignore[arg-type]
+    np.savez(buf, **arrays)
     return buf.getvalue()
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fpca.arrays import FloatArray
 from fpca.datasets.bandai import load_bandai
 from fpca.errors import InputError
 from fpca.motion import MotionSet, Trial
@@ -68,7 +69,10 @@ def test_resample_preserves_endpoints_and_reproduces_a_cubic() -> None:
     np.testing.assert_array_equal(out[0], data[0])
     np.testing.assert_array_equal(out[-1], data[-1])
     t_old, t_new = np.linspace(0, 1, 23), np.linspace(0, 1, 57)
-    cubic = lambda t: 1 - 2 * t + 5 * t**2 - 4 * t**3  # noqa: E731
+
+    def cubic(t: FloatArray) -> FloatArray:
+        return 1 - 2 * t + 5 * t**2 - 4 * t**3
+
     np.testing.assert_allclose(resample(cubic(t_old), 57)[:, 0], cubic(t_new), atol=1e-12)
 
 
@@ -264,7 +268,7 @@ def test_a_dtw_window_outside_the_unit_interval_is_an_input_error(window: float)
 @pytest.mark.parametrize("method", ["linear", "akima", "Cubic"])
 def test_an_unknown_resampling_method_is_an_input_error(method: str) -> None:
     with pytest.raises(InputError, match=f"unknown resampling method '{method}'") as info:
-        length_normalise(_trial(np.zeros((10, 2))), 20, method=method)  # type: ignore[arg-type]
+        length_normalise(_trial(np.zeros((10, 2))), 20, method=method)  # type: ignore[call-overload]  # an unknown method, on purpose
     assert info.value.field == "method"
 
 
@@ -466,14 +470,14 @@ def test_segment_takes_a_list_with_one_range_or_none_per_trial() -> None:
 def test_a_malformed_frame_range_is_an_input_error(bad: tuple[object, ...]) -> None:
     # int("a") and unpacking 3 or 1 values raise ValueError, int(None) TypeError: all must become InputError.
     with pytest.raises(InputError, match=r"must be \(start, stop\)"):
-        segment(MotionSet([_step()]), ranges=[bad])
+        segment(MotionSet([_step()]), ranges=[bad])  # type: ignore[list-item]  # a malformed range, on purpose
 
 
 def test_segment_ranges_is_keyword_only() -> None:
     # The signature has `*` before ranges: a range passed positionally is a TypeError, by keyword it is used.
     trial = _step()
     with pytest.raises(TypeError):
-        segment(trial, (2, 8))  # type: ignore[misc]
+        segment(trial, (2, 8))  # type: ignore[call-overload]  # ranges passed positionally, on purpose
     assert segment(trials=trial, ranges=(2, 8)).meta["segment"] == (2, 8)
 # --- mutation: outliers
 

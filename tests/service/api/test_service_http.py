@@ -1,8 +1,8 @@
 """The HTTP API in-process (the app factory with a temporary store): routes, the one error body, limits.
 
 Kernel sets are built in the test process from the real Bandai raises (two styles) and stored through the
-handlers, so these tests need no worker process; builds, restarts and Zenoh are tested on a real process in
-tests/service/core/test_jobs_e2e.py.
+use cases (service.core), so these tests need no worker process; builds, restarts and Zenoh are tested on a
+real process in tests/service/core/test_jobs_e2e.py.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from fastapi.testclient import TestClient
 from fpca.datasets.bandai import list_bandai, load_bandai
 from fpca.kernel_build import build_kernel_set
 from fpca.kernel_set import KernelSet
-from service.api import create_app
+from service.app import create_app
 from service.settings import Settings
 
 PLAN = "/v1/kernel-sets/raise/versions/latest/plan"
@@ -37,7 +37,7 @@ def client(tmp_path_factory: pytest.TempPathFactory, kernel_set: KernelSet, data
                         max_upload_files=5, max_upload_bytes=2_000_000, rerun_live="none")
     app = create_app(settings, jobs_enabled=False, zenoh_enabled=False, build_default=False)
     with TestClient(app) as c:
-        app.state.service.create_version("raise", kernel_set, {"dataset": "test"})
+        app.state.service.kernel_sets.create("raise", kernel_set, {"dataset": "test"})
         yield c
 
 
@@ -64,7 +64,7 @@ def test_plan_meets_its_constraints_and_names_the_kernel_set(client: TestClient,
 
 def test_plan_by_version_number_and_the_library_agree(client: TestClient, kernel_set: KernelSet) -> None:
     from fpca.planning import Planner
-    from service.handlers import wire_plan_request
+    from service.core.wire import wire_plan_request
     from service.schemas import PlanRequestIn
 
     doc = task(kernel_set)
@@ -183,7 +183,7 @@ def test_health_ready_metrics_and_openapi(client: TestClient, kernel_set: Kernel
     assert "PlanRequestIn" in spec["components"]["schemas"] and "422" in plan["responses"]
 
 
-def test_concurrent_plans_through_the_handlers_are_bit_identical_to_serial(client: TestClient,
+def test_concurrent_plans_through_the_use_case_are_bit_identical_to_serial(client: TestClient,
                                                                             kernel_set: KernelSet) -> None:
     """8 threads x 200 mixed requests on one service (one planner per class) give the bytes of serial runs."""
     import random
@@ -208,7 +208,7 @@ def test_concurrent_plans_through_the_handlers_are_bit_identical_to_serial(clien
 
     def run(body: bytes) -> bytes:
         try:
-            return svc.plan("raise", "1", body)  # type: ignore[no-any-return]
+            return svc.plans.plan("raise", "1", body)  # type: ignore[no-any-return]
         except Exception as exc:  # noqa: BLE001 - infeasible requests must fail the same way too
             return f"{type(exc).__name__}: {exc}".encode()
 

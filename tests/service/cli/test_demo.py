@@ -15,6 +15,7 @@ from fpca.io.arm import arm_dof
 from fpca.io.bvh import read_bvh
 from fpca.kernel_set import KernelSet
 from service.cli import main
+from service.schemas import PlanResultOut
 
 STYLES = {"normal": 10, "elderly": 6, "feminine": 6}  # normal needs >= 7 trials for its 24 novel-motion constraints
 MOTION = "raise-up-right-hand"
@@ -64,7 +65,8 @@ def test_demo_novel_motion_meets_its_task_and_reads_back_as_bvh(demo_out: Path, 
     out = demo_out
     plan = json.loads((out / "novel_normal.json").read_text())
     trajectory = np.array(plan["trajectory"])
-    assert plan["max_residual"] <= 1e-8 and trajectory.shape == (plan["n_frames"], 4)
+    PlanResultOut.model_validate(plan)  # the one plan document
+    assert plan["max_residual"] <= 1e-8 and trajectory.shape == (len(plan["times"]), 4)
     recorded = np.concatenate([t.data for t in load_bandai(small_root, MOTION, styles=["normal"])])
     lo, hi = recorded.min(axis=0) - np.radians(5), recorded.max(axis=0) + np.radians(5)
     assert np.all(trajectory >= lo - 1e-9) and np.all(trajectory <= hi + 1e-9)  # the style's range +- 5 deg

@@ -4,6 +4,7 @@ BVH, and errors naming the argument (the evaluation protocol itself: tests/fpca/
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +38,10 @@ def test_plan_command_writes_json_csv_and_bvh(data_root: Path, tmp_path: Path,
     capsys.readouterr()
     trial = load_bandai(data_root, "raise-up-right-hand", styles=("normal",))[0]
     x = trial.data
-    pose = lambda v: ",".join(f"{a:.10f}" for a in v)  # noqa: E731
+
+    def pose(v: Iterable[float]) -> str:
+        return ",".join(f"{a:.10f}" for a in v)
+
     base = ["plan", str(kernels), "--class", "normal", "--n-frames", str(trial.n_frames), "--frame-rate", "30",
             "--start", pose(x[0]), "--via", f"30:{pose(x[30])}", "--end", pose(x[-1]), "--zero-velocity",
             "--no-score-bounds"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from service.cli import main
 from tests.support.paths import RIGS_DIR as RIGS
 
 
-def inspect_json(argv: list[str], capsys: pytest.CaptureFixture[str]) -> dict[str, object]:
+def inspect_json(argv: list[str], capsys: pytest.CaptureFixture[str]) -> dict[str, Any]:  # the JSON report
     assert main(["inspect", *argv, "--json"]) == 0
     return dict(json.loads(capsys.readouterr().out))
 
@@ -35,7 +36,7 @@ def test_inspect_a_real_bandai_raise(data_root: Path, tmp_path: Path, capsys: py
     assert report["forearm_cm"] == pytest.approx(22.29, abs=0.01)  # 22.3 cm
     with out.open() as fh:
         rows = list(csv.reader(fh))
-    assert rows[0] == ["frame", *report["dof_names"]]  # type: ignore[misc]
+    assert rows[0] == ["frame", *report["dof_names"]]
     values = np.array([[float(v) for v in r] for r in rows[1:]])
     assert values.shape == (motion.n_frames, 5) and list(values[:, 0]) == list(range(motion.n_frames))
     np.testing.assert_allclose(values[:, 1:].min(axis=0), report["dof_min"], atol=1e-8)
@@ -56,7 +57,7 @@ def test_inspect_other_rigs(rig: str, side: str, unit: str, up: str, hand: str,
                             capsys: pytest.CaptureFixture[str]) -> None:
     report = inspect_json([str(RIGS / f"{rig}.bvh"), "--side", side], capsys)
     assert (report["side"], report["unit"], report["up_axis"]) == (side, unit, up)
-    assert report["arm"]["hand"] == hand  # type: ignore[index]
+    assert report["arm"]["hand"] == hand
     assert (report["mirror"] is not None) == (side == "left")
 
 
@@ -64,7 +65,7 @@ def test_a_given_unit_changes_the_lengths_reported(capsys: pytest.CaptureFixture
     detected = inspect_json([str(RIGS / "metres.bvh")], capsys)
     given = inspect_json([str(RIGS / "metres.bvh"), "--unit", "cm"], capsys)
     assert given["unit"] == "cm" and given["unit_detected"] is False
-    assert detected["upper_arm_cm"] == pytest.approx(100 * given["upper_arm_cm"])  # type: ignore[operator]
+    assert detected["upper_arm_cm"] == pytest.approx(100 * given["upper_arm_cm"])
 
 
 def test_an_ambiguous_rig_is_one_error_line_naming_the_option(capsys: pytest.CaptureFixture[str]) -> None:
@@ -87,8 +88,8 @@ def test_jumps_and_clipped_channels_are_warned(tmp_path: Path, capsys: pytest.Ca
     path.write_text(format_bvh(motion.with_frames(frames), precision=9))
     warnings = inspect_json([str(path)], capsys)["warnings"]
     assert any(w.startswith("clipped: mixamorig:RightForeArm.Xrotation stays at its maximum") and "for 8 frames "
-               "(from frame 10)" in w for w in warnings)  # type: ignore[union-attr]
-    assert any(w.startswith("jump: ") and "between frames 24 and 25" in w for w in warnings)  # type: ignore[union-attr]
+               "(from frame 10)" in w for w in warnings)
+    assert any(w.startswith("jump: ") and "between frames 24 and 25" in w for w in warnings)
     clean = inspect_json([str(RIGS / "mixamo.bvh")], capsys)
     assert clean["warnings"] == []
 

@@ -26,13 +26,13 @@ import zenoh
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from clients.zenoh_client import zenoh_config
 from fpca.datasets.bandai import load_bandai
 from fpca.kernel_build import build_kernel_set
-from service.handlers import Service, ServiceError
+from service.core.errors import ServiceError
+from service.core.service import Service, build_service
 from service.schemas import ErrorBody, PlanResultOut
 from service.settings import Settings
-from service.store import Store
+from service.zenoh_config import zenoh_config
 from tests.support.mutations import byte_mutations
 from tests.support.requests import thesis_task
 from tests.support.service_process import ServiceProcess, start_with_kernel_set
@@ -46,11 +46,10 @@ CLIENT_ERRORS = {400, 404, 413, 422}
 @pytest.fixture(scope="module")
 def service(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[Service]:
     home = tmp_path_factory.mktemp("fuzz-home")
-    store = Store(home)
-    svc = Service(Settings(home=home, rerun_live="none"), store)
-    svc.create_version("default", build_kernel_set(load_bandai(data_root, styles=["normal", "elderly"])), {})
+    svc = build_service(Settings(home=home, rerun_live="none"), jobs_enabled=False, live_enabled=False)
+    svc.kernel_sets.create("default", build_kernel_set(load_bandai(data_root, styles=["normal", "elderly"])), {})
     yield svc
-    store.close()
+    svc.close()
 
 
 @pytest.fixture(scope="module")
@@ -84,7 +83,7 @@ def constraint(draw: st.DrawFn, n_frames: int) -> dict[str, Any]:
 
 @st.composite
 def mutated_requests(draw: st.DrawFn, good: dict[str, Any]) -> dict[str, Any]:
-    doc = json.loads(json.dumps(good))
+    doc: dict[str, Any] = json.loads(json.dumps(good))
     for _ in range(draw(st.integers(1, 4))):
         key = draw(st.sampled_from(FIELDS))
         op = draw(st.sampled_from(["value", "value", "drop", "constraint", "limits"]))
@@ -109,7 +108,7 @@ def mutated_requests(draw: st.DrawFn, good: dict[str, Any]) -> dict[str, Any]:
 
 def check_plan(svc: Service, body: bytes | dict[str, Any]) -> None:
     try:
-        out = svc.plan("default", "latest", body)
+        out = svc.plans.plan("default", "latest", body)
     except ServiceError as exc:
         assert exc.status in CLIENT_ERRORS, (exc.status, exc.body)
         ErrorBody.model_validate_json(exc.json_bytes())
@@ -138,7 +137,7 @@ def test_mutated_plan_request_bytes_plan_or_get_a_4xx(service: Service, good: di
 
 
 def test_the_good_request_plans(service: Service, good: dict[str, Any]) -> None:
-    plan = PlanResultOut.model_validate_json(service.plan("default", "latest", json.dumps(good).encode()))
+    plan = PlanResultOut.model_validate_json(service.plans.plan("default", "latest", json.dumps(good).encode()))
     assert len(plan.trajectory) == good["n_frames"] and plan.max_residual < 1e-6
 
 
@@ -157,7 +156,7 @@ def node(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[
 
 @pytest.fixture(scope="module")
 def session(node: ServiceProcess) -> Iterator[Any]:
-    with zenoh.open(zenoh_config("client", [node.zenoh_endpoint])) as s:
+    with zenoh.open(zenoh_config(mode="client", connect=[node.zenoh_endpoint])) as s:
         yield s
 
 
@@ -203,5 +202,5 @@ def test_numbers_too_large_to_plan_with_are_a_422_not_a_500(service: Service) ->
     body = {"class": "normal", "n_frames": 3844, "objective": "velocity", "duration": 6.267050816171292e+202,
             "weights": [1.1655693170937204e+16, 5.851175738224493e+307]}
     with pytest.raises(ServiceError) as caught:
-        service.plan("default", "latest", json.dumps(body).encode())
+        service.plans.plan("default", "latest", json.dumps(body).encode())
     assert (caught.value.status, caught.value.body.code) == (422, "infeasible")

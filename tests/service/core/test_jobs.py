@@ -9,21 +9,20 @@ from typing import Any
 
 import pytest
 
-from service.handlers import Service
-from service.settings import Settings
-from service.store import Store
+from service.core.events import Events
+from service.core.jobs import JobManager
+from service.core.kernel_sets import KernelSets
+from service.core.models import Models
+from service.store import Store, StoreFull
 
 
 def test_a_store_that_refuses_to_record_a_failure_does_not_stall_the_build_lane(tmp_path: Path,
                                                                                monkeypatch: pytest.MonkeyPatch) -> None:
     # a full disk while a failed build is recorded: the write fails, but the lane is freed so the next build runs
     # (before, the exception escaped the worker's reader thread and every later build stayed queued)
-    from service.jobs import JobManager
-    from service.store import StoreFull
-
     store = Store(tmp_path / "home")
     try:
-        manager = JobManager(Service(Settings(home=tmp_path / "home"), store))  # workers not started
+        manager = JobManager(store, KernelSets(store, Models(), Events()), Events())  # workers not started
         lane = manager._lanes["build"]
         first, second = (store.create_job("build", "default", {"dataset": "x"})["id"] for _ in range(2))
         manager._specs |= {first: {"name": "default"}, second: {"name": "default"}}
@@ -40,6 +39,7 @@ def test_a_store_that_refuses_to_record_a_failure_does_not_stall_the_build_lane(
         assert list(lane.queue) == [second]  # so it waits, first in line
         monkeypatch.undo()
         manager._next("build")  # the disk has room again: the queued build starts
-        assert started == [second] and lane.running == second and store.job(second)["state"] == "running"
+        assert (started == [second] and lane.running == second
+                and (job := store.job(second)) is not None and job["state"] == "running")
     finally:
         store.close()

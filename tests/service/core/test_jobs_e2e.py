@@ -42,8 +42,8 @@ def follow_events(base: str, job_url: str, timeout: float = 600.0) -> list[dict[
 ZENOH_PLAN = textwrap.dedent("""
     import json, sys, zenoh
     endpoint, key, payload = sys.argv[1], sys.argv[2], sys.stdin.read()
-    conf = zenoh.Config.from_json5(json.dumps({"mode": "client", "connect": {"endpoints": [endpoint]},
-                                               "scouting": {"multicast": {"enabled": False}}}))
+    from service.zenoh_config import zenoh_config
+    conf = zenoh_config(mode="client", connect=[endpoint])
     with zenoh.open(conf) as session:
         replies = list(session.get(key, payload=payload.encode(), timeout=30))
     ok = [r.ok for r in replies if r.ok is not None]

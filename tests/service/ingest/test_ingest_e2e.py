@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 import zenoh
 
-from clients.zenoh_client import zenoh_config
 from fpca.io.arm import read_arm_trial
 from fpca.io.bvh import parse_bvh, read_bvh
+from service.zenoh_config import zenoh_config
 from tests.support.ingest_rig import post_json
 from tests.support.live_viewer import SavingViewer
 from tests.support.paths import PROJECT_ROOT
@@ -55,7 +55,7 @@ def trial_name(path: Path) -> str:
 def test_replayed_trials_are_stored_bit_identical_classified_built_and_seen_live(
         served: ServiceProcess, raises: list[Path], tmp_path: Path) -> None:
     events: queue.Queue[dict[str, Any]] = queue.Queue()
-    session = zenoh.open(zenoh_config("client", [served.zenoh_endpoint]))
+    session = zenoh.open(zenoh_config(mode="client", connect=[served.zenoh_endpoint]))
     viewer = SavingViewer(served.live_url, tmp_path / "live.rrd").start()
     try:
         session.declare_subscriber(f"fpca/v1/events/trials/{DATASET}/*",
@@ -69,7 +69,7 @@ def test_replayed_trials_are_stored_bit_identical_classified_built_and_seen_live
              "--connect", served.zenoh_endpoint, "--wait", "60"],
             cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=300)
         assert replay.returncode == 0, replay.stdout + replay.stderr + served.log()[-3000:]
-        got = {}
+        got: dict[str, dict[str, Any]] = {}  # trial name -> its last event
         while len(got) < len(raises):
             event = events.get(timeout=60)
             got[event["trial"]] = event

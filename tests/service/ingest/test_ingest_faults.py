@@ -11,7 +11,7 @@ import subprocess
 import sys
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -59,7 +59,7 @@ def rig(served: ServiceProcess, request: pytest.FixtureRequest) -> Iterator[Rig]
 def trial_doc(svc: ServiceProcess, dataset: str, trial: str) -> dict[str, Any]:
     status, doc = http_json(f"{svc.base_url}/v1/datasets/{dataset}/trials/{trial}")
     assert status == 200, doc
-    return doc
+    return cast("dict[str, Any]", doc)  # http_json's body: parsed JSON
 
 
 def start_replay(svc: ServiceProcess, path: Path, dataset: str) -> subprocess.Popen[bytes]:

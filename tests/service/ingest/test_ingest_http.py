@@ -18,11 +18,11 @@ from fpca.datasets.bandai import load_bandai
 from fpca.io.arm import read_arm_trial
 from fpca.io.glove_csv import read_glove_csv
 from fpca.kernel_build import build_kernel_set
-from service.api import create_app
-from service.ingest.recorder import ingest_motion_set, recorder_of
-from service.ingest.streams import TrialStreams
+from service.app import create_app
+from service.ingest.trials import ingest_motion_set
 from service.schemas import decode_frames, encode_frames
 from service.settings import Settings
+from service.zenoh.streams import TrialStreams
 
 AUTH = {"Authorization": "Bearer s3cret"}
 
@@ -33,7 +33,7 @@ def client(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterato
     app = create_app(settings, jobs_enabled=False, zenoh_enabled=False, build_default=False)
     with TestClient(app) as c:
         kernel_set = build_kernel_set(load_bandai(data_root, styles=["normal", "elderly"]))
-        app.state.service.create_version("default", kernel_set, {"dataset": "test"})
+        app.state.service.kernel_sets.create("default", kernel_set, {"dataset": "test"})
         yield c
 
 
@@ -103,7 +103,7 @@ def test_sealing_freezes_the_dataset_under_the_digest_of_its_complete_trials(cli
     assert r.status_code == 409 and "sealed" in r.json()["message"]
 
     # what a build of the sealed id reads: the complete trials, as the analysis reads them
-    source = recorder_of(client.app.state.service).build_source(sealed["id"])  # type: ignore[attr-defined]
+    source = client.app.state.service.ingest.build_source(sealed["id"])  # type: ignore[attr-defined]
     assert source is not None and source["digest"] == sealed["digest"]
     motion_set = ingest_motion_set(source, None)
     assert len(motion_set) == 2 and motion_set.classes == ("elderly",)
@@ -111,7 +111,7 @@ def test_sealing_freezes_the_dataset_under_the_digest_of_its_complete_trials(cli
 
 
 def test_a_stream_start_must_carry_the_token(client: TestClient) -> None:
-    recorder = recorder_of(client.app.state.service)  # type: ignore[attr-defined]
+    recorder = client.app.state.service.ingest  # type: ignore[attr-defined]
     events: list[tuple[str, dict[str, Any]]] = []
     remove = recorder.add_sink(lambda key, payload: events.append((key, json.loads(payload))))
     streams = TrialStreams(recorder, timeout_s=10, max_message_bytes=10_000)
@@ -125,7 +125,7 @@ def test_a_stream_start_must_carry_the_token(client: TestClient) -> None:
     codes = {key: body["code"] for key, body in events}
     assert codes == {"fpca/v1/events/errors/tok/none": "unauthorized", "fpca/v1/events/errors/tok/wrong": "forbidden"}
     assert list(streams.open) == [("tok", "right")]
-    assert "token" not in recorder.storage.trial("tok", "right").start  # type: ignore[union-attr]
+    assert "token" not in recorder.storage.trial("tok", "right").start
     streams.close("test over")
 
 

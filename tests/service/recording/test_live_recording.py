@@ -93,7 +93,7 @@ def test_a_recorded_plan_made_through_the_service_arrives_on_its_live_stream(
     svc = served_kernel_set
     saved = tmp_path / "live.rrd"
     n = 75
-    trial = length_normalise(load_bandai(data_root, styles=["normal"])[:1], n)[0].data
+    trial = length_normalise(load_bandai(data_root, styles=["normal"])[0], n).data
     frames = (0, n // 2, n - 1)
     task = {"class": "normal", "n_frames": n, "frame_rate": 30.0, "record": True,
             "constraints": [{"kind": "position", "frame": f, "values": trial[f].tolist(), "name": name}

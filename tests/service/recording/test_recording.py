@@ -139,6 +139,7 @@ def test_trials_at_each_stage_are_one_wide_entity_per_class(
     np.testing.assert_allclose(logged[: second.n_frames, 4:8], second.data, rtol=0, atol=1e-12)
     assert np.isnan(logged[second.n_frames:, 4:8]).all()
     cut = next(t for t in prepared if t.name == second.name).meta["segment"]
+    assert isinstance(cut, tuple)
     segmented = frame_series(store, "/analysis/data/segmented/elderly")
     np.testing.assert_allclose(segmented[: cut[1] - cut[0], 4:8], second.data[cut[0]:cut[1]], rtol=0, atol=1e-12)
 

@@ -18,9 +18,10 @@ from fpca.io.bvh import BvhMotion, forward_kinematics  # noqa: E402
 from fpca.motion import MotionSet, Trial  # noqa: E402
 from fpca.motion_kernels import MotionKernels  # noqa: E402
 from fpca.planning.constraints import PlanRequest, PlanResult  # noqa: E402
-from fpca.planning.evaluation import TrialEvaluation, evaluate, hand_positions, holdout_split, reach_task  # noqa: E402
+from fpca.planning.evaluation import TrialEvaluation, evaluate, holdout_split, reach_task  # noqa: E402
 from fpca.planning.planner import Planner  # noqa: E402
 from fpca.preprocess import length_normalise  # noqa: E402
+from fpca.registration.landmarks import hand_positions  # noqa: E402
 from fpca.robot import retarget  # noqa: E402
 from fpca.robot.nao import forward_kinematics as nao_forward_kinematics  # noqa: E402
 from service.recording import make_recording, record_evaluation_trial, record_nao_task, record_plans  # noqa: E402
@@ -304,6 +305,7 @@ def test_the_nao_camera_looks_at_the_middle_of_the_row_from_far_enough_to_see_ev
     from service.recording.body import NAO_SPACING_MM, nao_eye
 
     eye = nao_eye(n_bodies)
+    assert eye.look_target is not None and eye.position is not None
     target = np.asarray(eye.look_target.as_arrow_array().to_pylist()[0])
     position = np.asarray(eye.position.as_arrow_array().to_pylist()[0])
     row = (n_bodies - 1) * NAO_SPACING_MM

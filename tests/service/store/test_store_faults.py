@@ -26,11 +26,9 @@ import pytest
 
 from fpca.datasets.bandai import list_bandai, load_bandai
 from fpca.kernel_build import build_kernel_set
-from service.handlers import Service
-from service.settings import Settings
 from service.store import Store
 from tests.support.requests import thesis_task
-from tests.support.service_process import ServiceProcess, http_json, start, store_check, wait_until
+from tests.support.service_process import ServiceProcess, http_json, start, store_check, store_kernel_set, wait_until
 
 NO_DEFAULT = {"FPCA_BUILD_DEFAULT": "false"}
 # kernels of a style the seed lacks: a new blob to write (identical kernels would reuse the stored blob)
@@ -41,14 +39,9 @@ BUILD = {"dataset": "bandai-namco-2/raise-up-right-hand", "options": {"styles": 
 def seed(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Path:
     """A closed store with default@1 (normal + elderly) and default@2 (normal)."""
     home = tmp_path_factory.mktemp("seed") / "home"
-    store = Store(home)
-    try:
-        svc = Service(Settings(home=home), store)
-        for styles in (["normal", "elderly"], ["normal"]):
-            svc.create_version("default", build_kernel_set(load_bandai(data_root, styles=styles)),
-                               {"dataset": f"test: {', '.join(styles)}"})
-    finally:
-        store.close()
+    for styles in (["normal", "elderly"], ["normal"]):
+        store_kernel_set(home, "default", build_kernel_set(load_bandai(data_root, styles=styles)),
+                         {"dataset": f"test: {', '.join(styles)}"})
     return home
 
 

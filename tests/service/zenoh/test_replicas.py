@@ -15,6 +15,7 @@ import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -74,8 +75,10 @@ def test_mirrors_catch_up_on_start_with_the_primarys_numbers_and_digests(cluster
     expected = versions(cluster.a)
     assert [v["version"] for v in expected] == [1]
     for mirror in (cluster.b, cluster.c):
-        got = wait_until(lambda m=mirror: versions(m) == expected and versions(m), 120,
-                         message=f"{mirror.base_url} holding default@1")
+        def caught_up(m: ServiceProcess = mirror) -> list[dict[str, Any]] | None:
+            return versions(m) if versions(m) == expected else None
+
+        got = wait_until(caught_up, 120, message=f"{mirror.base_url} holding default@1")
         assert got == expected
         status, ready = http_json(f"{mirror.base_url}/v1/ready")
         assert status == 200 and ready["role"] == "mirror"
@@ -105,7 +108,7 @@ def test_a_version_built_on_the_primary_is_planned_against_on_both_mirrors(clust
     built = time.monotonic()  # the version is stored on A by now (the job ends after the commit)
     times = {}
     for mirror in (cluster.b, cluster.c):
-        plan = wait_until(lambda m=mirror: plan_on(m, 2, cluster.request), PROPAGATION_BOUND_S, interval=0.02,
+        plan = wait_until(partial(plan_on, mirror, 2, cluster.request), PROPAGATION_BOUND_S, interval=0.02,
                           message=f"a plan against default@2 on {mirror.base_url}")
         times[mirror.base_url] = time.monotonic() - built
         assert plan["kernel_set"] == {"name": "default", "version": 2, "digest": done.result.digest}

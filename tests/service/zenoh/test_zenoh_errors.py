@@ -17,8 +17,8 @@ from tests.support.service_process import ServiceProcess
 QUERY = textwrap.dedent("""
     import json, sys, zenoh
     endpoint, cases = sys.argv[1], json.loads(sys.stdin.read())
-    conf = zenoh.Config.from_json5(json.dumps({"mode": "client", "connect": {"endpoints": [endpoint]},
-                                               "scouting": {"multicast": {"enabled": False}}}))
+    from service.zenoh_config import zenoh_config
+    conf = zenoh_config(mode="client", connect=[endpoint])
     out = []
     with zenoh.open(conf) as session:
         for key, payload in cases:

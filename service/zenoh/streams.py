@@ -32,8 +32,8 @@ from typing import Any
 import numpy as np
 import orjson
 
-from service.handlers import ServiceError
-from service.ingest.recorder import OpenTrial, Recorder
+from service.core.errors import ServiceError
+from service.core.ingest import OpenTrial, Recorder
 from service.schemas import decode_frames
 
 log = logging.getLogger("fpca.ingest")

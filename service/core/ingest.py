@@ -16,20 +16,22 @@ from __future__ import annotations
 import hmac
 import logging
 import threading
-import weakref
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Literal
+from typing import Any, Literal
 
 import numpy as np
 import orjson
 
 from fpca.errors import FpcaError, InputError
 from fpca.io.bvh import Skeleton
-from service.handlers import ServiceError, invalid, not_found, parse
+from service.core.classifications import Classifications
+from service.core.errors import Document, ServiceError, conflict, invalid, not_found, parse
+from service.core.kernel_sets import KernelSets
 from service.ingest import live_view
 from service.ingest.storage import Batch, IngestStore, TrialConflict, TrialRow
-from service.ingest.trials import channel_names, motion_set, motion_trial, parse_skeleton, trial_bvh, trial_csv
+from service.ingest.trials import channel_names, motion_trial, parse_skeleton, trial_bvh, trial_csv
+from service.live import LiveRecording
 from service.schemas import (
     NAME_RE,
     ClassifyRequestIn,
@@ -42,10 +44,8 @@ from service.schemas import (
     TrialOut,
     parse_ref,
 )
-
-if TYPE_CHECKING:
-    from fpca.motion import MotionSet
-    from service.handlers import Service
+from service.settings import Settings
+from service.store import Store
 
 log = logging.getLogger("fpca.ingest")
 ROOT = "fpca/v1"
@@ -65,11 +65,17 @@ class OpenTrial:
 
 
 class Recorder:
-    """Ingest over one service's store. Thread-safe (the store serialises writes; sinks are called in turn)."""
+    """Ingest over one service's store. Thread-safe (the store serialises writes; sinks are called in turn).
 
-    def __init__(self, service: Service) -> None:
-        self.service = service
-        self.storage = IngestStore(service.store)
+    Made once per service by the composition root: trials a previous run left streaming become incomplete then."""
+
+    def __init__(self, settings: Settings, store: Store, kernel_sets: KernelSets, classifications: Classifications,
+                 live: LiveRecording | None) -> None:
+        self.settings = settings
+        self.kernel_sets = kernel_sets
+        self.classifications = classifications
+        self.live = live
+        self.storage = IngestStore(store)
         self._sinks: list[Sink] = []
         self._lock = threading.Lock()
         self._live = live_view.LiveBuffer()
@@ -102,13 +108,13 @@ class Recorder:
         self.emit(f"{ROOT}/events/errors/{dataset}/{trial}", {**body, "dataset": dataset, "trial": trial})
 
     # ------------------------------------------------------------------ streams
-    def begin(self, dataset: str, trial: str, start: bytes | dict[str, Any] | IngestStartIn,
+    def begin(self, dataset: str, trial: str, start: Document | IngestStartIn,
               *, check_token: bool = True) -> OpenTrial:
         """Validate a start document and record the trial as receiving; ServiceError naming the problem."""
         check_names(dataset, trial)
         doc = parse(IngestStartIn, start)
         if check_token:
-            check_start_token(doc.token, self.service.settings.token)
+            check_start_token(doc.token, self.settings.token)
         skeleton = None
         if doc.skeleton is not None:
             try:
@@ -125,8 +131,8 @@ class Recorder:
         try:
             self.storage.begin_trial(dataset, trial, stored)
         except TrialConflict as exc:
-            raise ServiceError(409, "conflict", str(exc), field="trial") from None
-        live_view.log_start(self.service.live, dataset, trial, doc.dof_names, skeleton is not None)
+            raise conflict(str(exc), field="trial") from None
+        live_view.log_start(self.live, dataset, trial, doc.dof_names, skeleton is not None)
         return OpenTrial(dataset, trial, len(doc.dof_names), doc.frame_rate, skeleton)
 
     def store(self, batches: Iterable[tuple[OpenTrial, int, np.ndarray]]) -> None:
@@ -145,7 +151,7 @@ class Recorder:
             stored[(t.dataset, t.trial)] = seq + len(frames)
         for (dataset, trial), n in stored.items():
             self.emit(f"{ROOT}/events/ingest/{dataset}/{trial}", {"dataset": dataset, "trial": trial, "stored": n})
-        self._live.send(self.service.live, ended)
+        self._live.send(self.live, ended)
 
     def end(self, t: OpenTrial, complete: bool, reason: str | None = None,
             last: list[tuple[int, np.ndarray]] | None = None) -> TrialEventOut:
@@ -172,18 +178,18 @@ class Recorder:
     # ------------------------------------------------------------------ classification
     def classify(self, row: TrialRow) -> TrialClassification:
         """The class of a stored trial by ``classify_with`` (or the latest default kernel set), or the error."""
-        ref = row.start.get("classify_with") or self.service.settings.default_kernel_set
+        ref = row.start.get("classify_with") or self.settings.default_kernel_set
         try:
             name, version = parse_ref(ref)
             trial = motion_trial(row, self.frames_of(row))
-            ks_row = self.service.resolve(name, version)
-            ks = self.service.kernel_set_of(ks_row)
+            ks_row = self.kernel_sets.resolve(name, version)
+            ks = self.kernel_sets.kernel_set_of(ks_row)
             if tuple(trial.dof_names) != tuple(ks.dof_names):
                 raise invalid(f"the trial's DOF ({', '.join(trial.dof_names[:6])}) are not those of "
                               f"{name}@{ks_row.version} ({', '.join(ks.dof_names)})", field="start.classify_with")
             units: Literal["rad", "deg"] = "deg" if set(trial.units) == {"deg"} else "rad"
             request = ClassifyRequestIn(frames=trial.data.tolist(), units=units)
-            found = self.service.classify(name, version, request)
+            found = self.classifications.classify(name, version, request)
         except ServiceError as exc:
             return TrialClassification(error=exc.body)
         except (FpcaError, ValueError) as exc:
@@ -192,7 +198,7 @@ class Recorder:
                                    outlier=found.outlier, kernel_set=found.kernel_set)
 
     # ------------------------------------------------------------------ HTTP: a whole trial
-    def post_trial(self, dataset: str, body: bytes | dict[str, Any]) -> TrialOut:
+    def post_trial(self, dataset: str, body: Document | IngestTrialIn) -> TrialOut:
         """A whole trial in one request: the same start document as a stream, then its frames."""
         doc = parse(IngestTrialIn, body)
         widths = [i for i, f in enumerate(doc.frames) if len(f) != len(doc.start.dof_names)]
@@ -249,8 +255,7 @@ class Recorder:
             raise not_found(f"no ingest dataset {dataset!r}", field="dataset")
         busy = [r.trial for r in self.storage.trials(dataset) if r.state == "receiving"]
         if busy:
-            raise ServiceError(409, "conflict", f"trial(s) {', '.join(busy)} still streaming: seal when they end",
-                               field="dataset")
+            raise conflict(f"trial(s) {', '.join(busy)} still streaming: seal when they end", field="dataset")
         self.storage.seal(dataset)
         out = self.dataset_out(dataset)
         assert out is not None
@@ -295,22 +300,3 @@ def check_start_token(given: str | None, token: str | None) -> None:
                                                 "\"token\"", field="start.token")
     if not hmac.compare_digest(given.encode(), token.encode()):
         raise ServiceError(403, "forbidden", "the start message's token is not the service's", field="start.token")
-
-
-def ingest_motion_set(source: dict[str, Any], styles: list[str] | None) -> MotionSet:
-    """The motion set a build reads from :meth:`Recorder.build_source` (in the build worker)."""
-    return motion_set(source["trials"], f"ingest dataset {source['name']!r}", styles)
-
-
-_recorders: weakref.WeakKeyDictionary[Any, Recorder] = weakref.WeakKeyDictionary()
-_recorders_lock = threading.Lock()
-
-
-def recorder_of(service: Service) -> Recorder:
-    """The one recorder of a service (made on first use: trials a previous run left streaming become
-    incomplete then)."""
-    with _recorders_lock:
-        found = _recorders.get(service)
-        if found is None:
-            found = _recorders[service] = Recorder(service)
-        return found

@@ -1,6 +1,6 @@
 """A Zenoh router in one Python process, for replicas and robots to meet at (tests, a lab without Docker).
 
-    python -m service.zenoh_router tcp/127.0.0.1:7447
+    python -m service.zenoh.router tcp/127.0.0.1:7447
 
 The Python zenoh package opens a session with ``mode: router``; it listens on the given endpoints only, with
 multicast scouting and gossip off (replicas and clients connect to it explicitly). The compose file uses the
@@ -9,7 +9,6 @@ multicast scouting and gossip off (replicas and clients connect to it explicitly
 
 from __future__ import annotations
 
-import json
 import signal
 import sys
 import threading
@@ -17,11 +16,7 @@ from collections.abc import Sequence
 
 import zenoh
 
-
-def router_config(listen: Sequence[str]) -> zenoh.Config:
-    conf = {"mode": "router", "listen": {"endpoints": list(listen)},
-            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}
-    return zenoh.Config.from_json5(json.dumps(conf))
+from service.zenoh_config import zenoh_config
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -29,7 +24,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    with zenoh.open(router_config(listen)):
+    with zenoh.open(zenoh_config(mode="router", listen=listen)):
         print(f"zenoh router listening on {', '.join(listen)}", file=sys.stderr, flush=True)
         stop.wait()
     return 0

@@ -13,15 +13,14 @@ import logging
 import queue
 import threading
 import time
-from typing import TYPE_CHECKING, Any
+from collections.abc import Callable
+from typing import Any
 
 import zenoh
 
-from service.ingest.recorder import RESTART_REASON, recorder_of
-from service.ingest.streams import TrialStreams
-
-if TYPE_CHECKING:
-    from service.handlers import Service
+from service.core.ingest import RESTART_REASON, Recorder
+from service.settings import Settings
+from service.zenoh.streams import TrialStreams
 
 log = logging.getLogger("fpca.ingest")
 ROOT = "fpca/v1"
@@ -35,10 +34,10 @@ _STOP = object()
 class IngestNode:
     """Subscribes, queues, and runs the worker; :meth:`close` ends open trials as incomplete."""
 
-    def __init__(self, service: Service, session: Any) -> None:
-        self.recorder = recorder_of(service)
-        self.streams = TrialStreams(self.recorder, timeout_s=service.settings.ingest_timeout_s,
-                                    max_message_bytes=service.settings.max_body_bytes)
+    def __init__(self, recorder: Recorder, settings: Settings, session: zenoh.Session) -> None:
+        self.recorder = recorder
+        self.streams = TrialStreams(recorder, timeout_s=settings.ingest_timeout_s,
+                                    max_message_bytes=settings.max_body_bytes)
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._session = session
         self._remove_sink = self.recorder.add_sink(self._publish)
@@ -52,7 +51,7 @@ class IngestNode:
                           congestion_control=zenoh.CongestionControl.BLOCK)
 
     # ------------------------------------------------------------------ Zenoh threads: queue only
-    def _on_sample(self, sample: Any) -> None:
+    def _on_sample(self, sample: zenoh.Sample) -> None:
         now = time.monotonic()
         parts = str(sample.key_expr).split("/")
         size = len(sample.payload)
@@ -60,7 +59,7 @@ class IngestNode:
         binary = str(sample.encoding).startswith("application/octet-stream")
         self._queue.put(("message", parts[3], parts[4], payload, binary, now))
 
-    def _on_token(self, sample: Any) -> None:
+    def _on_token(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.DELETE:
             parts = str(sample.key_expr).split("/")
             self._queue.put(("gone", parts[3], parts[4], time.monotonic()))
@@ -106,7 +105,7 @@ class IngestNode:
             self.streams.publisher_gone(dataset, trial, at)
 
     @staticmethod
-    def _guarded(fn: Any, *args: Any) -> None:
+    def _guarded(fn: Callable[..., object], *args: Any) -> None:
         try:
             fn(*args)
         except Exception:  # noqa: BLE001 - the worker must keep ingesting the other streams

@@ -11,7 +11,7 @@ On start, and every ``CATCH_UP_INTERVAL_S`` after (announcements sent while the 
 not replayed by Zenoh), it asks every other replica for its versions (``fpca/v1/kernel-sets`` and
 ``fpca/v1/kernel-sets/{name}``) and fetches what it lacks. A mirror re-announces what it copied, so a robot
 subscribed to announcements learns that this replica now answers for the version too. Replicas never write
-each other's stores; only the primary numbers versions (:meth:`Service.create_version`).
+each other's stores; only the primary numbers versions (:meth:`service.core.kernel_sets.KernelSets.store_version`).
 """
 
 from __future__ import annotations
@@ -19,13 +19,12 @@ from __future__ import annotations
 import logging
 import queue
 import threading
-from typing import Any
 
 import zenoh
 
 from fpca.errors import FpcaError
 from fpca.kernel_set import KernelSet
-from service.handlers import Service, ref_of
+from service.core.kernel_sets import KernelSets
 from service.schemas import KernelSetList, KernelSetRef, KernelSetVersionOut, VersionList
 from service.store import StoreError
 
@@ -43,13 +42,13 @@ class ReplicationError(Exception):
 class Replicator:
     """The mirror's copier: one thread works through announced and discovered versions, in order."""
 
-    def __init__(self, service: Service, session: Any) -> None:
-        self.service = service
-        self.store = service.store
+    def __init__(self, kernel_sets: KernelSets, session: zenoh.Session) -> None:
+        self.kernel_sets = kernel_sets
+        self.store = kernel_sets.store
         self.session = session
         self._todo: queue.Queue[KernelSetRef | None] = queue.Queue()
         self._stop = threading.Event()
-        self._subscriber: Any = None
+        self._subscriber: zenoh.Subscriber[None] | None = None
         self._thread: threading.Thread | None = None
         self.copied = 0
 
@@ -70,7 +69,7 @@ class Replicator:
             self._thread.join(timeout=QUERY_TIMEOUT_S + 5)
 
     # ------------------------------------------------------------------ work
-    def _on_announcement(self, sample: Any) -> None:  # on Zenoh's thread: parse, queue, return
+    def _on_announcement(self, sample: zenoh.Sample) -> None:  # on Zenoh's thread: parse, queue, return
         try:
             self._todo.put(KernelSetRef.model_validate_json(sample.payload.to_bytes()))
         except ValueError:
@@ -124,11 +123,14 @@ class Replicator:
         for name in sorted(names):
             for payload in self._replies(f"{ROOT}/kernel-sets/{name}"):
                 for ref in VersionList.model_validate_json(payload).versions:
-                    found.setdefault((ref.name, ref.version), ref)
+                    if ref.version is not None:  # a stored version always has its number
+                        found.setdefault((ref.name, ref.version), ref)
         return [found[k] for k in sorted(found)]
 
     def copy(self, ref: KernelSetRef) -> int:
         """Copy one version (1) unless it is here already (0). ReplicationError when no replica can give it."""
+        if ref.version is None:
+            raise ReplicationError(f"{ref.name}: an announcement without a version number")
         row = self.store.version(ref.name, ref.version)
         if row is not None:
             if row.digest != ref.digest:
@@ -145,16 +147,16 @@ class Replicator:
             raise ReplicationError(str(exc)) from None
         if not inserted:
             return 0
-        self.service.models.kernel_set(ref.digest, lambda: kernel_set)
+        self.kernel_sets.models.kernel_set(ref.digest, lambda: kernel_set)
         row = self.store.version(ref.name, ref.version)
         assert row is not None
         self.copied += 1
         log.info("copied %s@%s (digest %s)", ref.name, ref.version, ref.digest[:12])
-        self.service.publish("version", ref_of(row).model_dump())
+        self.kernel_sets.announce(row)
         return 1
 
     # ------------------------------------------------------------------ queries to the other replicas
-    def _replies(self, key: str, target: Any = None) -> list[bytes]:
+    def _replies(self, key: str, target: zenoh.QueryTarget | None = None) -> list[bytes]:
         """The payloads of every good reply from the other replicas (never this one's own queryables)."""
         try:
             replies = self.session.get(key, target=target or zenoh.QueryTarget.ALL,

@@ -1,0 +1,62 @@
+"""One service process as an ASGI app: :func:`create_app` builds the :class:`~service.core.service.Service` from
+the settings when the app starts (the lifespan), opens the Zenoh node over the same service, builds the
+``default`` kernel set on first start, and closes all of it when the app stops. ``fpca serve`` runs it with
+uvicorn; a test gets a whole service from ``create_app(settings)``."""
+
+from __future__ import annotations
+
+import logging
+import uuid
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from service.api.http import http_app
+from service.core.service import Service, build_service
+from service.metrics import Metrics
+from service.settings import Settings
+from service.zenoh.node import ZenohNode
+
+log = logging.getLogger("fpca.service")
+
+
+def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, zenoh_enabled: bool | None = None,
+               build_default: bool | None = None) -> FastAPI:
+    """The whole service as an ASGI app. ``zenoh_enabled`` / ``build_default`` default to the settings."""
+    settings = settings or Settings()
+    if not settings.node_id:
+        settings = settings.model_copy(update={"node_id": uuid.uuid4().hex[:12]})
+    metrics = Metrics()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        svc = build_service(settings, jobs_enabled=jobs_enabled, observe_plan=metrics.plan_solve.observe)
+        app.state.service = svc
+        node = None
+        try:
+            if settings.zenoh_enabled if zenoh_enabled is None else zenoh_enabled:
+                node = ZenohNode(svc, metrics)
+                node.open()
+            if (settings.build_default if build_default is None else build_default) and svc.jobs is not None:
+                _build_default(svc)
+            yield
+        finally:
+            if node is not None:
+                node.close()
+            svc.close()
+
+    return http_app(lifespan, metrics)
+
+
+def _build_default(svc: Service) -> None:
+    """On first start (no ``default`` kernel set yet), build it from the default server-side dataset."""
+    settings = svc.settings
+    if svc.store.version(settings.default_kernel_set) is not None:
+        return  # (a build a previous run left unfinished reads interrupted by now: build again)
+    try:
+        job = svc.builds.submit(settings.default_kernel_set, {"dataset": settings.default_dataset})
+    except Exception as exc:  # noqa: BLE001 - a missing data root must not stop the service
+        log.warning("not building the default kernel set: %s", exc)
+        return
+    log.info("building the default kernel set from %s (job %s)", settings.default_dataset, job.id)
