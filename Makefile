@@ -22,7 +22,8 @@ demo: $(STAMP)
 
 lint: $(STAMP)
 	$(BIN)/ruff check fpca service clients tests bench tools
-	$(BIN)/mypy fpca service clients bench tools
+	$(BIN)/mypy fpca service clients bench tools tests
+	$(BIN)/lint-imports
 
 test: lint
 	$(BIN)/pytest
