@@ -29,17 +29,12 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from tests.support.service_process import free_port  # noqa: E402 - after the project root is on the path
 
 RERUN = Path(sys.executable).parent / "rerun"
 CHROMIUM_BINARY = Path("/usr/lib/chromium/chromium")  # Debian's package
 MIN_PNG_BYTES = 60_000  # the loading logo alone is ~20 KB
 WINDOW = "1600,1000"
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return int(s.getsockname()[1])
 
 
 @contextmanager
