@@ -96,7 +96,8 @@ class StoredAcks:
         times = np.minimum.accumulate(np.array([t for t, _ in acks])[::-1])[::-1]  # earliest ack covering it
         seqs = np.arange(min(len(sent_at), int(counts[-1])))
         first = np.searchsorted(counts, seqs + 1)  # first ack with count >= seq + 1
-        return times[first] - np.asarray(sent_at)[: len(seqs)]
+        latency: np.ndarray = times[first] - np.asarray(sent_at)[: len(seqs)]
+        return latency
 
 
 class PlanLoop:
@@ -154,22 +155,27 @@ def plan_body(base_url: str) -> bytes:
 def in_process_cost(frames: np.ndarray, n_trials: int = 20, n_frames: int = 240) -> dict[str, float]:
     """The ingest worker's time per frame without Zenoh (µs): the protocol, the writes (one transaction per 6
     messages of every trial, as at 120 Hz with 50 ms flushes) and the live view, JSON against binary."""
-    from service.handlers import Service
-    from service.ingest.recorder import Recorder
-    from service.ingest.streams import TrialStreams
+    from service.core.classifications import Classifications
+    from service.core.events import Events
+    from service.core.ingest import Recorder
+    from service.core.kernel_sets import KernelSets
+    from service.core.models import Models
     from service.live import LiveRecording
     from service.schemas import encode_frames
     from service.settings import Settings
     from service.store import Store
+    from service.zenoh.streams import TrialStreams
     from tests.support.service_process import free_port
 
     out = {}
     for encoding in ("json", "binary"):
         with tempfile.TemporaryDirectory(prefix="fpca-bench-ingest-") as tmp:
             store = Store(tmp)
-            svc = Service(Settings(home=Path(tmp), rerun_live="none"), store)
-            svc.live = LiveRecording("127.0.0.1", free_port())
-            streams = TrialStreams(Recorder(svc), timeout_s=60, max_message_bytes=4_000_000)
+            kernel_sets = KernelSets(store, Models(), Events())
+            live = LiveRecording("127.0.0.1", free_port())
+            recorder = Recorder(Settings(home=Path(tmp), rerun_live="none"), store, kernel_sets,
+                                Classifications(kernel_sets), live)
+            streams = TrialStreams(recorder, timeout_s=60, max_message_bytes=4_000_000)
             start = {"dof_names": [f"s{i}" for i in range(frames.shape[1])], "units": ["rad"] * frames.shape[1],
                      "frame_rate": RATE_HZ}
             for i in range(n_trials):
@@ -185,7 +191,7 @@ def in_process_cost(frames: np.ndarray, n_trials: int = 20, n_frames: int = 240)
                     streams.flush()
             streams.flush()
             out[encoding] = (time.perf_counter() - t0) / (n_trials * n_frames) * 1e6
-            svc.live.close()
+            live.close()
             store.close()
     return out
 
@@ -259,8 +265,8 @@ def main() -> int:
 
     import zenoh
 
-    from clients.zenoh_client import zenoh_config
     from fpca.datasets.location import data_root
+    from service.zenoh_config import zenoh_config
     from tests.support.service_process import start_with_kernel_set
 
     root = data_root(None)
@@ -270,7 +276,7 @@ def main() -> int:
           f"{cost['json']:.0f} us, binary {cost['binary']:.0f} us (binary/json {cost['binary'] / cost['json']:.2f})")
     with tempfile.TemporaryDirectory(prefix="fpca-bench-ingest-") as tmp:
         svc = start_with_kernel_set(Path(tmp) / "home", root)
-        session = zenoh.open(zenoh_config("client", [svc.zenoh_endpoint]))
+        session = zenoh.open(zenoh_config(mode="client", connect=[svc.zenoh_endpoint]))
         results: list[dict[str, Any]] = []
         try:
             body = plan_body(svc.base_url)

@@ -13,7 +13,7 @@ raises) and for that job to end, then:
    the service's endpoint; ``declare_querier`` + ``get``; the first ok reply);
 2. interleaved with them, request by request: the transport floors (HTTP ``GET /v1/health`` on the same
    connection; Zenoh ``fpca/v1/ping``), the library's plan time (``Planner(ks["normal"]).plan`` on the kernel
-   set downloaded from the service), the whole handler (``Service.plan`` over a private copy of the store) and
+   set downloaded from the service), the whole handler (``Plans.plan`` over a private copy of the store) and
    the ASGI app called in-process (FastAPI + middleware, no socket); overhead = transport - floor - planner;
 3. throughput (plans/s) with 1, 2, 4 concurrent client processes (spawned, each its own connection);
 4. HTTP plan latency while a build job runs (``POST /v1/kernel-sets/bench/builds``), against a baseline of
@@ -23,7 +23,7 @@ raises) and for that job to end, then:
 
 Last, where the handler's time goes: its pieces timed one by one (``resolve``, ``PlanRequestIn``
 parsing, ``wire_plan_request``, ``Planner.plan``, the derivatives the reply carries, ``plan_json``);
-``--profile`` adds cProfile's top functions of ``Service.plan`` and of the ASGI call. One BLAS thread in
+``--profile`` adds cProfile's top functions of ``Plans.plan`` and of the ASGI call. One BLAS thread in
 this process. Absolute times move a lot on a shared machine: compare the columns measured in the same run.
 """
 
@@ -44,7 +44,7 @@ import shutil
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Iterator, MutableMapping, Sequence
+from collections.abc import Awaitable, Callable, Iterator, MutableMapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -65,6 +65,7 @@ PING_KEY = "fpca/v1/ping"
 TARGETS = {"http_median_ms": 2.0, "zenoh_median_ms": 0.8, "build_p99_ms": 20.0, "visible_s": 5.0}
 TERMINAL = {"succeeded", "failed", "cancelled", "interrupted"}
 WARMUP = 5  # untimed requests per client before any timing
+FLOOR_RATIO = 1.3  # target: a plan's median at most this x (its transport's floor + the in-process planner)
 
 
 # ---------------------------------------------------------------------------------------- statistics
@@ -157,9 +158,9 @@ def active_jobs(port: int) -> int:
 def zenoh_session(endpoint: str) -> Any:
     import zenoh
 
-    conf = {"mode": "client", "connect": {"endpoints": [endpoint]},
-            "scouting": {"multicast": {"enabled": False}, "gossip": {"enabled": False}}}
-    return zenoh.open(zenoh.Config.from_json5(json.dumps(conf)))
+    from service.zenoh_config import zenoh_config
+
+    return zenoh.open(zenoh_config(mode="client", connect=[endpoint]))
 
 
 class ZenohQuery:
@@ -219,23 +220,21 @@ class InProcess:
     def __init__(self, ks_bytes: bytes, provenance: dict[str, Any], home: Path) -> None:
         from fpca.kernel_set import KernelSet
         from fpca.planning import Planner
-        from service.api import create_app
-        from service.handlers import Service
+        from service.app import create_app
+        from service.core.service import build_service
         from service.settings import Settings
-        from service.store import Store
 
         self.ks = KernelSet.from_bytes(ks_bytes, source="downloaded")
         self.planner = Planner(self.ks[LABEL])
-        self.store = Store(home)
-        blob = self.store.put_blob(ks_bytes, "kernel-set")
-        self.store.create_version(DEFAULT_SET, self.ks.digest, blob, provenance, self.ks.summary())
         self.settings = Settings(home=home, data=None, host="127.0.0.1", token=None, zenoh_listen="none",
-                                 build_default=False)
-        self.service = Service(self.settings, self.store)
+                                 build_default=False, rerun_live="none")
+        self.service = build_service(self.settings, jobs_enabled=False, live_enabled=False)
+        self.service.kernel_sets.store_version(DEFAULT_SET, ks_bytes, self.ks.digest, self.ks.summary(), provenance)
+        self.store = self.service.store
         self.app = create_app(self.settings, jobs_enabled=False, zenoh_enabled=False, build_default=False)
 
     def library_request(self, doc: dict[str, Any]) -> Any:
-        from service.handlers import wire_plan_request
+        from service.core.wire import wire_plan_request
         from service.schemas import PlanRequestIn
 
         return wire_plan_request(PlanRequestIn.model_validate(doc), self.ks)
@@ -309,9 +308,10 @@ async def latency_case(http: Http, zplan: ZenohQuery, zping: ZenohQuery, local: 
             "zenoh_plan": lambda i: zplan.get(bodies[i]),
             "zenoh_ping": lambda i: zping.get(),
             "planner": lambda i: local.planner.plan(requests[i]),
-            "service_plan": lambda i: svc.plan(DEFAULT_SET, "latest", bodies[i]),
+            "service_plan": lambda i: svc.plans.plan(DEFAULT_SET, "latest", bodies[i]),
         }
-        async_steps = {"asgi_plan": asgi_plan, "asgi_health": lambda i: local.asgi("GET", "/v1/health")}
+        async_steps: dict[str, Callable[[int], Awaitable[Any]]] = {
+            "asgi_plan": asgi_plan, "asgi_health": lambda i: local.asgi("GET", "/v1/health")}
         # warm: every structure (n_frames) once on every path
         seen: set[int] = set()
         for i, r in enumerate(requests):
@@ -559,28 +559,29 @@ def plans_during_build(port: int, bodies: list[bytes], timeout: float) -> dict[s
 
 # ---------------------------------------------------------------------------------------- where the time goes
 def handler_pieces(local: InProcess, bodies: list[bytes]) -> dict[str, dict[str, float]]:
-    """``Service.plan``'s steps, each timed on its own (the handler's own functions, called in its order)."""
-    from service.handlers import class_label, parse, plan_json, wire_plan_request
+    """``Plans.plan``'s steps, each timed on its own (the use case's own functions, called in its order)."""
+    from service.core.errors import parse
+    from service.core.wire import class_label, plan_document, ref_of, wire_plan_request
     from service.schemas import PlanRequestIn
 
     svc = local.service
-    cols: dict[str, list[float]] = {k: [] for k in ("resolve (store row)", "parse (PlanRequestIn JSON)",
+    cols: dict[str, list[float]] = {k: [] for k in ("resolve (version row)", "parse (PlanRequestIn JSON)",
                                                     "kernel set + planner lookup", "wire_plan_request",
                                                     "Planner.plan", "velocities + accelerations",
-                                                    "plan_json (tolist + json.dumps)", "Service.plan (whole)")}
+                                                    "plan_document (orjson)", "Plans.plan (whole)")}
     names = list(cols)
     clock = time.perf_counter
     for body in bodies[:WARMUP]:
-        svc.plan(DEFAULT_SET, "latest", body)
+        svc.plans.plan(DEFAULT_SET, "latest", body)
     for body in bodies:
         t = [clock()]
-        row = svc.resolve(DEFAULT_SET, "latest")
+        row = svc.kernel_sets.resolve(DEFAULT_SET, "latest")
         t.append(clock())
         req = parse(PlanRequestIn, body)
         t.append(clock())
-        ks = svc.kernel_set_of(row)
+        ks = svc.kernel_sets.kernel_set_of(row)
         label = class_label(ks, req.label)
-        planner = svc.models.planner(ks, label)
+        planner = svc.kernel_sets.models.planner(ks, label)
         t.append(clock())
         preq = wire_plan_request(req, ks)
         t.append(clock())
@@ -588,26 +589,26 @@ def handler_pieces(local: InProcess, bodies: list[bytes]) -> dict[str, dict[str,
         t.append(clock())
         _ = result.velocities, result.accelerations
         t.append(clock())
-        plan_json(result, req.objective, row, label, None)
+        plan_document(result, label, ref_of(row))
         t.append(clock())
         for k in range(len(t) - 1):
             cols[names[k]].append(t[k + 1] - t[k])
         start = clock()
-        svc.plan(DEFAULT_SET, "latest", body)
+        svc.plans.plan(DEFAULT_SET, "latest", body)
         cols[names[-1]].append(clock() - start)
     return {k: {**ms_stats(v), "mean_ms": float(np.mean(v) * 1e3)} for k, v in cols.items()}
 
 
 def profile_calls(local: InProcess, bodies: list[bytes], top: int = 18) -> dict[str, str]:
-    """cProfile's top functions (internal time) of Service.plan and of the ASGI call over the same requests."""
+    """cProfile's top functions (internal time) of Plans.plan and of the ASGI call over the same requests."""
     out = {}
     svc = local.service
     prof = cProfile.Profile()
     prof.enable()
     for body in bodies:
-        svc.plan(DEFAULT_SET, "latest", body)
+        svc.plans.plan(DEFAULT_SET, "latest", body)
     prof.disable()
-    out["Service.plan"] = _stats_text(prof, top)
+    out["Plans.plan"] = _stats_text(prof, top)
 
     async def asgi_loop() -> cProfile.Profile:
         async with local.app.router.lifespan_context(local.app):
@@ -653,7 +654,7 @@ def print_report(r: dict[str, Any]) -> None:
             ("Zenoh get fpca/v1/plan/... (client session, querier)", "zenoh_plan", "zenoh_median_ms"),
             ("Zenoh floor: get fpca/v1/ping", "zenoh_ping", None),
             ("in-process Planner(ks['normal']).plan", "planner", None),
-            ("in-process Service.plan (whole handler)", "service_plan", None),
+            ("in-process Plans.plan (whole handler)", "service_plan", None),
             ("in-process ASGI app, POST .../plan (no socket)", "asgi_plan", None),
             ("in-process ASGI app, GET /v1/health (no socket)", "asgi_health", None)]
     for title, key, target in rows:
@@ -664,6 +665,8 @@ def print_report(r: dict[str, Any]) -> None:
     print(f"  overhead = transport median - floor median - planner median: HTTP {o['http_ms']:.3f} ms, "
           f"Zenoh {o['zenoh_ms']:.3f} ms; transport / planner: HTTP {o['http_ratio']:.1f}x, "
           f"Zenoh {o['zenoh_ratio']:.1f}x")
+    print(f"  plan / (floor + planner): HTTP {o['http_vs_floor']:.2f}x ({verdict(o['http_vs_floor'], FLOOR_RATIO)}), "
+          f"Zenoh {o['zenoh_vs_floor']:.2f}x ({verdict(o['zenoh_vs_floor'], FLOOR_RATIO)})")
     print("\n3. Throughput, concurrent client processes (each its own connection), requests shared among them")
     print(f"  {'transport':9s} {'clients':>7s} {'plans/s':>9s} {'vs 1 client':>11s} {'median ms':>10s} "
           f"{'p99 ms':>8s}")
@@ -697,7 +700,7 @@ def print_report(r: dict[str, Any]) -> None:
               f"p99 during / without {d['during']['p99_ms'] / d['baseline']['p99_ms']:.1f}x")
         for stage, s in d["by_stage"].items():
             print(f"      {stage:32s} {s['median_ms']:8.3f} {s['p99_ms']:8.3f} {s['max_ms']:8.2f}  ({s['n']} plans)")
-    print("\nWhere Service.plan's time goes (each step timed on its own, same requests; ms)")
+    print("\nWhere Plans.plan's time goes (each step timed on its own, same requests; ms)")
     print(f"  {'step':36s} {'median':>8s} {'mean':>8s} {'p99':>8s}")
     for k, s in r["handler_pieces"].items():
         print(f"  {k:36s} {s['median_ms']:8.3f} {s['mean_ms']:8.3f} {s['p99_ms']:8.3f}")
@@ -720,13 +723,13 @@ def breakdown(columns: dict[str, list[float]]) -> dict[str, float]:
     return {
         "HTTP plan (measured)": med(c["http_plan"]),
         "  Planner.plan": med(c["planner"]),
-        "  rest of Service.plan (store row, parse, wire, JSON)": med(c["service_plan"] - c["planner"]),
-        "  FastAPI + middleware (ASGI plan - Service.plan)": med(c["asgi_plan"] - c["service_plan"]),
+        "  rest of Plans.plan (store row, parse, wire, JSON)": med(c["service_plan"] - c["planner"]),
+        "  FastAPI + middleware (ASGI plan - Plans.plan)": med(c["asgi_plan"] - c["service_plan"]),
         "  socket + uvicorn/httptools + http.client (HTTP - ASGI plan)": med(c["http_plan"] - c["asgi_plan"]),
         "  the same for health (HTTP health - ASGI health)": med(c["http_health"] - c["asgi_health"]),
         "Zenoh plan (measured)": med(c["zenoh_plan"]),
-        "  Service.plan": med(c["service_plan"]),
-        "  transport (Zenoh plan - Service.plan)": med(c["zenoh_plan"] - c["service_plan"]),
+        "  Plans.plan": med(c["service_plan"]),
+        "  transport (Zenoh plan - Plans.plan)": med(c["zenoh_plan"] - c["service_plan"]),
         "  the empty round trip (ping)": med(c["zenoh_ping"]),
     }
 
@@ -742,7 +745,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--home", help="use (and keep) this store instead of a fresh temporary one")
     p.add_argument("--no-build", action="store_true", help="skip cases 4 and 5 (the build jobs)")
     p.add_argument("--timeout", type=float, default=1800.0, help="seconds to wait for a build (default 1800)")
-    p.add_argument("--profile", action="store_true", help="also cProfile Service.plan and the ASGI call")
+    p.add_argument("--profile", action="store_true", help="also cProfile Plans.plan and the ASGI call")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     args = p.parse_args(argv)
     if not args.data:
@@ -806,7 +809,10 @@ def main(argv: list[str] | None = None) -> int:
             result["overhead"] = {
                 "http_ms": med["http_plan"] - med["http_health"] - med["planner"],
                 "zenoh_ms": med["zenoh_plan"] - med["zenoh_ping"] - med["planner"],
-                "http_ratio": med["http_plan"] / med["planner"], "zenoh_ratio": med["zenoh_plan"] / med["planner"]}
+                "http_ratio": med["http_plan"] / med["planner"], "zenoh_ratio": med["zenoh_plan"] / med["planner"],
+                # the issue's targets: a plan costs at most 1.3 x (the transport's floor + the planner)
+                "http_vs_floor": med["http_plan"] / (med["http_health"] + med["planner"]),
+                "zenoh_vs_floor": med["zenoh_plan"] / (med["zenoh_ping"] + med["planner"])}
             result["breakdown"] = breakdown(columns)
             say("3. throughput")
             result["throughput"] = [throughput_case(t, str(server.port) if t == "http" else server.zenoh_endpoint,
