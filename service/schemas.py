@@ -23,7 +23,15 @@ from typing import Annotated, Any, Literal
 
 import numpy as np
 import numpy.typing as npt
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SerializerFunctionWrapHandler,
+    StringConstraints,
+    model_serializer,
+    model_validator,
+)
 
 API_PREFIX = "/v1"
 NAME_PATTERN = r"^[A-Za-z0-9._-]{1,100}$"
@@ -32,6 +40,14 @@ NAME_RE = re.compile(NAME_PATTERN)
 Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
 NonNegative = Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)]
+# Plan numbers are bounded where the planner's arithmetic stays finite: values in rad, rad/s, rad/s^2 (or deg) up
+# to 1e6, frame rates and durations from 1 ms to 1e6 (s or Hz), mix weights (relative) up to 1e6. Outside them
+# a plan would be inf or NaN (weights near 1e308 made the eigen-solver fail; a 1e-300 s duration overflowed).
+PLAN_VALUE_MAX = 1e6
+PlanValue = Annotated[float, Field(strict=True, ge=-PLAN_VALUE_MAX, le=PLAN_VALUE_MAX, allow_inf_nan=False)]
+PlanWeight = Annotated[float, Field(strict=True, ge=0, le=PLAN_VALUE_MAX, allow_inf_nan=False)]
+PlanScale = Annotated[float, Field(strict=True, ge=1e-3, le=PLAN_VALUE_MAX, allow_inf_nan=False)]
+PlanSpeed = Annotated[float, Field(strict=True, gt=0, le=PLAN_VALUE_MAX, allow_inf_nan=False)]
 Count = Annotated[int, Field(strict=True, ge=0)]
 Name = Annotated[str, StringConstraints(pattern=NAME_PATTERN)]
 Objective = Literal["map", "velocity", "mix", "warp"]
@@ -68,7 +84,7 @@ class ConstraintIn(WireModel):
     kind: Kind = "position"
     frame: Annotated[int, Field(strict=True, ge=0)] | None = None
     time: Annotated[float, Field(strict=True, ge=0, le=1, allow_inf_nan=False)] | None = None
-    values: list[Number | None] = Field(description="one value per DOF (rad, rad/s, rad/s^2 or deg...); "
+    values: list[PlanValue | None] = Field(description="one value per DOF (rad, rad/s, rad/s^2 or deg...); "
                                                     "null leaves that joint free", min_length=1, max_length=64)
     name: Annotated[str, Field(max_length=200)] = ""
 
@@ -85,18 +101,18 @@ class PlanRequestIn(WireModel):
     label: Name | None = Field(default=None, alias="class", description="motion class (default: the only one)")
     # at most 10,000 frames (5.5 min at 30 fps): 81,927 frames took 15.6 s to plan under load (schemathesis)
     n_frames: Annotated[int, Field(strict=True, ge=2, le=10_000)]
-    frame_rate: Positive | None = Field(default=None, description="Hz; or give duration")
-    duration: Positive | None = Field(default=None, description="seconds from first to last frame")
+    frame_rate: PlanScale | None = Field(default=None, description="Hz (0.001 to 1e6); or give duration")
+    duration: PlanScale | None = Field(default=None, description="seconds from first to last frame (0.001 to 1e6)")
     objective: Objective = Field(default="map", description="map (default: the held-out winner), velocity "
                                                             "(the thesis's velocity shape), mix, or warp (map in "
                                                             "registered time through the most likely warp; kernel "
                                                             "sets of format 3)")
-    weights: Annotated[list[NonNegative], Field(min_length=2, max_length=2)] = Field(
+    weights: Annotated[list[PlanWeight], Field(min_length=2, max_length=2)] = Field(
         default_factory=lambda: [1.0, 1.0], description="mix objective: (velocity weight, prior weight)")
     score_bounds: bool = False
-    joint_limits: list[Annotated[list[Number], Field(min_length=2, max_length=2)]] | Literal["nao"] | None = Field(
+    joint_limits: list[Annotated[list[PlanValue], Field(min_length=2, max_length=2)]] | Literal["nao"] | None = Field(
         default=None, description="[lower, upper] per DOF (rad, or deg with units), or \"nao\" for NAO's limits")
-    velocity_limits: list[Positive] | None = None
+    velocity_limits: list[PlanSpeed] | None = None
     units: Literal["rad", "deg"] = "rad"
     constraints: list[ConstraintIn] = Field(default_factory=list, max_length=1000)
     limit_stride: Annotated[int, Field(strict=True, ge=1, le=1000)] = 5
@@ -106,6 +122,9 @@ class PlanRequestIn(WireModel):
     def _rate_or_duration(self) -> PlanRequestIn:
         if self.frame_rate is not None and self.duration is not None:
             raise ValueError("give frame_rate or duration, not both")
+        if self.frame_rate is not None and not 1e-3 <= (self.n_frames - 1) / self.frame_rate <= PLAN_VALUE_MAX:
+            raise ValueError(f"{self.n_frames} frames at {self.frame_rate} Hz last "
+                             f"{(self.n_frames - 1) / self.frame_rate:.3g} s; plans last 0.001 to 1e6 s")
         return self
 
 
@@ -117,6 +136,11 @@ class KernelSetRef(WireModel):
     version: int | None = None
     digest: str
     path: str | None = None
+
+    @model_serializer(mode="wrap")
+    def _without_nulls(self, handler: SerializerFunctionWrapHandler) -> dict[str, Any]:
+        """A stored version has no ``path``, a local plan's kernel set no ``version``: absent, not null."""
+        return {k: v for k, v in handler(self).items() if v is not None}
 
 
 class ResidualOut(WireModel):

@@ -84,7 +84,8 @@ class FunctionalPCA(TransformerMixin, BaseEstimator):  # type: ignore[misc]  # s
 
     def fit_transform(self, fd: FunctionalData, y: object = None, **_: object) -> FloatArray:
         """``fit(fd)`` and return ``scores_``, shape (n_curves, n_components)."""
-        return self.fit(fd).scores_
+        scores: FloatArray = self.fit(fd).scores_
+        return scores
 
     def transform(self, fd: FunctionalData) -> FloatArray:
         """Scores ``<x_i - mean, xi_k>_L2`` of curves in the fitted basis, shape (n_curves, n_components)."""

@@ -229,7 +229,8 @@ def shoulder_from_dof(angles: FloatArray, arm: ArmJoints) -> Rotation:
 
 def euler_unwrapped(rot: Rotation, order: str) -> FloatArray:
     """Intrinsic Euler angles (rad), unwrapped along time, shape (n_frames, 3)."""
-    return np.unwrap(rot.as_euler(order.upper()), axis=0)
+    angles: FloatArray = np.unwrap(rot.as_euler(order.upper()), axis=0)
+    return angles
 
 
 def elbow_flexion(motion: BvhMotion, arm: ArmJoints) -> FloatArray:

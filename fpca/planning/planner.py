@@ -548,7 +548,10 @@ class Planner:
         shape = grid.x0[0].shape
 
         def derivative(r: int) -> FloatArray:
-            return np.asarray((grid.x0[r] + (grid.J[r].reshape(-1, self.n_var) @ z).reshape(shape)) / T**r)
+            # np.float64's power: a duration near 1e308 s gives inf (and derivatives 0), not an OverflowError
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                return np.asarray((grid.x0[r] + (grid.J[r].reshape(-1, self.n_var) @ z).reshape(shape))
+                                  / np.float64(T) ** r)
 
         achieved = structure.A @ z + structure.offset if structure.A.shape[0] else np.zeros(0)
         w = (self.centroid.reshape(-1) + self.scale * z).reshape(self.centroid.shape)

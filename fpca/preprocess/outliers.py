@@ -206,8 +206,8 @@ def _squared_distance(x: FloatArray, method: str, random_state: int) -> FloatArr
             mcd = MinCovDet(random_state=random_state).fit(x)
     except (ValueError, RuntimeWarning, UserWarning, np.linalg.LinAlgError):
         return None
-    squared = np.maximum(mcd.mahalanobis(x), 0.0)  # scikit-learn's mahalanobis gives squared distances
-    return squared
+    distances: FloatArray = np.maximum(mcd.mahalanobis(x), 0.0)  # scikit-learn's mahalanobis gives squared distances
+    return distances
 
 
 @lru_cache(maxsize=64)

@@ -80,7 +80,7 @@ class Retargeting:
     source: str = ""
 
     @property
-    def clipped_frames(self) -> FloatArray:
+    def clipped_frames(self) -> NDArray[np.int64]:
         """Indices of the frames where at least one joint was clipped, shape (n_clipped,)."""
         return np.unique(np.array([v.frame for v in self.violations], dtype=np.int64))
 

@@ -99,14 +99,15 @@ def plan_document(result: PlanResult, label: str, kernel_set: KernelSetRef, reco
     """The ``PlanResultOut`` document of a plan, serialised directly: every transport and the local CLI write
     this (orjson writes the arrays without a Python float per value: 0.07 ms vs 1.8 ms for json.dumps)."""
     arrays = (result.trajectory, result.velocities, result.accelerations)
-    if not all(np.isfinite(a).all() for a in arrays):  # orjson would write NaN as null
+    times = np.arange(result.n_frames) / result.frame_rate
+    if not all(np.isfinite(a).all() for a in (*arrays, times)):  # orjson would write NaN as null
         raise non_finite_plan()  # the request's own numbers did it (weights near 1e308, a duration of 1e202 s)
     residuals = [{"constraint": c, "kind": k, "frame": f, "joint": j, "target": t, "achieved": a}
                  for (c, k, f, j), t, a in zip(result.residual_labels, result.residual_targets.tolist(),
                                                result.residual_achieved.tolist(), strict=True)]
     doc: dict[str, Any] = {
         "trajectory": arrays[0], "velocities": arrays[1], "accelerations": arrays[2],
-        "times": np.arange(result.n_frames) / result.frame_rate, "dof_names": list(result.dof_names),
+        "times": times, "dof_names": list(result.dof_names),
         "residuals": residuals, "max_residual": result.max_residual, "objective": result.objective,
         "objective_value": result.objective_value, "method": result.method, "status": result.status,
         "solve_time_s": result.solve_time_s, "frame_rate": result.frame_rate, "class": label,

@@ -213,7 +213,8 @@ def test_bad_smoothing_input_raises_input_error() -> None:
 def _dense_inner(a: FunctionalData, b: FunctionalData) -> np.ndarray:
     """L2 inner products by dense Simpson quadrature, shape (a.n_curves, b.n_curves)."""
     x, w = _dense_quadrature(a.basis)
-    return a.evaluate(x).T @ (w[:, None] * b.evaluate(x))
+    inner: np.ndarray = a.evaluate(x).T @ (w[:, None] * b.evaluate(x))
+    return inner
 
 
 def test_harmonics_are_orthonormal_in_l2() -> None:

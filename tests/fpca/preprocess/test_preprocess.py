@@ -172,7 +172,8 @@ def _shape(t: np.ndarray) -> np.ndarray:
 
 
 def _warp(t: np.ndarray, amount: float) -> np.ndarray:
-    return t + amount * np.sin(np.pi * t) / np.pi  # monotone for |amount| < 1, fixes 0 and 1
+    warped: np.ndarray = t + amount * np.sin(np.pi * t) / np.pi  # monotone for |amount| < 1, fixes 0 and 1
+    return warped
 
 
 def test_dtw_aligns_a_time_warped_copy_to_the_original() -> None:

@@ -197,10 +197,25 @@ def test_zenoh_oversized_payloads_are_413_and_the_node_keeps_answering(session: 
     assert errors == [] and len(PlanResultOut.model_validate_json(oks[0]).trajectory) == good["n_frames"]
 
 
-def test_numbers_too_large_to_plan_with_are_a_422_not_a_500(service: Service) -> None:
-    """Found by schemathesis (seed 1): weights near 1e308 and a duration of 6e202 s gave a non-finite plan, a 500."""
-    body = {"class": "normal", "n_frames": 3844, "objective": "velocity", "duration": 6.267050816171292e+202,
-            "weights": [1.1655693170937204e+16, 5.851175738224493e+307]}
+VELOCITY_AT_START = {"kind": "velocity", "frame": 0, "values": [0.0, 0.0, 0.0, 0.0]}
+
+
+@pytest.mark.parametrize(("change", "field"), [
+    # schemathesis (seed 1): weights near 1e308 and a duration of 6e202 s gave a non-finite plan, a 500
+    ({"duration": 6.267050816171292e+202, "weights": [1.1655693170937204e+16, 5.851175738224493e+307]}, "duration"),
+    ({"frame_rate": 1e308}, "frame_rate"),  # 75 frames in 7e-307 s: the velocity scale overflowed
+    ({"frame_rate": 1e5}, "body"),  # 75 frames in 0.74 ms: shorter than any plan
+    ({"duration": 1e-300, "constraints": [VELOCITY_AT_START]}, "duration"),
+    ({"objective": "mix", "weights": [1e308, 1e308]}, "weights[0]"),  # LinAlgError in the eigen-solver
+    ({"constraints": [{"kind": "acceleration", "frame": 0, "values": [1e300, 0.0, 0.0, 0.0]}]},
+     "constraints[0].values[0]"),
+    ({"velocity_limits": [1e308] * 4}, "velocity_limits[0]"),
+])
+def test_numbers_outside_the_planners_range_are_a_422_naming_the_field(service: Service, change: dict[str, object],
+                                                                        field: str) -> None:
+    """Plan numbers are bounded (|values| <= 1e6, 1 ms .. 1e6 s, weights <= 1e6): beyond, a 422 that names the
+    field, never a non-finite plan or a 500."""
+    body = {"class": "normal", "n_frames": 75, "objective": "velocity", **change}
     with pytest.raises(ServiceError) as caught:
         service.plans.plan("default", "latest", json.dumps(body).encode())
-    assert (caught.value.status, caught.value.body.code) == (422, "infeasible")
+    assert (caught.value.status, caught.value.body.code, caught.value.body.field) == (422, "invalid_request", field)

@@ -224,8 +224,11 @@ def test_a_full_disk_fails_writes_cleanly_and_keeps_serving(home: Path, data_roo
         answers.append(r.status_code)
         if r.status_code == 202:
             job_url = r.json()["job"]["url"]
-            job = wait_until(lambda: (j := http_json(svc.base_url + job_url)[1])["state"] not in ("queued", "running")
-                             and j, 900, interval=0.2, message="the build ending")
+            def ended() -> dict[str, Any] | None:
+                j: dict[str, Any] = http_json(svc.base_url + job_url)[1]
+                return j if j["state"] not in ("queued", "running") else None
+
+            job = wait_until(ended, 900, interval=0.2, message="the build ending")
             assert job["state"] == "failed" and "full" in job["error"]["message"], job
         else:
             assert r.status_code == 507 and r.json()["code"] == "storage_full", r.text
