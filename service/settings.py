@@ -7,7 +7,9 @@ recordings root for server-side datasets (as the CLI reads it), ``FPCA_HOST`` / 
 require; required to bind a non-loopback address), ``FPCA_ROLE`` (primary | mirror), ``FPCA_PRIMARY`` (where
 the primary answers, named in a mirror's 409 to a build), upload limits,
 ``FPCA_RERUN_LIVE`` (``HOST:PORT`` of the live Rerun gRPC stream on loopback, default 127.0.0.1:9877; ``none``
-disables it), ``FPCA_INGEST_TIMEOUT_S`` (seconds an ingest trial may stay silent, default 10).
+disables it), ``FPCA_INGEST_TIMEOUT_S`` (seconds an ingest trial may stay silent, default 10), and the bounds of
+sharing safely (``FPCA_CACHE_BYTES``, ``FPCA_PLAN_DEADLINE_S``, ``FPCA_MAX_PLAN_COST``, ``FPCA_HEADER_TIMEOUT_S``,
+``FPCA_UPLOAD_TIMEOUT_S``, ``FPCA_REPLICATION_KEY``: docs/RELIABILITY.md).
 """
 
 from __future__ import annotations
@@ -37,6 +39,13 @@ def is_loopback(host: str) -> bool:
         return False
 
 
+def endpoint_host(endpoint: str) -> str:
+    """The host of a Zenoh endpoint (``tcp/127.0.0.1:7447`` -> ``127.0.0.1``, ``tcp/[::1]:7447`` -> ``::1``)."""
+    address = endpoint.partition("#")[0].split("/", 1)[-1]
+    host = address.rpartition(":")[0] if ":" in address else address
+    return host.strip("[]")
+
+
 class Settings(BaseSettings):
     """Everything the service is configured by; each field is also an ``FPCA_<NAME>`` variable."""
 
@@ -64,10 +73,23 @@ class Settings(BaseSettings):
     ingest_timeout_s: float = Field(default=10.0, gt=0, le=86_400, allow_inf_nan=False,
                                     description="how long an ingest trial may stay silent before it is incomplete")
     node_id: str = ""
+    # Sharing safely (docs/RELIABILITY.md): what one client can cost the service
+    cache_bytes: int = Field(default=512 * 1024 * 1024, ge=1024 * 1024,
+                             description="bytes held by every planner, grid and kernel-set cache together")
+    plan_deadline_s: float = Field(default=2.0, gt=0, le=3600, allow_inf_nan=False,
+                                   description="seconds a plan may compute; past it, a 503 and the lane is free")
+    max_plan_cost: int = Field(default=0, ge=0, description="the plan cost model's budget (0: the default, "
+                                                            "service.core.cost.DEFAULT_MAX_PLAN_COST)")
+    header_timeout_s: float = Field(default=10.0, gt=0, le=3600, allow_inf_nan=False,
+                                    description="seconds a client may take to send a request's headers")
+    upload_timeout_s: float = Field(default=60.0, gt=0, le=86_400, allow_inf_nan=False,
+                                    description="seconds the recordings of one upload may take to check")
+    replication_key: str | None = Field(default=None, description="shared by the replicas of one deployment: "
+                                                                   "signs version announcements (HMAC-SHA256)")
 
-    @field_validator("token")
+    @field_validator("token", "replication_key")
     @classmethod
-    def _empty_token_is_none(cls, v: str | None) -> str | None:
+    def _empty_is_none(cls, v: str | None) -> str | None:
         return v or None
 
     @field_validator("rerun_live")
@@ -88,6 +110,11 @@ class Settings(BaseSettings):
         if not is_loopback(self.host) and not self.token:
             raise ValueError(f"binding {self.host} (not loopback) requires FPCA_TOKEN: mutating calls would be "
                              "open to the network")
+        if self.zenoh_enabled and not self.token:
+            for endpoint in self.endpoints("listen"):
+                if not is_loopback(endpoint_host(endpoint)):
+                    raise ValueError(f"Zenoh listening on {endpoint} (not loopback) requires FPCA_TOKEN, as HTTP "
+                                     "does: its plans and ingest would be open to the network")
         return self
 
     @property

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from fpca.errors import FpcaError
 from fpca.kernel_set import KernelSet
 from fpca.planning import ClassPlanner, PlanRequest, PlanResult
-from service.core.errors import Document, from_fpca_error, non_finite_plan, parse
+from service.core.errors import Document, ServiceError, from_fpca_error, non_finite_plan, parse
 from service.core.kernel_sets import KernelSets
 from service.core.lane import BUSY, ComputeLane
 from service.core.wire import class_label, plan_document, ref_of, wire_plan_request
@@ -83,10 +83,16 @@ class Plans:
         self._record = record
         self._observe = observe
 
-    def prepare(self, name: str, version: str | int | None, body: Document | PlanRequestIn) -> PreparedPlan:
-        """Resolve the version and check the request against it (no planning yet); ServiceError when invalid."""
+    def prepare(self, name: str, version: str | int | None, body: Document | PlanRequestIn, *,
+                may_write: bool = True) -> PreparedPlan:
+        """Resolve the version and check the request against it (no planning yet); ServiceError when invalid.
+        ``may_write``: whether the caller may write to the store (it showed the token, or none is configured);
+        ``record: true`` stores a recording, so it needs that (401 otherwise)."""
         row = self.kernel_sets.resolve(name, version)
         wire = parse(PlanRequestIn, body)
+        if wire.record and not may_write:
+            raise ServiceError(401, "unauthorized", "record: true stores a recording, a write: send "
+                                                    "'Authorization: Bearer <token>'", field="record")
         ks = self.kernel_sets.kernel_set_of(row)
         label, request = checked_request(ks, wire)
         return PreparedPlan(row, ks, label, request, wire.record, plan_cost(request, len(ks.dof_names)))
@@ -102,19 +108,22 @@ class Plans:
             recording = self._record(result, f"{row.name}@{row.version}/{label}")
         return plan_document(result, label, ref_of(row), recording)
 
-    def plan(self, name: str, version: str | int | None, body: Document | PlanRequestIn) -> bytes:
+    def plan(self, name: str, version: str | int | None, body: Document | PlanRequestIn, *,
+             may_write: bool = True) -> bytes:
         """The plan document of a request to ``name@version``, computed on the calling thread."""
-        return self.run(self.prepare(name, version, body))
+        return self.run(self.prepare(name, version, body, may_write=may_write))
 
-    def answer(self, name: str, version: str | int | None, body: bytes) -> bytes | Future[bytes]:
+    def answer(self, name: str, version: str | int | None, body: bytes, *, may_write: bool = True
+               ) -> bytes | Future[bytes]:
         """A transport's plan: the document now when the request is small and cheap and the lane is free (no
-        thread hand-off), else the future of it on the lane. ServiceError for a request that is invalid."""
+        thread hand-off), else the future of it on the lane. ServiceError for a request that is invalid.
+        ``may_write`` as in :meth:`prepare`."""
         if len(body) > INLINE_MAX_BODY_BYTES:
-            return self.lane.submit(self.plan, name, version, body)
+            return self.lane.submit(lambda: self.plan(name, version, body, may_write=may_write))
         row = self.kernel_sets.resolve(name, version)
         if not self.kernel_sets.models.has_kernel_set(row.digest):  # its first plan loads it (milliseconds)
-            return self.lane.submit(self.plan, name, version, body)
-        prepared = self.prepare(name, version, body)
+            return self.lane.submit(lambda: self.plan(name, version, body, may_write=may_write))
+        prepared = self.prepare(name, version, body, may_write=may_write)
         if (prepared.cost <= INLINE_MAX_COST and not prepared.record
                 and self.kernel_sets.models.has_planner(prepared.kernel_set, prepared.label)):
             done = self.lane.inline(self.run, prepared)
