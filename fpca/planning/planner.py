@@ -353,10 +353,16 @@ class Planner:
 
     def _gain(self, H: FloatArray, structure: _Structure, request: PlanRequest) -> FloatArray:
         """The map b -> z minimising z'Hz subject to A z = b: H^-1 A' (A H^-1 A')^+ (pseudo-inverse, so that
-        consistent redundant rows are fine and inconsistent ones show up as a residual)."""
+        consistent redundant rows are fine and inconsistent ones show up as a residual).
+
+        Computed as L^-T (A L^-T)^+ with H = L L' (the same matrix: M^+ = M' (M M')^+): the pseudo-inverse of an
+        (m, n_var) matrix costs m n_var^2, not the m^3 of the (m, m) one (1,000 constraints on 4 joints: 0.1 s
+        instead of 16 s). rcond 1e-5 on M's singular values is the 1e-10 on the eigenvalues of M M'."""
         def build() -> FloatArray:
-            HiAt = scipy.linalg.cho_solve(scipy.linalg.cho_factor(H), structure.A.T)
-            return read_only(HiAt @ np.linalg.pinv(structure.A @ HiAt, rcond=1e-10, hermitian=True), copy=False)
+            L = scipy.linalg.cholesky(H, lower=True)
+            M = scipy.linalg.solve_triangular(L, structure.A.T, lower=True).T  # A L^-T, (m, n_var)
+            gain = scipy.linalg.solve_triangular(L.T, np.linalg.pinv(M, rcond=1e-5), lower=False)
+            return read_only(gain, copy=False)
 
         return self._gains.get_or((structure.key, request.objective, request.weights), build)
 
