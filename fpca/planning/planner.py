@@ -23,8 +23,9 @@ frame set. Infeasible requests are diagnosed
 
 Thread safety: one Planner serves concurrent :meth:`Planner.plan` calls from many threads, and each result is
 bit-identical to the same request planned alone. Everything cached (grids, structures, Hessians, gains,
-active-set rows) is a pure function of its key, read-only once stored, and held in a locked cache: a value is
-built outside the lock and the first one stored wins, so every caller of a key sees the same object. Nothing
+active-set rows) is a pure function of its key, read-only once stored, and held in a locked cache bounded in
+bytes (:mod:`fpca.planning.cache`: one total for every planner of the process): a value is built outside the
+lock and the first one stored wins, so every caller of a key sees the same object. Nothing
 mutable is shared between calls: the active-set kernel allocates its work arrays per call (and runs without
 the GIL), and the PIQP fallback sets up a fresh solver per solve, because a re-solved PIQP solver carries state
 from its previous solve (measured: differences of 1e-13 to 2e-9, sometimes another iteration count), which
@@ -33,12 +34,8 @@ would make a plan depend on the requests before it.
 
 from __future__ import annotations
 
-import threading
 import time
-from collections import OrderedDict
-from collections.abc import Callable, Hashable
 from dataclasses import dataclass
-from typing import Generic, TypeVar
 
 import numpy as np
 import piqp
@@ -49,6 +46,7 @@ from fpca.arrays import read_only
 from fpca.errors import InputError
 from fpca.motion_kernels import ClassKernels
 from fpca.planning.active_set import LIMIT_TOL, InequalityRows, dual_active_set, feasible
+from fpca.planning.cache import LRU
 from fpca.planning.constraints import PlanError, PlanRequest, PlanResult
 from fpca.planning.prior import score_prior
 from fpca.registration.warp import Warp
@@ -57,34 +55,6 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 EQ_TOL = 1e-9  # equality residual accepted from the feasibility check (DOF units)
 MAX_LIMIT_ROUNDS = 8
-_CACHE = 64
-_V = TypeVar("_V")
-
-
-class _LRU(Generic[_V]):
-    """A small, thread-safe least-recently-used cache of immutable values (of one type) built on first use.
-
-    The lock guards the dictionary only: building a value (up to a few milliseconds) runs outside it, so
-    lookups of other keys never wait for a build. Two threads missing the same key both build it; the first
-    value stored wins and both return that one. Builds must be pure functions of the key.
-    """
-
-    def __init__(self) -> None:
-        self._items: OrderedDict[Hashable, _V] = OrderedDict()
-        self._lock = threading.Lock()
-
-    def get_or(self, key: Hashable, build: Callable[[], _V]) -> _V:
-        with self._lock:
-            if key in self._items:
-                self._items.move_to_end(key)
-                return self._items[key]
-        built = build()
-        with self._lock:
-            value = self._items.setdefault(key, built)
-            self._items.move_to_end(key)
-            if len(self._items) > _CACHE:
-                self._items.popitem(last=False)
-        return value
 
 
 @dataclass(frozen=True, eq=False)
@@ -161,11 +131,11 @@ class Planner:
         #: The class's score region on the scaled weights z: (lower, upper), each shape (n_var,).
         self.score_box = (read_only((kernels.score_min.reshape(-1) - c) / self.scale, copy=False),
                           read_only((kernels.score_max.reshape(-1) - c) / self.scale, copy=False))
-        self._grids: _LRU[_Grid] = _LRU()
-        self._structures: _LRU[_Structure] = _LRU()
-        self._gains: _LRU[FloatArray] = _LRU()
-        self._hessians: _LRU[FloatArray] = _LRU()
-        self._active_sets: _LRU[InequalityRows] = _LRU()
+        self._grids: LRU[_Grid] = LRU()
+        self._structures: LRU[_Structure] = LRU()
+        self._gains: LRU[FloatArray] = LRU()
+        self._hessians: LRU[FloatArray] = LRU()
+        self._active_sets: LRU[InequalityRows] = LRU()
 
     # ------------------------------------------------------------------ precomputation
     def grid(self, n_frames: int, warp: Warp | None = None) -> _Grid:

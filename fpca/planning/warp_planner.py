@@ -17,8 +17,9 @@ from collections.abc import Mapping
 from fpca.arrays import FloatArray
 from fpca.errors import InputError
 from fpca.motion_kernels import ClassKernels
+from fpca.planning.cache import LRU
 from fpca.planning.constraints import PlanRequest, PlanResult
-from fpca.planning.planner import _LRU, Planner
+from fpca.planning.planner import Planner
 from fpca.registration.phase import PhaseModel
 from fpca.registration.warp import Warp
 
@@ -46,7 +47,7 @@ class WarpPlanner:
         self.phase = phase
         self.amplitude = Planner(kernels, shrinkage=shrinkage, local_variance=local_variance)
         self.kernels = kernels
-        self._warps: _LRU[Warp] = _LRU()  # the most likely warp per via time, built once
+        self._warps: LRU[Warp] = LRU()  # the most likely warp per via time, built once
 
     def warp_for(self, request: PlanRequest, landmarks: Mapping[str, float] | None = None) -> Warp:
         """The warp of a request: landmark frames given in ``landmarks`` (name -> frame, fractional allowed)
