@@ -78,8 +78,10 @@ class Settings(BaseSettings):
                              description="bytes held by every planner, grid and kernel-set cache together")
     plan_deadline_s: float = Field(default=2.0, gt=0, le=3600, allow_inf_nan=False,
                                    description="seconds a plan may compute; past it, a 503 and the lane is free")
-    max_plan_cost: int = Field(default=0, ge=0, description="the plan cost model's budget (0: the default, "
-                                                            "service.core.cost.DEFAULT_MAX_PLAN_COST)")
+    max_plan_cost: int = Field(default=2_000_000_000, ge=1,
+                               description="what one plan may cost, in the cost model's multiply-adds "
+                                           "(fpca.planning.cost); the default admits the thesis task at 10,000 "
+                                           "frames with joint limits on every frame")
     header_timeout_s: float = Field(default=10.0, gt=0, le=3600, allow_inf_nan=False,
                                     description="seconds a client may take to send a request's headers")
     upload_timeout_s: float = Field(default=60.0, gt=0, le=86_400, allow_inf_nan=False,

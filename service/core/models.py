@@ -1,5 +1,7 @@
 """The model cache: loaded kernel sets by digest and one read-only planner per (digest, class), each built once
-(concurrent first requests wait for the one build instead of building twice)."""
+(concurrent first requests wait for the one build instead of building twice), all counted against the process's
+cache budget (``FPCA_CACHE_BYTES``, :mod:`fpca.planning.cache`) with the planners' own caches: the least recently
+used goes first, and is loaded or built again when next asked for."""
 
 from __future__ import annotations
 
@@ -9,13 +11,14 @@ from contextlib import contextmanager
 
 from fpca.kernel_set import KernelSet
 from fpca.planning import ClassPlanner
+from fpca.planning.cache import LRU, ByteBudget
 
 
 class Models:
-    def __init__(self) -> None:
+    def __init__(self, budget: ByteBudget | None = None) -> None:
         self._lock = threading.Lock()
-        self._kernel_sets: dict[str, KernelSet] = {}
-        self._planners: dict[tuple[str, str], ClassPlanner] = {}
+        self._kernel_sets: LRU[KernelSet] = LRU(budget)
+        self._planners: LRU[ClassPlanner] = LRU(budget)
         self._building: dict[object, threading.Lock] = {}
 
     @contextmanager
@@ -26,14 +29,11 @@ class Models:
             yield
 
     def kernel_set(self, digest: str, load: Callable[[], KernelSet]) -> KernelSet:
-        """The kernel set of ``digest``, ``load()``-ed on first use."""
-        found = self._kernel_sets.get(digest)
-        if found is not None:
-            return found
+        """The kernel set of ``digest``, ``load()``-ed on first use (and again after it was evicted)."""
+        if digest in self._kernel_sets:
+            return self._kernel_sets.get_or(digest, load)
         with self._once(("ks", digest)):
-            if digest not in self._kernel_sets:
-                self._kernel_sets[digest] = load()
-            return self._kernel_sets[digest]
+            return self._kernel_sets.get_or(digest, load)
 
     def has_kernel_set(self, digest: str) -> bool:
         """Whether the kernel set of ``digest`` is loaded."""
@@ -46,10 +46,8 @@ class Models:
     def planner(self, kernel_set: KernelSet, label: str) -> ClassPlanner:
         """The planner of one class of ``kernel_set`` (every objective), built on first use."""
         key = (kernel_set.digest, label)
-        found = self._planners.get(key)
-        if found is not None:
-            return found
+        build = lambda: ClassPlanner.of(kernel_set, label)  # noqa: E731
+        if key in self._planners:
+            return self._planners.get_or(key, build)
         with self._once(key):
-            if key not in self._planners:
-                self._planners[key] = ClassPlanner.of(kernel_set, label)
-            return self._planners[key]
+            return self._planners.get_or(key, build)

@@ -5,17 +5,21 @@ version (HTTP and Zenoh, :meth:`Plans.answer`); the local CLI calls the same fun
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
 
+import numpy as np
+
 from fpca.errors import FpcaError
 from fpca.kernel_set import KernelSet
 from fpca.planning import ClassPlanner, PlanRequest, PlanResult
+from fpca.planning.cache import DEFAULT_CACHE_BYTES
+from fpca.planning.cost import PlanCost, plan_cost
 from service.core.errors import Document, ServiceError, from_fpca_error, non_finite_plan, parse
 from service.core.kernel_sets import KernelSets
 from service.core.lane import BUSY, ComputeLane
+from service.core.plan_worker import PlanWorker
 from service.core.wire import class_label, plan_document, ref_of, wire_plan_request
 from service.schemas import PlanRequestIn
 from service.store import VersionRow
@@ -23,11 +27,39 @@ from service.store import VersionRow
 PlannerOf = Callable[[KernelSet, str], ClassPlanner]
 RecordPlan = Callable[[PlanResult, str], str]  # (plan, its id) -> the URL of its stored recording
 ObservePlan = Callable[[float], None]  # told each plan's solve time (seconds; metrics)
-# A request at most this big is read on the caller's thread, and a plan at most this costly (frames x constraint
-# and limit rows, :func:`plan_cost`) runs there when the lane is free: the thesis task costs ~1,800 (75 frames x
-# 24 rows), ~11,000 with joint limits on every 5th frame; a plan of this cost takes about a millisecond.
+# Where a plan runs, by its cost (:func:`fpca.planning.cost.plan_cost`, multiply-adds): at most INLINE_MAX_COST
+# (the thesis task costs 7.4e6, 1.7e7 with joint limits; ~10 ms cold, ~0.2 ms warm) on the caller's thread when
+# the lane is free and the request is small (no thread hand-off, the hot path); at most IN_PROCESS_MAX_COST
+# (~1,000 frames, tens of milliseconds) on the service's lane; above, on the costly lane's worker process, within
+# the plan deadline. A request body bigger than INLINE_MAX_BODY_BYTES is parsed on the lane, not the caller's.
 INLINE_MAX_BODY_BYTES = 64 * 1024
-INLINE_MAX_COST = 20_000
+INLINE_MAX_COST = 20_000_000
+IN_PROCESS_MAX_COST = 60_000_000
+# The budget's default: the thesis task at the wire's 10,000 frames with joint limits on every frame costs 1.8e9
+# (about a second); with joint and velocity limits on every frame 3.0e9 (refused).
+DEFAULT_MAX_PLAN_COST = 2_000_000_000
+
+
+@dataclass(frozen=True)
+class PlanBudget:
+    """What one plan may cost: ``multiply_adds`` (``FPCA_MAX_PLAN_COST``) and ``nbytes`` (``FPCA_CACHE_BYTES``:
+    a plan's working set may be as big as all caches together, never more)."""
+
+    multiply_adds: int = DEFAULT_MAX_PLAN_COST
+    nbytes: int = DEFAULT_CACHE_BYTES
+
+    def check(self, cost: PlanCost) -> None:
+        """ServiceError 422 ``too_costly`` naming the budget the cost is over."""
+        if cost.multiply_adds > self.multiply_adds:
+            raise ServiceError(422, "too_costly", f"this plan would cost {cost.multiply_adds:.3g} multiply-adds; "
+                                                  f"the budget is {self.multiply_adds:.3g} (FPCA_MAX_PLAN_COST): ask "
+                                                  "for fewer frames, constraints or limit rows",
+                               field="body", constraint="max_plan_cost")
+        if cost.nbytes > self.nbytes:
+            raise ServiceError(422, "too_costly", f"this plan would need {cost.nbytes / 2**20:.0f} MiB; a plan may "
+                                                  f"use at most {self.nbytes / 2**20:.0f} MiB (FPCA_CACHE_BYTES): "
+                                                  "ask for fewer frames, constraints or limit rows",
+                               field="body", constraint="cache_bytes")
 
 
 def checked_request(ks: KernelSet, request: PlanRequestIn) -> tuple[str, PlanRequest]:
@@ -48,17 +80,14 @@ def plan_checked(planner: ClassPlanner, request: PlanRequest) -> PlanResult:
         return planner.plan(request)
     except FpcaError as exc:
         raise from_fpca_error(exc) from None
-    except (OverflowError, FloatingPointError, ZeroDivisionError):  # the request's numbers (schemathesis found)
+    except (OverflowError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError):  # the request's numbers
         raise non_finite_plan() from None
 
 
-def plan_cost(request: PlanRequest, n_dof: int) -> int:
-    """What a request asks of the planner, in frame-rows: frames x (constrained joint values + limit rows on the
-    frames the limits are imposed on)."""
-    rows = len(request.constraints) * n_dof
-    limited = (request.joint_limits is not None) + (request.velocity_limits is not None)
-    rows += 2 * n_dof * limited * math.ceil(request.n_frames / request.limit_stride)
-    return request.n_frames * max(rows, 1)
+def cost_of(ks: KernelSet, label: str, request: PlanRequest) -> PlanCost:
+    """The cost of a checked request for its class (:func:`fpca.planning.cost.plan_cost`)."""
+    kernels = ks[label]
+    return plan_cost(request, len(ks.dof_names), kernels.n_postures * kernels.n_harmonics)
 
 
 @dataclass(frozen=True)
@@ -70,16 +99,19 @@ class PreparedPlan:
     label: str
     request: PlanRequest
     record: bool
-    cost: int
+    cost: PlanCost
 
 
 class Plans:
     """Plans of stored versions, as plan documents (JSON bytes), computed on the lane."""
 
     def __init__(self, kernel_sets: KernelSets, lane: ComputeLane, *, record: RecordPlan | None = None,
-                 observe: ObservePlan | None = None) -> None:
+                 observe: ObservePlan | None = None, budget: PlanBudget | None = None,
+                 worker: PlanWorker | None = None) -> None:
         self.kernel_sets = kernel_sets
         self.lane = lane
+        self.budget = budget or PlanBudget()
+        self.worker = worker  # the costly lane (None: every plan in this process)
         self._record = record
         self._observe = observe
 
@@ -95,12 +127,17 @@ class Plans:
                                                     "'Authorization: Bearer <token>'", field="record")
         ks = self.kernel_sets.kernel_set_of(row)
         label, request = checked_request(ks, wire)
-        return PreparedPlan(row, ks, label, request, wire.record, plan_cost(request, len(ks.dof_names)))
+        cost = cost_of(ks, label, request)
+        self.budget.check(cost)
+        return PreparedPlan(row, ks, label, request, wire.record, cost)
 
     def run(self, prepared: PreparedPlan) -> bytes:
-        """The plan document of a prepared request (on the lane)."""
+        """The plan document of a prepared request, computed in this process."""
+        result = plan_checked(self.kernel_sets.models.planner(prepared.kernel_set, prepared.label), prepared.request)
+        return self._document(prepared, result)
+
+    def _document(self, prepared: PreparedPlan, result: PlanResult) -> bytes:
         row, label = prepared.row, prepared.label
-        result = plan_checked(self.kernel_sets.models.planner(prepared.kernel_set, label), prepared.request)
         if self._observe is not None:
             self._observe(result.solve_time_s)
         recording = None
@@ -118,16 +155,53 @@ class Plans:
         """A transport's plan: the document now when the request is small and cheap and the lane is free (no
         thread hand-off), else the future of it on the lane. ServiceError for a request that is invalid.
         ``may_write`` as in :meth:`prepare`."""
-        if len(body) > INLINE_MAX_BODY_BYTES:
-            return self.lane.submit(lambda: self.plan(name, version, body, may_write=may_write))
-        row = self.kernel_sets.resolve(name, version)
-        if not self.kernel_sets.models.has_kernel_set(row.digest):  # its first plan loads it (milliseconds)
-            return self.lane.submit(lambda: self.plan(name, version, body, may_write=may_write))
-        prepared = self.prepare(name, version, body, may_write=may_write)
-        if (prepared.cost <= INLINE_MAX_COST and not prepared.record
+        if len(body) > INLINE_MAX_BODY_BYTES or not self.kernel_sets.models.has_kernel_set(
+                self.kernel_sets.resolve(name, version).digest):  # parsed, or loaded (milliseconds), on the lane
+            step = self.lane.submit(lambda: self.prepare(name, version, body, may_write=may_write))
+            return _then(step, self._dispatch)
+        return self._dispatch(self.prepare(name, version, body, may_write=may_write))
+
+    def _dispatch(self, prepared: PreparedPlan) -> bytes | Future[bytes]:
+        """Plan a prepared request where its cost says (see :data:`IN_PROCESS_MAX_COST`)."""
+        work = prepared.cost.multiply_adds
+        if work > IN_PROCESS_MAX_COST and self.worker is not None:
+            return self.worker.submit(prepared.kernel_set, prepared.label, prepared.request,
+                                      lambda result: self._document(prepared, result))
+        if (work <= INLINE_MAX_COST and not prepared.record
                 and self.kernel_sets.models.has_planner(prepared.kernel_set, prepared.label)):
             done = self.lane.inline(self.run, prepared)
             if done is not BUSY:
                 assert isinstance(done, bytes)
                 return done
         return self.lane.submit(self.run, prepared)
+
+    def close(self) -> None:
+        if self.worker is not None:
+            self.worker.close()
+
+
+def _then(step: Future[PreparedPlan], dispatch: Callable[[PreparedPlan], bytes | Future[bytes]]) -> Future[bytes]:
+    """The future of ``dispatch(step's result)`` (itself a document or a future of one)."""
+    outer: Future[bytes] = Future()
+
+    def stepped(done: Future[PreparedPlan]) -> None:
+        try:
+            answer = dispatch(done.result())
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller, whatever it is
+            outer.set_exception(exc)
+            return
+        if isinstance(answer, bytes):
+            outer.set_result(answer)
+        else:
+            answer.add_done_callback(lambda f: _copy(f, outer))
+
+    step.add_done_callback(stepped)
+    return outer
+
+
+def _copy(source: Future[bytes], target: Future[bytes]) -> None:
+    exc = source.exception()
+    if exc is not None:
+        target.set_exception(exc)
+    else:
+        target.set_result(source.result())

@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
+from fpca.planning.cache import set_process_budget
 from service.core.builds import Builds
 from service.core.classifications import Classifications
 from service.core.datasets import Datasets
@@ -17,7 +18,8 @@ from service.core.kernel_sets import KernelSets
 from service.core.lane import ComputeLane
 from service.core.models import Models
 from service.core.plan_recordings import PlanRecordings
-from service.core.plans import ObservePlan, Plans
+from service.core.plan_worker import PlanWorker
+from service.core.plans import ObservePlan, PlanBudget, Plans
 from service.core.status import ServiceStatus
 from service.live import LiveRecording, open_live
 from service.settings import Settings
@@ -51,6 +53,7 @@ class Service:
         if self.live is not None:
             self.live.close()
         self.lane.close()
+        self.plans.close()
         self.store.close()
 
 
@@ -73,7 +76,12 @@ def build_service(settings: Settings, *, jobs_enabled: bool = True, live_enabled
         if interrupted:
             log.warning("%d job(s) of a previous run were interrupted", interrupted)
     lane = ComputeLane()
+    # half of the cache budget in this process, half in the costly-plan worker's (service.core.plan_worker)
+    set_process_budget(settings.cache_bytes // 2)
+    plans = Plans(kernel_sets, lane, record=PlanRecordings(store, live), observe=observe_plan,
+                  budget=PlanBudget(settings.max_plan_cost, settings.cache_bytes),
+                  worker=PlanWorker(settings.cache_bytes // 2, settings.plan_deadline_s))
     return Service(settings=settings, store=store, events=events, status=status, lane=lane, kernel_sets=kernel_sets,
-                   plans=Plans(kernel_sets, lane, record=PlanRecordings(store, live), observe=observe_plan),
+                   plans=plans,
                    classifications=classifications, datasets=Datasets(settings, store),
                    builds=Builds(settings, store, jobs, ingest), ingest=ingest, live=live, jobs=jobs)

@@ -1,0 +1,153 @@
+"""What one plan may cost (issue 19): a budget checked before any work (422 ``too_costly`` naming it), costly plans
+on their own worker process so that cheap ones are not held up, and a deadline past which the worker is stopped
+and the lane is free. Real kernels (Bandai normal raises) in an in-process service."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+from collections.abc import Iterator
+from concurrent.futures import Future
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from fpca.datasets.bandai import load_bandai
+from fpca.kernel_build import build_kernel_set
+from fpca.kernel_set import KernelSet
+from service.core.errors import ServiceError
+from service.core.service import Service, build_service
+from service.schemas import PlanResultOut
+from service.settings import Settings
+from tests.support.requests import thesis_task
+
+N_MAX = 10_000
+
+
+@pytest.fixture(scope="module")
+def kernel_set(data_root: Path) -> KernelSet:
+    return build_kernel_set(load_bandai(data_root, styles=["normal"]))
+
+
+def make_service(home: Path, kernel_set: KernelSet, **settings: Any) -> Service:
+    svc = build_service(Settings(home=home, rerun_live="none", **settings), jobs_enabled=False, live_enabled=False)
+    svc.kernel_sets.create("default", kernel_set, {})
+    return svc
+
+
+@pytest.fixture(scope="module")
+def service(tmp_path_factory: pytest.TempPathFactory, kernel_set: KernelSet) -> Iterator[Service]:
+    svc = make_service(tmp_path_factory.mktemp("budget"), kernel_set, plan_deadline_s=120.0)
+    yield svc
+    svc.close()
+
+
+def stretched(task: dict[str, Any], n: int, **extra: Any) -> dict[str, Any]:
+    """The thesis task at ``n`` frames (its constraints on the same relative frames)."""
+    cons = [dict(c, frame=min(c["frame"] * n // 75, n - 1)) for c in task["constraints"]]
+    return {**task, "n_frames": n, "constraints": cons, **extra}
+
+
+def refusal(svc: Service, body: dict[str, Any]) -> ServiceError:
+    """The error of a plan, raised at once or by its future (a big body is read on the lane)."""
+    with pytest.raises(ServiceError) as caught:
+        outcome = svc.plans.answer("default", "latest", json.dumps(body).encode())
+        if isinstance(outcome, Future):
+            outcome.result(timeout=300)
+    return caught.value
+
+
+def answered(outcome: bytes | Future[bytes], timeout: float = 300) -> PlanResultOut:
+    data = outcome if isinstance(outcome, bytes) else outcome.result(timeout=timeout)
+    return PlanResultOut.model_validate_json(data)
+
+
+def test_the_default_budget_admits_the_thesis_task_at_the_wire_maximum_with_limits_on_every_frame(
+        service: Service, data_root: Path) -> None:
+    body = stretched(thesis_task(data_root), N_MAX, joint_limits=[[-3.0, 3.0]] * 4, limit_stride=1)
+    plan = answered(service.plans.answer("default", "latest", json.dumps(body).encode()))
+    assert len(plan.trajectory) == N_MAX and plan.max_residual < 1e-9
+
+
+@pytest.mark.parametrize(("extra", "constraint"), [
+    # joint and velocity limits on every frame of 10,000: 3.0e9 multiply-adds, over the 2e9 budget
+    ({"joint_limits": [[-3.0, 3.0]] * 4, "velocity_limits": [5.0] * 4, "limit_stride": 1}, "max_plan_cost"),
+])
+def test_a_plan_over_the_budget_is_a_422_too_costly_before_any_work(service: Service, data_root: Path,
+                                                                     extra: dict[str, Any], constraint: str) -> None:
+    error = refusal(service, stretched(thesis_task(data_root), N_MAX, **extra))
+    assert (error.status, error.body.code, error.body.constraint) == (422, "too_costly", constraint)
+    assert "FPCA_MAX_PLAN_COST" in error.body.message
+
+
+def test_a_plan_needing_more_memory_than_the_cache_budget_is_refused(tmp_path: Path, kernel_set: KernelSet,
+                                                                     data_root: Path) -> None:
+    """1,000 constraints with limits on every frame of 10,000 would allocate 2.6 GB (a process was killed)."""
+    svc = make_service(tmp_path, kernel_set, max_plan_cost=10**12)  # the work budget does not stop it
+    try:
+        task = thesis_task(data_root)
+        body = {**task, "n_frames": N_MAX, "constraints": [task["constraints"][0]] * 1000,
+                "joint_limits": [[-3.0, 3.0]] * 4, "velocity_limits": [5.0] * 4, "limit_stride": 1}
+        error = refusal(svc, body)
+        assert (error.status, error.body.code, error.body.constraint) == (422, "too_costly", "cache_bytes")
+    finally:
+        svc.close()
+
+
+def test_cheap_plans_are_answered_while_a_costly_one_computes(service: Service, data_root: Path) -> None:
+    """The costly plan's worker is stopped (SIGSTOP) mid-plan: it cannot finish, and cheap plans still are answered;
+    let go (SIGCONT), it finishes. No clock involved."""
+    task = thesis_task(data_root)
+    answered(service.plans.answer("default", "latest", json.dumps(stretched(task, 3000)).encode()))  # worker up
+    worker = service.plans.worker
+    assert worker is not None and worker._process is not None and worker._process.pid is not None
+    pid = worker._process.pid
+    costly = service.plans.answer("default", "latest", json.dumps(stretched(task, 4000)).encode())
+    assert isinstance(costly, Future)
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        for _ in range(20):
+            cheap = answered(service.plans.answer("default", "latest", json.dumps(task).encode()), timeout=60)
+            assert len(cheap.trajectory) == 75
+        assert not costly.done()
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    assert len(answered(costly).trajectory) == 4000
+
+
+def test_past_the_deadline_the_worker_is_stopped_and_the_next_plan_is_answered(tmp_path: Path, kernel_set: KernelSet,
+                                                                              data_root: Path) -> None:
+    """A deadline of 1 ms, far below any 10,000-frame plan (0.4 s and more): a 422 naming the deadline, the
+    worker is killed, and the next costly plan (deadline raised) runs on a fresh worker."""
+    svc = make_service(tmp_path, kernel_set, plan_deadline_s=0.001)
+    try:
+        body = json.dumps(stretched(thesis_task(data_root), N_MAX)).encode()
+        outcome = svc.plans.answer("default", "latest", body)
+        assert isinstance(outcome, Future)
+        with pytest.raises(ServiceError) as caught:
+            outcome.result(timeout=300)
+        assert (caught.value.status, caught.value.body.code, caught.value.body.constraint) == (
+            422, "too_costly", "plan_deadline_s")
+        worker = svc.plans.worker
+        assert worker is not None and worker.killed == 1
+        worker.deadline_s = 300.0
+        assert len(answered(svc.plans.answer("default", "latest", body)).trajectory) == N_MAX
+    finally:
+        svc.close()
+
+
+def test_a_costly_plan_gives_the_same_document_as_in_process(service: Service, data_root: Path) -> None:
+    """The worker plans with the same planner code: the document equals the in-process one, bit for bit (but
+    solve_time_s)."""
+    body = json.dumps(stretched(thesis_task(data_root), 2000)).encode()
+    on_worker = json.loads(answered_bytes(service.plans.answer("default", "latest", body)))
+    in_process = json.loads(service.plans.plan("default", "latest", body))
+    for doc in (on_worker, in_process):
+        doc.pop("solve_time_s")
+    assert on_worker == in_process
+
+
+def answered_bytes(outcome: bytes | Future[bytes]) -> bytes:
+    return outcome if isinstance(outcome, bytes) else outcome.result(timeout=300)
