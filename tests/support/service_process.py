@@ -233,3 +233,35 @@ def store_check(home: Path) -> subprocess.CompletedProcess[str]:
                            "problems = check_store(sys.argv[1]); print('\\n'.join(problems)); "
                            "sys.exit(1 if problems else 0)", str(home)],
                           capture_output=True, text=True, timeout=300, cwd=PROJECT_ROOT)
+
+
+# ------------------------------------------------------------------ replicas with the deployment's key
+#: The FPCA_REPLICATION_KEY of the replicas the tests start (mirrors refuse to start without one).
+TEST_REPLICATION_KEY = "fpca-tests-replication-key"
+
+
+def start_keyed_replica(home: Path, data_root: Path, connect: str, *, role: str, primary: ServiceProcess | None = None,
+                        kernel_set: bool = False, key: str = TEST_REPLICATION_KEY,
+                        extra_env: Mapping[str, str] | None = None) -> ServiceProcess:
+    """An ``fpca serve`` replica that joins the Zenoh router at ``connect`` as a client (no default build), with the
+    deployment's replication key ``key``: the settings of ``tests.support.zenoh_cluster.start_replica`` plus
+    ``FPCA_REPLICATION_KEY``. ``kernel_set``: its store starts with ``default@1`` (:func:`start_with_kernel_set`)."""
+    env = {"FPCA_ROLE": role, "FPCA_ZENOH_MODE": "client", "FPCA_ZENOH_CONNECT": connect, "FPCA_ZENOH_LISTEN": "",
+           "FPCA_BUILD_DEFAULT": "false", "FPCA_REPLICATION_KEY": key, **(extra_env or {})}
+    if primary is not None:
+        env["FPCA_PRIMARY"] = primary.base_url
+    if kernel_set:
+        return start_with_kernel_set(home, data_root, env)
+    return start(home, data_root, env)
+
+
+def metric_value(svc: ServiceProcess, name: str, labels: Mapping[str, str] | None = None) -> float | None:
+    """The value of one sample of ``svc``'s ``/metrics`` (``name`` with exactly ``labels``), None when absent."""
+    with urllib.request.urlopen(f"{svc.base_url}/metrics", timeout=5) as response:  # noqa: S310 - loopback
+        text = response.read().decode()
+    want = "{" + ",".join(f'{k}="{v}"' for k, v in sorted((labels or {}).items())) + "}" if labels else ""
+    for line in text.splitlines():
+        sample, _, value = line.rpartition(" ")
+        if sample == f"{name}{want}":
+            return float(value)
+    return None

@@ -1,9 +1,10 @@
 """Scale-out on loopback: a Zenoh router, a primary A and two mirrors B and C (``fpca serve`` processes that
-join the router as Zenoh clients, each with its own store).
+join the router as Zenoh clients, each with its own store and the deployment's ``FPCA_REPLICATION_KEY``).
 
 - B and C start empty and catch up: they hold A's ``default@1`` with A's number and digest.
 - A version built on A is planned against on B and C (over HTTP, replica by replica) within
-  ``PROPAGATION_BOUND_S``; the measured time is printed. Builds and uploads on a mirror are 409s naming A.
+  ``PROPAGATION_BOUND_S``; the measured time is printed. Builds and uploads on a mirror are 409s naming A. The
+  replicas' own signed messages are never counted as rejected (``fpca_replication_rejected_total`` stays 0).
 - A is SIGKILLed while clients send plans (Zenoh through the router, and HTTP with the three base URLs): the
   clients' retry policy loses no request out of N; N, failures, retries and the latency spike are printed.
 """
@@ -25,8 +26,8 @@ import pytest
 from clients import FpcaApiError, FpcaClient, FpcaZenohClient
 from clients.retry import RetryPolicy
 from tests.support.requests import thesis_task
-from tests.support.service_process import ServiceProcess, http_json, wait_until
-from tests.support.zenoh_cluster import Router, start_replica, start_router
+from tests.support.service_process import ServiceProcess, http_json, metric_value, start_keyed_replica, wait_until
+from tests.support.zenoh_cluster import Router, start_router
 
 PROPAGATION_BOUND_S = 60.0  # stated bound; the measured time is printed (a few hundred ms here)
 N_ZENOH = 600
@@ -53,11 +54,11 @@ def cluster(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterat
     router = start_router(root)
     started: list[ServiceProcess] = []
     try:
-        a = start_replica(root / "a", data_root, router, role="primary", kernel_set=True)
+        a = start_keyed_replica(root / "a", data_root, router.endpoint, role="primary", kernel_set=True)
         started.append(a)
-        b = start_replica(root / "b", data_root, router, role="mirror", primary=a)
+        b = start_keyed_replica(root / "b", data_root, router.endpoint, role="mirror", primary=a)
         started.append(b)
-        c = start_replica(root / "c", data_root, router, role="mirror", primary=a)
+        c = start_keyed_replica(root / "c", data_root, router.endpoint, role="mirror", primary=a)
         started.append(c)
         yield Cluster(router, a, b, c, thesis_task(data_root))
     finally:
@@ -116,6 +117,9 @@ def test_a_version_built_on_the_primary_is_planned_against_on_both_mirrors(clust
     assert on_a is not None
     for mirror in (cluster.b, cluster.c):  # the same kernels give the same plan, to the last bit
         assert plan_on(mirror, 2, cluster.request)["trajectory"] == on_a["trajectory"]  # type: ignore[index]
+    for mirror in (cluster.b, cluster.c):  # A's and the other mirror's signed messages: none rejected
+        for message in ("announcement", "reply"):
+            assert metric_value(mirror, "fpca_replication_rejected_total", {"message": message}) == 0.0, message
     print(f"\nversion built on A planned against on B after {times[cluster.b.base_url]:.3f} s, on C after "
           f"{times[cluster.c.base_url]:.3f} s (bound {PROPAGATION_BOUND_S} s)")
 
