@@ -31,7 +31,7 @@ from fpca.errors import FpcaError
 from fpca.io.arm import ArmSelection
 from fpca.kernel_build import BuildConfig, build_kernel_set
 from fpca.motion import MotionSet
-from service.dataset_files import DatasetError, load_server_side, load_uploaded
+from service.dataset_files import DatasetError, load_server_side, load_uploaded, scrub_paths
 from service.ingest.trials import ingest_motion_set
 from service.recording import analysis_recording_bytes
 from service.schemas import BuildOptions
@@ -77,16 +77,23 @@ def worker_main(conn: Connection) -> None:
         except BrokenPipeError:
             return
         except Exception as exc:  # noqa: BLE001 - reported to the job, never lost
-            conn.send(("failed", job_id, _error_body(exc)))
+            conn.send(("failed", job_id, _error_body(exc, spec)))
 
 
-def _error_body(exc: BaseException) -> dict[str, Any]:
+def _error_body(exc: BaseException, spec: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The job's error: what failed, naming the dataset's files as the client knows them (relative to the data
+    root, or by their uploaded names), never a path of the server."""
+    known: list[tuple[str | None, str]] = [(f.get("path"), f.get("name", "")) for f in (spec or {}).get("files") or ()]
+    known.append(((spec or {}).get("data_root"), ""))
     if isinstance(exc, FpcaError):
-        return {"code": "invalid_request", "message": str(exc), "field": getattr(exc, "field", None) or "dataset"}
+        return {"code": "invalid_request", "message": scrub_paths(str(exc), known),
+                "field": getattr(exc, "field", None) or "dataset"}
     if isinstance(exc, DatasetError):
-        return {"code": exc.code, "message": str(exc), "field": exc.field}
-    return {"code": "internal", "message": f"the build failed unexpectedly: {type(exc).__name__}: {exc} "
-                                           f"({traceback.format_exc(limit=3).splitlines()[-2].strip()})"}
+        return {"code": exc.code, "message": scrub_paths(str(exc), known), "field": exc.field}
+    lines = traceback.format_exc(limit=3).splitlines()
+    where = f" ({lines[-2].strip()})" if len(lines) >= 2 else ""
+    return {"code": "internal", "message": scrub_paths(f"the build failed unexpectedly: {type(exc).__name__}: {exc}"
+                                                       f"{where}", known)}
 
 
 def _files_digest(paths: Iterable[Path]) -> str:

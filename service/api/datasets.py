@@ -6,11 +6,14 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Path, Request
 from fastapi.responses import Response
+from starlette.concurrency import run_in_threadpool
 from starlette.datastructures import UploadFile
 
 from service.api.deps import ServiceDep, require_token, service
 from service.api.errors import ERROR_RESPONSES
+from service.core.datasets import service_error
 from service.core.errors import ServiceError
+from service.dataset_files import DatasetError, UploadFolder
 from service.schemas import DatasetList, DatasetOut, IngestDatasetOut
 from service.store import StoreError
 
@@ -25,36 +28,53 @@ UPLOAD_BODY = {"requestBody": {"required": True, "content": {"multipart/form-dat
              responses={k: ERROR_RESPONSES[k] for k in (400, 401, 403, 413, 422)},
              summary="upload recordings (.bvh, .bvh.gz, glove .csv, .mat) as one dataset")
 async def upload(request: Request) -> Response:
+    """The token is checked before the body is read (a dependency), the body is bounded while it arrives
+    (:class:`service.api.limits.BodyLimit`), its files are written to a temporary folder off the event loop
+    (names, count and sizes checked as they are written), and the recordings are checked in a child process
+    bounded in time and memory (:meth:`service.core.datasets.Datasets.add`), off the event loop too."""
     svc = service(request)
     limits = svc.settings
-    declared = request.headers.get("content-length")
-    if declared is not None and declared.isdigit() and int(declared) > limits.max_upload_bytes + 1024 * 1024:
-        raise ServiceError(413, "too_large", f"upload of {declared} bytes; at most {limits.max_upload_bytes}",
-                           field="files")
     if not request.headers.get("content-type", "").startswith("multipart/form-data"):
         raise ServiceError(422, "invalid_request", "send the recordings as multipart/form-data, field 'files'",
                            field="files")
+    folder = svc.datasets.folder()  # (a mirror refuses before the body is read)
     try:
-        form = await request.form(max_files=limits.max_upload_files + 1, max_fields=100)
-    except Exception as exc:  # noqa: BLE001 - starlette raises several types for bad multipart bodies
-        status = 413 if "Too many" in str(exc) else 400
-        raise ServiceError(status, "too_large" if status == 413 else "malformed_body",
-                           f"the multipart body cannot be read: {exc}", field="files") from None
-    files: list[tuple[str, bytes]] = []
-    try:
-        for item in form.getlist("files"):
-            if not isinstance(item, UploadFile):
+        try:
+            form = await request.form(max_files=limits.max_upload_files + 1, max_fields=100)
+        except ServiceError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - starlette raises several types for bad multipart bodies
+            status = 413 if "Too many" in str(exc) else 400
+            raise ServiceError(status, "too_large" if status == 413 else "malformed_body",
+                               f"the multipart body cannot be read: {exc}", field="files") from None
+        try:
+            unknown = sorted(set(form.keys()) - {"files"})
+            if unknown:
+                raise ServiceError(422, "invalid_request", f"unknown form field(s) {unknown}; send 'files'",
+                                   field=unknown[0])
+            items = form.getlist("files")
+            if not all(isinstance(item, UploadFile) for item in items):
                 raise ServiceError(422, "invalid_request", "field 'files' must hold files, not text", field="files")
-            data = await item.read(limits.max_upload_file_bytes + 1)
-            files.append((item.filename or "", data))
+            await run_in_threadpool(_write, folder, [item for item in items if isinstance(item, UploadFile)])
+        finally:
+            await form.close()
+        dataset = await run_in_threadpool(svc.datasets.add, folder)
     finally:
-        await form.close()
-    unknown = sorted(set(form.keys()) - {"files"})
-    if unknown:
-        raise ServiceError(422, "invalid_request", f"unknown form field(s) {unknown}; send 'files'", field=unknown[0])
-    dataset = svc.datasets.add(files)
+        await run_in_threadpool(folder.close)
     return Response(dataset.model_dump_json(), status_code=201, media_type="application/json",
                     headers={"Location": f"/v1/datasets/{dataset.id}"})
+
+
+def _write(folder: UploadFolder, items: list[UploadFile]) -> None:
+    """Each uploaded file into ``folder`` (checked as it is written), its spooled copy closed at once."""
+    try:
+        for item in items:
+            try:
+                folder.add(item.filename or "", item.file)
+            finally:
+                item.file.close()
+    except DatasetError as exc:
+        raise service_error(exc) from None
 
 
 @router.get("/v1/datasets", response_model=DatasetList)

@@ -1,9 +1,13 @@
 """Uploaded recordings become a build's motion set with the arm and side its options name (a rig with two
-plausible right arms: tests/data/rigs/ambiguous.bvh; finding arms in rigs: tests/fpca/io/test_rigs.py)."""
+plausible right arms: tests/data/rigs/ambiguous.bvh; finding arms in rigs: tests/fpca/io/test_rigs.py), and the
+check of an upload is bounded: in frames per recording, in time and in memory (a child process,
+service.dataset_files.check_isolated)."""
 
 from __future__ import annotations
 
+import gzip
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -31,3 +35,84 @@ def test_a_build_reads_the_arm_and_side_its_options_name(tmp_path: Path) -> None
         load_uploaded(files, lambda _sha: RIGS / "ambiguous.bvh", None, None, _arm(BuildOptions()))
     with pytest.raises(ValueError, match="side"):
         BuildOptions.model_validate({"side": "middle"})
+
+
+# ------------------------------------------------------------------------------------------ bounded checks
+
+
+def long_bvh(source: Path, n_frames: int, declared: int | None = None) -> bytes:
+    """A valid ``.bvh.gz`` of ``n_frames`` frames: the hierarchy of a real recording (``source``, a ``.bvh.gz``)
+    and its frames repeated; ``declared`` (default ``n_frames``) is the header's frame count."""
+    text = gzip.decompress(source.read_bytes()).decode()
+    head, _, motion = text.partition("MOTION")
+    frames = motion.strip().splitlines()[2:]
+    body = "\n".join(frames[i % len(frames)] for i in range(n_frames))
+    frame_time = motion.strip().splitlines()[1].partition(":")[2].strip()
+    count = declared if declared is not None else n_frames
+    doc = f"{head}MOTION\nFrames:\t{count}\nFrame Time:\t{frame_time}\n{body}\n"
+    return gzip.compress(doc.encode(), 6)
+
+
+def tiny_bvh(n_frames: int) -> bytes:
+    """A BVH of one joint and three channels (a few bytes a frame: how 940,000 frames fit in 326 KB)."""
+    lines = ["HIERARCHY", "ROOT Hips", "{", "\tOFFSET 0 0 0", "\tCHANNELS 3 Xposition Yposition Zposition",
+             "\tEnd Site", "\t{", "\t\tOFFSET 0 1 0", "\t}", "}", "MOTION", f"Frames:\t{n_frames}",
+             "Frame Time:\t0.0333333"]
+    return gzip.compress(("\n".join(lines) + "\n" + "0 0 0\n" * n_frames).encode(), 9)
+
+
+@pytest.fixture(scope="module")
+def bandai_file(data_root: Path) -> Path:
+    from fpca.datasets.bandai import list_bandai
+
+    return list_bandai(data_root, styles=["normal"])[0].path
+
+
+def _upload_folder(settings: Any, files: list[tuple[str, bytes]]) -> Any:
+    from service.dataset_files import UploadFolder
+
+    folder = UploadFolder(settings)
+    for name, data in files:
+        folder.add_bytes(name, data)
+    return folder
+
+
+def test_a_recording_of_too_many_frames_is_refused_before_it_is_parsed(tmp_path: Path) -> None:
+    from service.dataset_files import MAX_UPLOAD_FRAMES, DatasetError, check_isolated
+    from service.settings import Settings
+
+    settings = Settings(home=tmp_path, host="127.0.0.1", token=None)
+    attack = tiny_bvh(940_000)
+    assert len(attack) < 400_000  # within every byte limit
+    for name, data in (("attack.bvh.gz", attack), ("lying.bvh", b"".join(  # a header that declares too many
+            [gzip.decompress(tiny_bvh(10)).replace(b"Frames:\t10", f"Frames:\t{MAX_UPLOAD_FRAMES + 1}".encode())])),
+                       ("rows.csv", b"t,a\n" + b"0.1,2\n" * (MAX_UPLOAD_FRAMES + 5))):
+        with _upload_folder(settings, [(name, data)]) as folder, pytest.raises(DatasetError) as caught:
+            check_isolated(folder)
+        assert caught.value.status == 413 and caught.value.field == "files", (name, caught.value)
+        assert str(caught.value).startswith(f"{name}: ") and str(MAX_UPLOAD_FRAMES) in str(caught.value)
+    with _upload_folder(settings, [("small.bvh.gz", tiny_bvh(1000))]) as folder:
+        check_isolated(folder)  # within the limit: a readable recording (its arm is chosen at the build)
+
+
+def test_a_check_past_its_deadline_or_memory_is_stopped_and_names_the_file(tmp_path: Path, bandai_file: Path,
+                                                                          monkeypatch: pytest.MonkeyPatch) -> None:
+    import service.dataset_files as files
+    from service.settings import Settings
+
+    big = long_bvh(bandai_file, 20_000)  # 26 MB of BVH text: about a second and 200 MB to parse
+    settings = Settings(home=tmp_path, host="127.0.0.1", token=None, upload_timeout_s=0.05,
+                        max_upload_file_bytes=len(big) + 1)
+    with _upload_folder(settings, [("long.bvh.gz", big)]) as folder, pytest.raises(files.DatasetError) as caught:
+        files.check_isolated(folder)
+    assert caught.value.status == 413 and str(caught.value).startswith("long.bvh.gz: "), caught.value
+    assert "longer than 0.05 s" in str(caught.value) and "FPCA_UPLOAD_TIMEOUT_S" in str(caught.value)
+    monkeypatch.setattr(files, "CHECK_MEMORY_BYTES", 64 << 20)
+    settings = settings.model_copy(update={"upload_timeout_s": 120.0})
+    with _upload_folder(settings, [("long.bvh.gz", big)]) as folder, pytest.raises(files.DatasetError) as caught:
+        files.check_isolated(folder)
+    assert caught.value.status == 413 and str(caught.value).startswith("long.bvh.gz: "), caught.value
+    assert "64 MiB" in str(caught.value)
+    monkeypatch.setattr(files, "CHECK_MEMORY_BYTES", 2 << 30)
+    with _upload_folder(settings, [("long.bvh.gz", big)]) as folder:
+        files.check_isolated(folder)  # the same file, within both bounds
