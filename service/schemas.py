@@ -36,6 +36,9 @@ from pydantic import (
 API_PREFIX = "/v1"
 NAME_PATTERN = r"^[A-Za-z0-9._-]{1,100}$"
 NAME_RE = re.compile(NAME_PATTERN)
+# kernel-set names: lower case, a letter or digit first (never "." or ".."), at most 64 characters
+KERNEL_SET_NAME_PATTERN = r"^[a-z0-9][a-z0-9._-]{0,63}$"
+KERNEL_SET_NAME_RE = re.compile(KERNEL_SET_NAME_PATTERN)
 
 Number = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]

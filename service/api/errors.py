@@ -8,6 +8,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import Response
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.requests import ClientDisconnect
 from starlette.routing import Match
 
 from service.core.errors import ServiceError, field_path, from_store_error
@@ -22,8 +23,8 @@ ERROR_RESPONSES: dict[int | str, dict[str, object]] = {
         (422, "invalid request, including requests valid by the schema that the kernel set cannot take (wrong "
               "number of values for its DOF, infeasible constraints)"))}
 CODES = {400: "malformed_json", 401: "unauthorized", 403: "forbidden", 404: "not_found", 405: "method_not_allowed",
-         409: "conflict", 413: "too_large", 415: "unsupported_media_type", 422: "invalid_request",
-         503: "unavailable"}
+         408: "request_timeout", 409: "conflict", 413: "too_large", 415: "unsupported_media_type",
+         422: "invalid_request", 503: "unavailable"}
 
 
 def error_response(status: int, code: str, message: str, field: str | None = None,
@@ -71,6 +72,10 @@ def install(app: FastAPI) -> None:
         if exc.status_code == 405:  # every method of the path, not just those of the first route matched
             headers["Allow"] = ", ".join(allowed_methods(request))
         return error_response(exc.status_code, code, str(exc.detail), headers=headers or None)
+
+    @app.exception_handler(ClientDisconnect)
+    async def _gone(_: Request, __: ClientDisconnect) -> Response:  # the client left (or was cut off: too slow)
+        return error_response(400, "malformed_body", "the client disconnected before sending the whole request")
 
     @app.exception_handler(Exception)
     async def _unexpected(request: Request, exc: Exception) -> Response:

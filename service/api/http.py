@@ -12,13 +12,14 @@ from fastapi.openapi.utils import get_openapi
 
 import fpca
 from service.api import datasets, errors, health, ingest, jobs, kernel_sets
+from service.api.limits import BodyLimit
 from service.api.links import add_links
 from service.api.metrics import MetricsMiddleware
 from service.metrics import Metrics
-from service.schemas import BuildRequestIn, ClassifyRequestIn, PlanRequestIn
+from service.schemas import BuildRequestIn, ClassifyRequestIn, IngestTrialIn, PlanRequestIn
 
 Lifespan = Callable[[FastAPI], AbstractAsyncContextManager[None]]
-BODY_MODELS = (PlanRequestIn, ClassifyRequestIn, BuildRequestIn)
+BODY_MODELS = (PlanRequestIn, ClassifyRequestIn, BuildRequestIn, IngestTrialIn)
 
 
 def http_app(lifespan: Lifespan, metrics: Metrics) -> FastAPI:
@@ -31,6 +32,7 @@ def http_app(lifespan: Lifespan, metrics: Metrics) -> FastAPI:
     for module in (health, kernel_sets, jobs, datasets, ingest):
         app.include_router(module.router)
     app.state.metrics = metrics
+    app.add_middleware(BodyLimit)  # bodies counted while they arrive (inside the metrics: 413s are counted)
     app.add_middleware(MetricsMiddleware, metrics=metrics)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Depends, Path, Query
+from fastapi import APIRouter, Depends, Path, Query, Request
 from fastapi.responses import Response
+from starlette.concurrency import run_in_threadpool
 
-from service.api.deps import ServiceDep, json_body, require_token
+from service.api.deps import ServiceDep, json_body, require_token, service
 from service.api.errors import ERROR_RESPONSES
 from service.core.errors import not_found, require_primary
-from service.schemas import NAME_PATTERN, IngestDatasetOut, IngestTrialIn, TrialFramesOut, TrialOut
+from service.schemas import NAME_PATTERN, IngestDatasetOut, TrialFramesOut, TrialOut
 
 router = APIRouter(prefix="/v1/datasets", tags=["ingest"])
 DatasetArg = Annotated[str, Path(pattern=NAME_PATTERN, description="an ingest dataset's name (or sealed id)")]
@@ -32,13 +33,18 @@ def trial(dataset: DatasetArg, trial: TrialArg, svc: ServiceDep,
     return Response(body, media_type=media)
 
 
-@router.post("/{dataset}/trials", status_code=201, response_model=TrialOut,
-             dependencies=[Depends(require_token), Depends(json_body)],
+@router.post("/{dataset}/trials", status_code=201, response_model=TrialOut, dependencies=[Depends(require_token)],
+             openapi_extra={"requestBody": {"required": True, "content": {"application/json": {"schema": {
+                 "$ref": "#/components/schemas/IngestTrialIn"}}}}},
              responses={k: ERROR_RESPONSES[k] for k in (400, 401, 403, 409, 413, 422)},
              summary="a whole trial in one request (the stream's start document and its frames); classified")
-def post_trial(dataset: DatasetArg, doc: IngestTrialIn, svc: ServiceDep) -> Response:
+async def post_trial(request: Request, dataset: DatasetArg) -> Response:
+    """The token first (a dependency), then the role, then the body: read (bounded), parsed and stored off the
+    event loop."""
+    svc = service(request)
     require_primary(svc.settings)  # trials are stored where builds run
-    out = svc.ingest.post_trial(dataset, doc.model_dump(by_alias=True, exclude_unset=True))
+    body = await json_body(request)
+    out = await run_in_threadpool(svc.ingest.post_trial, dataset, body)
     return Response(out.model_dump_json(by_alias=True), status_code=201, media_type="application/json",
                     headers={"Location": f"/v1/datasets/{dataset}/trials/{out.trial}"})
 

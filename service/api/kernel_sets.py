@@ -13,13 +13,14 @@ from typing import Annotated
 
 from fastapi import APIRouter, Depends, Path, Request
 from fastapi.responses import Response
+from starlette.concurrency import run_in_threadpool
 from starlette.routing import Route
 
-from service.api.deps import ServiceDep, json_body, require_token, service
+from service.api.deps import ServiceDep, json_body, may_write, require_token, service
 from service.api.errors import ERROR_RESPONSES
 from service.core.errors import ServiceError
 from service.schemas import (
-    NAME_PATTERN,
+    KERNEL_SET_NAME_PATTERN,
     ClassifyResultOut,
     JobAccepted,
     JobRef,
@@ -31,10 +32,12 @@ from service.schemas import (
 
 router = APIRouter(prefix="/v1/kernel-sets", tags=["kernel sets"])
 VERSION_PATTERN = r"^([0-9]{1,9}|latest)$"
-NameArg = Annotated[str, Path(pattern=NAME_PATTERN, description="kernel set name")]
+NameArg = Annotated[str, Path(pattern=KERNEL_SET_NAME_PATTERN, description="kernel set name: lower-case letters, "
+                                                                         "digits, `.`, `_`, `-`; a letter or digit "
+                                                                         "first; at most 64")]
 VersionArg = Annotated[str, Path(pattern=VERSION_PATTERN, description="a version number or `latest`")]
 JSON = "application/json"
-_PATH_PARAMS = (("name", re.compile(NAME_PATTERN)), ("version", re.compile(VERSION_PATTERN)))
+_PATH_PARAMS = (("name", re.compile(KERNEL_SET_NAME_PATTERN)), ("version", re.compile(VERSION_PATTERN)))
 
 
 def _body(model: str) -> dict[str, object]:
@@ -83,8 +86,11 @@ async def plan(request: Request, name: NameArg, version: VersionArg) -> Response
 
 
 async def _plan(request: Request, name: str, version: str) -> Response:
+    """``record: true`` writes a recording to the store: it needs the token when one is configured (checked
+    only then: a header lookup and a constant-time comparison)."""
     svc = service(request)
-    outcome = svc.plans.answer(name, version, await json_body(request))
+    writes = may_write(request, svc.settings.token)
+    outcome = svc.plans.answer(name, version, await json_body(request), may_write=writes)
     data = outcome if isinstance(outcome, bytes) else await asyncio.wrap_future(outcome)
     return Response(data, media_type=JSON)
 
@@ -95,7 +101,7 @@ async def _plan_route(request: Request) -> Response:
     request.scope["route"] = PLAN_ROUTE  # the metrics' route label
     params = request.path_params
     for key, pattern in _PATH_PARAMS:
-        if not pattern.match(params[key]):
+        if not pattern.fullmatch(params[key]):
             raise ServiceError(422, "invalid_request", f"path.{key}: String should match pattern "
                                                        f"'{pattern.pattern}'", field=f"path.{key}")
     return await _plan(request, params["name"], params["version"])
@@ -122,7 +128,7 @@ async def classify(request: Request, name: NameArg, version: VersionArg) -> Resp
              summary="build a new version from a dataset (a job)")
 async def build(request: Request, name: NameArg) -> Response:
     svc = service(request)
-    job = svc.builds.submit(name, await json_body(request))
+    job = await run_in_threadpool(svc.builds.submit, name, await json_body(request))  # (it lists the dataset)
     url = f"/v1/jobs/{job.id}"
     body = JobAccepted(job=JobRef(id=job.id, url=url))
     return Response(body.model_dump_json(), status_code=202, media_type=JSON, headers={"Location": url})

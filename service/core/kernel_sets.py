@@ -13,10 +13,27 @@ from service.core.errors import ServiceError, from_store_error, invalid, not_fou
 from service.core.events import Events
 from service.core.models import Models
 from service.core.wire import ref_of
-from service.schemas import NAME_RE, ClassSummary, KernelSetList, KernelSetSummary, KernelSetVersionOut, VersionList
+from service.schemas import (
+    KERNEL_SET_NAME_RE,
+    NAME_RE,
+    ClassSummary,
+    KernelSetList,
+    KernelSetSummary,
+    KernelSetVersionOut,
+    VersionList,
+)
 from service.store import Store, StoreError, VersionRow
 
 MAX_VERSION = 2**63  # beyond SQLite's integers (a Zenoh key has no length limit): no such version
+
+
+def check_kernel_set_name(name: str) -> None:
+    """422 naming ``name`` unless it is a name a new kernel set may have (``[a-z0-9][a-z0-9._-]{0,63}``: never
+    ``.`` or ``..``). Names stored before the rule stay readable (:meth:`KernelSets.resolve` reads
+    ``[A-Za-z0-9._-]{1,100}``)."""
+    if not KERNEL_SET_NAME_RE.fullmatch(name):
+        raise invalid(f"kernel set names are 1 to 64 characters of a-z, 0-9, '.', '_', '-', starting with a "
+                      f"letter or digit; got {name[:80]!r}", field="name")
 
 
 class KernelSets:
@@ -138,6 +155,7 @@ class KernelSets:
         """Store a serialised kernel set (``KernelSet.to_bytes``) as a new version and announce it, without
         parsing it here: a build worker sends it ready, and the digest is checked when the version is first
         loaded (:meth:`kernel_set_of`), so a build's end holds the GIL for a file write, not for a 1.6 MB parse."""
+        check_kernel_set_name(name)
         blob = self.store.put_blob(data, "kernel-set")
         row = self.store.create_version(name, digest, blob, provenance, summary)
         self.announce(row)

@@ -75,10 +75,10 @@ def test_binds_loopback_by_default_and_refuses_another_address_without_a_token(c
 
 def test_mutating_calls_need_the_token_compared_in_constant_time(client: TestClient,
                                                                  monkeypatch: pytest.MonkeyPatch) -> None:
-    compared: list[tuple[str, str]] = []
+    compared: list[tuple[bytes, bytes]] = []
     real = hmac.compare_digest
 
-    def spy(a: str, b: str) -> bool:
+    def spy(a: bytes, b: bytes) -> bool:  # bytes: a token outside ASCII is compared too (a 403, not a TypeError)
         compared.append((a, b))
         return real(a, b)
 
@@ -97,7 +97,7 @@ def test_mutating_calls_need_the_token_compared_in_constant_time(client: TestCli
         assert r.status_code == 401
         r = client.request(method, path, headers=AUTH, **kwargs)
         assert r.status_code not in (401, 403), (path, r.text)  # past the token (then 404, 422, 503 ...)
-    assert (f"{TOKEN}x", TOKEN) in compared and (TOKEN, TOKEN) in compared
+    assert (f"{TOKEN}x".encode(), TOKEN.encode()) in compared and (TOKEN.encode(), TOKEN.encode()) in compared
     assert client.get("/v1/kernel-sets").status_code == 200  # reads need no token
 
 
