@@ -1,6 +1,7 @@
 """One service process as an ASGI app: :func:`create_app` builds the :class:`~service.core.service.Service` from
 the settings when the app starts (the lifespan), opens the Zenoh node over the same service, builds the
-``default`` kernel set on first start, and closes all of it when the app stops. ``fpca serve`` runs it with
+``default`` kernel set on first start (``/v1/ready`` answers 503 until it exists:
+:class:`service.api.health.DefaultBuild`), and closes all of it when the app stops. ``fpca serve`` runs it with
 uvicorn; a test gets a whole service from ``create_app(settings)``."""
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
+from service.api.health import DefaultBuild
 from service.api.http import http_app
 from service.core.service import Service, build_service
 from service.metrics import Metrics
@@ -38,8 +40,10 @@ def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, z
             if settings.zenoh_enabled if zenoh_enabled is None else zenoh_enabled:
                 node = ZenohNode(svc, metrics)
                 node.open()
-            if (settings.build_default if build_default is None else build_default) and svc.jobs is not None:
-                _build_default(svc)
+            app.state.default_build = None
+            if (settings.build_default if build_default is None else build_default) and svc.jobs is not None \
+                    and settings.role == "primary":
+                app.state.default_build = _build_default(svc)
             yield
         finally:
             if node is not None:
@@ -49,14 +53,19 @@ def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, z
     return http_app(lifespan, metrics)
 
 
-def _build_default(svc: Service) -> None:
+def _build_default(svc: Service) -> DefaultBuild:
     """On first start (no ``default`` kernel set yet), build it from the default server-side dataset."""
     settings = svc.settings
+    pending = DefaultBuild(settings.default_kernel_set)
     if svc.store.version(settings.default_kernel_set) is not None:
-        return  # (a build a previous run left unfinished reads interrupted by now: build again)
+        pending.done = True
+        return pending  # (a build a previous run left unfinished reads interrupted by now: build again)
     try:
         job = svc.builds.submit(settings.default_kernel_set, {"dataset": settings.default_dataset})
-    except Exception as exc:  # noqa: BLE001 - a missing data root must not stop the service
+    except Exception as exc:  # noqa: BLE001 - a missing data root must not stop the service (readiness says why)
         log.warning("not building the default kernel set: %s", exc)
-        return
+        pending.error = str(exc)
+        return pending
     log.info("building the default kernel set from %s (job %s)", settings.default_dataset, job.id)
+    pending.job = job.id
+    return pending

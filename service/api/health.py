@@ -1,16 +1,52 @@
-"""Liveness, readiness and Prometheus metrics."""
+"""Liveness, readiness and Prometheus metrics.
+
+Ready means the service can do what it was started to do: its store opens, Zenoh is up (when enabled), and, in
+a primary that builds the ``default`` kernel set on first start, that version exists (until then ``default``
+cannot be planned: 503, the detail naming the build's job and stage, or why it failed).
+"""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
 
 import fpca
 from service.api.deps import ServiceDep, service
+from service.core.service import Service
 from service.metrics import MEDIA_TYPE
 from service.schemas import Health, Ready
 
 router = APIRouter(tags=["health"])
+
+
+@dataclass
+class DefaultBuild:
+    """The ``default`` kernel set this process builds on first start (``app.state.default_build``): ``job`` its
+    build, ``error`` why none could be submitted; ``done`` once the version exists."""
+
+    name: str
+    job: str | None = None
+    error: str | None = None
+    done: bool = False
+
+    def problem(self, svc: Service) -> str | None:
+        """Why ``default`` cannot be planned yet, or None once its version exists."""
+        if self.done or svc.store.version(self.name) is not None:
+            self.done = True
+            return None
+        if self.error is not None:
+            return f"kernel set {self.name!r} could not be built: {self.error}"
+        found = svc.store.job(self.job) if self.job is not None else None
+        if found is None:
+            return f"kernel set {self.name!r} does not exist yet"
+        if found["state"] in ("queued", "running"):
+            return (f"building kernel set {self.name!r} (job {self.job}: {found['state']}, {found.get('stage') or '-'}"
+                    f", {float(found.get('progress') or 0.0):.0%})")
+        error = (found.get("error") or {}).get("message", "")
+        return f"kernel set {self.name!r} was not built: job {self.job} {found['state']}" + (f": {error}" if error
+                                                                                          else "")
 
 
 @router.get("/v1/health", response_model=Health, summary="liveness")
@@ -18,9 +54,11 @@ async def health(svc: ServiceDep) -> Health:  # async: no thread-pool hop for th
     return Health(status="ok", version=fpca.__version__, node=svc.settings.node_id)
 
 
-@router.get("/v1/ready", response_model=Ready, summary="readiness: the store is open and Zenoh is up",
+@router.get("/v1/ready", response_model=Ready,
+            summary="readiness: the store is open, Zenoh is up, and the default kernel set exists (when this "
+                    "process builds it)",
             responses={503: {"model": Ready, "description": "not ready"}})
-def ready(svc: ServiceDep) -> Response:
+def ready(request: Request, svc: ServiceDep) -> Response:
     problems = []
     try:
         svc.store.names()
@@ -32,8 +70,12 @@ def ready(svc: ServiceDep) -> Response:
     zenoh_ok = svc.status.zenoh_up or not svc.settings.zenoh_enabled
     if not zenoh_ok:
         problems.append("zenoh session is not open")
-    body = Ready(ready=store_ok and zenoh_ok, store=store_ok, zenoh=zenoh_ok, role=svc.settings.role,
-                 detail="; ".join(problems))
+    pending: DefaultBuild | None = getattr(request.app.state, "default_build", None)
+    default = pending.problem(svc) if pending is not None and store_ok else None
+    if default is not None:
+        problems.append(default)
+    body = Ready(ready=store_ok and zenoh_ok and default is None, store=store_ok, zenoh=zenoh_ok,
+                 role=svc.settings.role, detail="; ".join(problems))
     return Response(body.model_dump_json(), status_code=200 if body.ready else 503, media_type="application/json")
 
 

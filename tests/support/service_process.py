@@ -9,7 +9,8 @@ own process group.
     finally:
         svc.stop()                                      # SIGTERM, then SIGKILL of the whole group
 
-``start_with_kernel_set`` starts it over a store that already holds ``default@1``; ``store_check`` runs the
+``start_live`` returns as soon as it answers ``/v1/health`` (before it is ready); ``start_with_kernel_set`` starts
+it over a store that already holds ``default@1``; ``store_check`` runs the
 store's integrity check on a home in another process. The module-scoped fixtures ``served_default`` and
 ``served_kernel_set`` (``tests/conftest.py``) wrap these. No pytest here: ``bench/`` starts its services with it.
 """
@@ -147,6 +148,20 @@ def start(home: Path | str, data_root: Path | str | None, extra_env: Mapping[str
     settings (``FPCA_TOKEN``, ``FPCA_BUILD_DEFAULT=false``, ...). Retries on other ports when one was taken
     between choosing it and binding it. ``preexec`` runs in the child before ``fpca serve`` (e.g. a file-size
     limit: a full disk)."""
+    return _start(home, data_root, extra_env, "/v1/ready", ready_timeout=ready_timeout, attempts=attempts,
+                  preexec=preexec)
+
+
+def start_live(home: Path | str, data_root: Path | str | None, extra_env: Mapping[str, str] | None = None, *,
+               timeout: float = 120.0) -> ServiceProcess:
+    """As :func:`start`, but returns once ``/v1/health`` answers 200 (the process serves; it may not be ready:
+    its ``default`` kernel set may still be building)."""
+    return _start(home, data_root, extra_env, "/v1/health", ready_timeout=timeout)
+
+
+def _start(home: Path | str, data_root: Path | str | None, extra_env: Mapping[str, str] | None, answers: str, *,
+           ready_timeout: float = 120.0, attempts: int = 3,
+           preexec: Callable[[], None] | None = None) -> ServiceProcess:
     home = Path(home)
     home.mkdir(parents=True, exist_ok=True)
     failure = ""
@@ -172,13 +187,13 @@ def start(home: Path | str, data_root: Path | str | None, extra_env: Mapping[str
                              live_url=f"rerun+http://127.0.0.1:{live_port}/proxy", process=process,
                              home=home, log_path=log_path, env=env, started_at=started_at)
         try:
-            ready_url = f"{svc.base_url}/v1/ready"
+            ready_url = f"{svc.base_url}{answers}"
 
             def is_ready(url: str = ready_url) -> bool:
                 return http_json(url, timeout=2.0)[0] == 200
 
-            wait_until(is_ready, ready_timeout, interval=0.1, message=f"fpca serve ready on {svc.base_url}",
-                       process=process)
+            wait_until(is_ready, ready_timeout, interval=0.1, message=f"fpca serve answering {answers} on "
+                                                                        f"{svc.base_url}", process=process)
             return svc
         except AssertionError as exc:
             text = svc.log()
@@ -233,6 +248,22 @@ def store_check(home: Path) -> subprocess.CompletedProcess[str]:
                            "problems = check_store(sys.argv[1]); print('\\n'.join(problems)); "
                            "sys.exit(1 if problems else 0)", str(home)],
                           capture_output=True, text=True, timeout=300, cwd=PROJECT_ROOT)
+
+
+def memory_kib(process: subprocess.Popen[bytes], field: str = "VmRSS") -> int:
+    """A memory figure of a running process (``VmRSS``, ``VmHWM`` its peak since the last
+    :func:`reset_peak_memory`, ...), in KiB, from ``/proc/<pid>/status`` (Linux)."""
+    for line in Path(f"/proc/{process.pid}/status").read_text().splitlines():
+        if line.startswith(f"{field}:"):
+            return int(line.split()[1])
+    raise KeyError(f"{field} not in /proc/{process.pid}/status")
+
+
+def reset_peak_memory(process: subprocess.Popen[bytes]) -> int:
+    """Reset the process's peak resident size (``VmHWM``) to its current one (``/proc/<pid>/clear_refs``, Linux
+    4.0+); returns that size in KiB."""
+    Path(f"/proc/{process.pid}/clear_refs").write_text("5")
+    return memory_kib(process, "VmRSS")
 
 
 # ------------------------------------------------------------------ replicas with the deployment's key
