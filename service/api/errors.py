@@ -34,6 +34,20 @@ def error_response(status: int, code: str, message: str, field: str | None = Non
                     headers=headers)
 
 
+def without_paths(request: Request, error: ServiceError) -> bytes:
+    """The error's body, the store's and the data root's folders named by their settings (``FPCA_HOME``,
+    ``FPCA_DATA``) rather than their paths on the server (a full disk or a corrupt blob names the store)."""
+    service = getattr(request.app.state, "service", None)
+    message = error.body.message
+    if service is not None and "/" in message:
+        for folder, name in ((service.settings.home, "FPCA_HOME"), (service.settings.data, "FPCA_DATA")):
+            if folder and str(folder) in message:
+                message = message.replace(str(folder), name)
+        if message != error.body.message:
+            return error.body.model_copy(update={"message": message}).model_dump_json(exclude_none=True).encode()
+    return error.json_bytes()
+
+
 def allowed_methods(request: Request) -> list[str]:
     """The methods the app's routes accept on this request's path."""
     methods: set[str] = set()
@@ -48,14 +62,15 @@ def allowed_methods(request: Request) -> list[str]:
 
 def install(app: FastAPI) -> None:
     @app.exception_handler(ServiceError)
-    async def _service_error(_: Request, exc: ServiceError) -> Response:
+    async def _service_error(request: Request, exc: ServiceError) -> Response:
         headers = {"WWW-Authenticate": "Bearer"} if exc.status == 401 else None
-        return Response(exc.json_bytes(), status_code=exc.status, media_type="application/json", headers=headers)
+        return Response(without_paths(request, exc), status_code=exc.status, media_type="application/json",
+                        headers=headers)
 
     @app.exception_handler(StoreError)
-    async def _store_error(_: Request, exc: StoreError) -> Response:  # a full disk (507), a corrupt blob (500)
+    async def _store_error(request: Request, exc: StoreError) -> Response:  # a full disk (507), a corrupt blob (500)
         error = from_store_error(exc)
-        return Response(error.json_bytes(), status_code=error.status, media_type="application/json")
+        return Response(without_paths(request, error), status_code=error.status, media_type="application/json")
 
     @app.exception_handler(RequestValidationError)
     async def _validation(_: Request, exc: RequestValidationError) -> Response:

@@ -345,3 +345,14 @@ def test_not_ready_while_the_default_kernel_set_cannot_be_built(tmp_path: Path, 
         assert "'default'" in r.json()["detail"] and "nosuch" in r.json()["detail"], r.text
         no_server_path(r.text, data_root)
         assert c.get("/v1/health").status_code == 200  # alive, not ready
+
+
+def test_store_failures_name_the_store_by_its_setting_not_its_path(tmp_path: Path, kernel_set: KernelSet) -> None:
+    with make_client(tmp_path / "home", None) as c:
+        svc = c.app.state.service  # type: ignore[attr-defined]
+        row = svc.kernel_sets.create("raise", kernel_set, {"dataset": "test"})
+        svc.store.blob_path(row.blob).unlink()  # the blob is gone (a disk that lost it)
+        r = c.get("/v1/kernel-sets/raise/versions/1/kernel-set.npz")
+        assert r.status_code == 500 and r.json()["code"] == "corrupt", r.text
+        assert "FPCA_HOME" in r.json()["message"], r.text
+        no_server_path(r.text, tmp_path)
