@@ -151,7 +151,10 @@ class Recorder:
             stored[(t.dataset, t.trial)] = seq + len(frames)
         for (dataset, trial), n in stored.items():
             self.emit(f"{ROOT}/events/ingest/{dataset}/{trial}", {"dataset": dataset, "trial": trial, "stored": n})
-        self._live.send(self.live, ended)
+        try:
+            self._live.send(self.live, ended)
+        except Exception:  # noqa: BLE001 - the live view is best effort: the frames are stored whatever it does
+            log.exception("showing ingested frames live failed")
 
     def end(self, t: OpenTrial, complete: bool, reason: str | None = None,
             last: list[tuple[int, np.ndarray]] | None = None) -> TrialEventOut:
@@ -194,6 +197,11 @@ class Recorder:
             return TrialClassification(error=exc.body)
         except (FpcaError, ValueError) as exc:
             return TrialClassification(error=ErrorBody(code="invalid_request", message=str(exc)))
+        except Exception as exc:  # noqa: BLE001 - a bug: the trial stays complete, its classification says so
+            log.exception("classifying trial %s/%s failed", row.dataset, row.trial)
+            return TrialClassification(error=ErrorBody(code="internal", message=f"classifying failed "
+                                                                                f"({type(exc).__name__}); see the "
+                                                                                "service log"))
         return TrialClassification(label=found.label, distances=found.distances, scores=found.scores,
                                    outlier=found.outlier, kernel_set=found.kernel_set)
 

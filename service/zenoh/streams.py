@@ -11,14 +11,21 @@ frames or end before a start                reported (``no_start``); nothing sto
 a start on a key used before                reported (``conflict``); the earlier trial is untouched
 a bad start (fields, skeleton, token)       reported (``invalid_request`` / ``unauthorized`` / ``forbidden``)
 a frame with the wrong number of values,    reported; the trial stops as ``incomplete`` with what arrived
-NaN or inf, a malformed or oversized
-message during a trial
+NaN or inf, a number beyond float64 (a
+whole number like 10^400), a malformed,
+too deeply nested or oversized message
+during a trial
 a duplicated ``seq`` (already stored)       reported (``duplicate_seq``); the copy is dropped, the trial goes on
 a ``seq`` ahead of the next expected one    reported (``out_of_order``: frames missing or out of order); the
 (or overlapping stored ones)                trial stops as ``incomplete`` (frames are never glued across a gap)
 no message for the timeout, or the          the trial stops as ``incomplete``
 publisher's liveliness token gone
+anything else that fails while a message    reported (500 ``internal``, the traceback in the service's log); the
+is handled (a bug, a failing store)         trial stops as ``incomplete`` with that reason
 ==========================================  ==================================================================
+
+So no message fails silently: :meth:`TrialStreams.message` raises nothing, and every failure is an error event
+(the wire's error body: ``code``, ``message``, ``field``) beside the log line.
 """
 
 from __future__ import annotations
@@ -37,6 +44,7 @@ from service.core.ingest import OpenTrial, Recorder
 from service.schemas import decode_frames
 
 log = logging.getLogger("fpca.ingest")
+MAX_SEQ = 2**63 - 1  # the store's integer
 GONE_GRACE_S = 1.0  # after the liveliness token goes, wait this long for an ``end`` already on its way
 ENDED_MEMORY = 10_000  # ended trial keys remembered to explain late messages once
 
@@ -90,6 +98,10 @@ class TrialStreams:
             self._json(key, _loads(payload), now)
         except StreamError as exc:
             self._problem(key, exc)
+        except Exception as exc:  # noqa: BLE001 - a bug or a failing store: reported all the same, never silent
+            log.exception("ingest %s/%s: handling a message failed", dataset, trial)
+            self._problem(key, StreamError(500, "internal", f"the message could not be handled "
+                                                            f"({type(exc).__name__}); see the service log"))
 
     def _json(self, key: tuple[str, str], doc: Any, now: float) -> None:
         if not isinstance(doc, dict):
@@ -178,9 +190,14 @@ class TrialStreams:
             self._stop(key, exc.body.message)
 
     def _stop(self, key: tuple[str, str], reason: str) -> None:
+        """End an open trial as incomplete with ``reason`` (its buffered frames kept). When even that fails (the
+        store is failing), the trial is dropped here and the next start marks it incomplete."""
         stream = self.open.pop(key)
         self._remember(key)
-        self.recorder.end(stream.trial, False, reason, last=[_joined(stream.pending)] if stream.pending else [])
+        try:
+            self.recorder.end(stream.trial, False, reason, last=[_joined(stream.pending)] if stream.pending else [])
+        except Exception:  # noqa: BLE001 - the store is failing: RESTART_REASON at the next start
+            log.exception("ending %s/%s as incomplete failed", *key)
 
     def _remember(self, key: tuple[str, str], reported: bool = False) -> None:
         self._ended[key] = reported
@@ -204,12 +221,8 @@ class TrialStreams:
             log.exception("storing ingested frames failed")
             for key in {(t.dataset, t.trial) for t, _, _ in items}:
                 self.recorder.error(key[0], key[1], ServiceError(500, "internal", f"storing frames failed: {exc}"))
-                stream = self.open.pop(key)
-                self._remember(key)
-                try:
-                    self.recorder.end(stream.trial, False, f"storing frames failed: {exc}")
-                except Exception:  # noqa: BLE001 - the store is failing: the restart marks it incomplete
-                    log.exception("ending %s/%s failed", *key)
+                self.open[key].pending = []  # not written: the trial keeps what was stored before
+                self._stop(key, f"storing frames failed: {exc}")
             return 0
         for s in self.open.values():
             s.pending = []
@@ -244,11 +257,12 @@ def _joined(pending: list[tuple[int, np.ndarray]]) -> tuple[int, np.ndarray]:
 def _loads(payload: bytes) -> Any:
     try:
         return orjson.loads(payload)
-    except orjson.JSONDecodeError:
-        pass
+    except orjson.JSONDecodeError as exc:
+        if "depth limit" in str(exc):  # orjson reads 1024 levels; no message of the protocol has more than 3
+            raise StreamError(400, "malformed_json", f"the message is nested too deeply: {exc}") from None
     try:  # orjson rejects NaN and Infinity; the standard parser reads them, so the error can name the frame
         return json.loads(payload)
-    except (ValueError, UnicodeDecodeError) as exc:
+    except (ValueError, UnicodeDecodeError, RecursionError) as exc:
         raise StreamError(400, "malformed_json", f"the message is not valid JSON: {exc}") from None
 
 
@@ -258,8 +272,9 @@ def _json_frames(doc: dict[str, Any]) -> tuple[int, np.ndarray]:
         raise StreamError(422, "invalid_request", f"a frames message has exactly seq and values, got "
                                                   f"{sorted(doc)}", field="values")
     seq, values = doc["seq"], doc["values"]
-    if type(seq) is not int or seq < 0:
-        raise StreamError(422, "invalid_request", f"seq must be a whole number >= 0, got {json.dumps(seq)[:40]}",
+    if type(seq) is not int or not 0 <= seq <= MAX_SEQ:
+        shown = "a whole number beyond 2^63 - 1" if type(seq) is int and seq > 0 else _shown(seq)
+        raise StreamError(422, "invalid_request", f"seq must be a whole number from 0 to 2^63 - 1, got {shown}",
                           field="seq")
     if not isinstance(values, list) or not values:
         raise StreamError(422, "invalid_request", "values must be a non-empty list of numbers (one frame) or of "
@@ -272,8 +287,28 @@ def _json_frames(doc: dict[str, Any]) -> tuple[int, np.ndarray]:
         raise StreamError(422, "invalid_request", f"frame seq {seq + bad}: {lengths[bad]} values where frame seq "
                                                   f"{seq} has {lengths[0]}", field=f"values[{bad}]")
     for i, r in enumerate(rows):
-        for v in r:
-            if type(v) not in (float, int):
-                raise StreamError(422, "invalid_request", f"frame seq {seq + i}: {json.dumps(v)[:40]} is not a "
-                                                          "number", field=f"values[{i}]")
+        for j, v in enumerate(r):
+            if type(v) is float:
+                continue
+            if type(v) is not int:
+                raise StreamError(422, "invalid_request", f"frame seq {seq + i}: {_shown(v)} is not a number",
+                                  field=f"values[{i}]")
+            try:
+                float(v)
+            except OverflowError:  # e.g. 1 followed by 400 zeros: no float64 (whose range ends near 1.8e308)
+                raise StreamError(422, "invalid_request", f"frame seq {seq + i}: value {j} is a whole number "
+                                                          "beyond float64's range (about 1.8e308)",
+                                  field=f"values[{i}]") from None
     return seq, np.asarray(rows, dtype=np.float64)
+
+
+def _shown(value: Any) -> str:
+    """A value of a message as an error names it: short JSON for a scalar, its kind for a list or an object (which
+    may be nested hundreds of levels deep)."""
+    if isinstance(value, list):
+        return f"a list of {len(value)}"
+    if isinstance(value, dict):
+        return "an object"
+    if type(value) is int and abs(value) > MAX_SEQ:
+        return "a whole number of more than 19 digits"
+    return json.dumps(value)[:40]
