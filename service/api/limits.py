@@ -67,13 +67,14 @@ class BodyLimit:
             await self.app(scope, receive, send)
             return
         declared: int | None = None
-        chunked = False
+        has_body = False
         for key, value in scope["headers"]:
             if key == b"content-length":
                 declared = int(value) if value.isdigit() else None
+                has_body = has_body or declared != 0
             elif key == b"transfer-encoding":
-                chunked = True
-        if not chunked and not declared:  # no body: nothing to count (GETs, DELETEs)
+                has_body = True
+        if not has_body:  # no body: nothing to count (GETs, DELETEs)
             await self.app(scope, receive, send)
             return
         limit, field = body_limit(self.settings(scope), scope["method"], scope["path"])
