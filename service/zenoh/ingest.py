@@ -5,6 +5,10 @@ Zenoh runs subscriber callbacks on its own threads: they only queue the message 
 SQLite). One worker thread handles the queue in order, writes buffered frames every ``FLUSH_INTERVAL_S`` (one
 transaction for every trial), and stops trials that time out or whose publisher's token went away.
 ``FPCA_INGEST_TIMEOUT_S`` (default 10) is how long a trial may stay silent.
+
+A message or token on a key that names no one trial (a wildcard: a put on ``fpca/v1/ingest/**`` or
+``fpca/v1/ingest/ds/*``) is dropped with a warning in the log (at most one a second): there is no trial to
+answer on, and an error event on a wildcard key would reach every trial's subscribers.
 """
 
 from __future__ import annotations
@@ -40,6 +44,7 @@ class IngestNode:
                                     max_message_bytes=settings.max_body_bytes)
         self._queue: queue.SimpleQueue[Any] = queue.SimpleQueue()
         self._session = session
+        self._next_warning = 0.0  # of the log's warning about keys that name no trial
         self._remove_sink = self.recorder.add_sink(self._publish)
         self._worker = threading.Thread(target=self._run, name="fpca-ingest", daemon=True)
         self._worker.start()
@@ -51,9 +56,23 @@ class IngestNode:
                           congestion_control=zenoh.CongestionControl.BLOCK)
 
     # ------------------------------------------------------------------ Zenoh threads: queue only
+    def _trial_key(self, key: str, what: str) -> list[str] | None:
+        """The key's parts when it names one trial (``fpca/v1/ingest/{dataset}/{trial}``), else None (logged)."""
+        parts = key.split("/")
+        if len(parts) == 5 and "*" not in key:
+            return parts
+        now = time.monotonic()
+        if now >= self._next_warning:
+            self._next_warning = now + 1.0
+            log.warning("ingest: ignoring a %s on %s: not one trial's key (no wildcards: %s/ingest/{dataset}/"
+                        "{trial})", what, key, ROOT)
+        return None
+
     def _on_sample(self, sample: zenoh.Sample) -> None:
         now = time.monotonic()
-        parts = str(sample.key_expr).split("/")
+        parts = self._trial_key(str(sample.key_expr), "message")
+        if parts is None:
+            return
         size = len(sample.payload)
         payload: bytes | int = size if size > self.streams.max_message_bytes else sample.payload.to_bytes()
         binary = str(sample.encoding).startswith("application/octet-stream")
@@ -61,8 +80,9 @@ class IngestNode:
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         if sample.kind == zenoh.SampleKind.DELETE:
-            parts = str(sample.key_expr).split("/")
-            self._queue.put(("gone", parts[3], parts[4], time.monotonic()))
+            parts = self._trial_key(str(sample.key_expr), "liveliness token")
+            if parts is not None:
+                self._queue.put(("gone", parts[3], parts[4], time.monotonic()))
 
     # ------------------------------------------------------------------ the worker
     def _run(self) -> None:

@@ -4,7 +4,8 @@
 Against a real ``fpca serve`` (default message size limit): a frame value of 10^400 (a whole number no float64
 holds) and a ``values`` array nested 50,000 deep, each sent in the middle of a trial that then sends its end. In
 process: a failure nobody foresaw (a bug, a failing store) while a message is handled is a 500 error event, and the
-trial stops all the same.
+trial stops all the same. A message on a key that names no one trial (a wildcard) is dropped and logged: no
+traceback, no error event on a wildcard key (which every trial's subscribers would receive).
 """
 
 from __future__ import annotations
@@ -78,6 +79,26 @@ def test_values_nested_50000_deep_are_reported_and_stop_the_trial(served: Servic
     assert rig.next("trials", "after")["state"] == "complete"
     new = served.log()[logged:]
     assert "message failed" not in new and "Traceback" not in new
+
+
+def test_a_message_on_a_wildcard_key_is_dropped_without_a_traceback_or_an_event(served: ServiceProcess,
+                                                                                rig: Rig) -> None:
+    logged = len(served.log())
+    start = json.dumps({"start": GLOVE}).encode()
+    for key in ("fpca/v1/ingest/**", f"fpca/v1/ingest/{rig.dataset}/*", f"fpca/v1/ingest/{rig.dataset}/t$*"):
+        rig.session.put(key, start)
+    token = rig.session.liveliness().declare_token("fpca/v1/ingest/**")
+    token.undeclare()
+    rig.send("good", {"start": GLOVE})
+    rig.send("good", {"seq": 0, "values": [0.1, 0.2, 0.3]})
+    rig.send("good", {"end": True})
+    assert rig.next("trials", "good")["state"] == "complete"  # after the wildcard puts, in order
+    assert rig.backlog == [] and rig.events.empty()  # no event about "*" (nor any other)
+    status, doc = http_json(f"{served.base_url}/v1/datasets/{rig.dataset}")
+    assert status == 200 and [t["trial"] for t in doc["trials"]] == ["good"]
+    new = served.log()[logged:]
+    assert "Traceback" not in new and "callback error" not in new, new[-2000:]
+    assert "not one trial's key" in new
 
 
 def test_an_unforeseen_failure_is_a_500_error_event_and_stops_the_trial(tmp_path: Path,
