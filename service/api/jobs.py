@@ -47,6 +47,8 @@ async def events(request: Request, job_id: JobArg) -> StreamingResponse:
 
     def on_event(kind: str, payload: dict[str, Any]) -> None:
         if kind == "job" and payload.get("id") == job_id:
+            if payload.get("error"):  # (named as GET /v1/jobs/{id} names it: no server path)
+                payload = svc.builds.shown(JobOut.model_validate(payload)).model_dump(mode="json")
             loop.call_soon_threadsafe(queue.put_nowait, payload)
 
     unsubscribe = svc.events.subscribe(on_event)

@@ -22,7 +22,7 @@ from service.core.ingest import Recorder
 from service.core.jobs import JobManager
 from service.core.kernel_sets import check_kernel_set_name
 from service.core.wire import job_out
-from service.dataset_files import DatasetError, check_server_side, is_server_side, server_folder
+from service.dataset_files import DatasetError, check_server_side, is_server_side, scrub_paths, server_folder
 from service.schemas import BuildRequestIn, JobList, JobOut
 from service.settings import Settings
 from service.store import Store
@@ -43,10 +43,18 @@ class Builds:
         found = self.store.job(job_id)
         if found is None:
             raise not_found(f"no job {job_id!r}", field="job")
-        return job_out(found)
+        return self.shown(job_out(found))
 
     def list_jobs(self, limit: int = 100) -> JobList:
-        return JobList(jobs=[job_out(j) for j in self.store.jobs(limit)])
+        return JobList(jobs=[self.shown(job_out(j)) for j in self.store.jobs(limit)])
+
+    def shown(self, job: JobOut) -> JobOut:
+        """``job`` as clients see it: an error names the store and the data root by their settings (a full disk
+        while storing the result names the store's folder), never by their paths."""
+        if job.error is None or "/" not in job.error.message:
+            return job
+        message = scrub_paths(job.error.message, [(self.settings.home, "FPCA_HOME"), (self.settings.data, "FPCA_DATA")])
+        return job.model_copy(update={"error": job.error.model_copy(update={"message": message})})
 
     def submit(self, name: str, body: Document | BuildRequestIn) -> JobOut:
         """Queue a build of a new version of ``name``; the job's URL tells its progress."""
@@ -106,7 +114,7 @@ class Builds:
     def cancel(self, job_id: str) -> JobOut:
         if self.jobs is None:
             raise not_found(f"no job {job_id!r}", field="job")
-        return self.jobs.cancel(job_id)
+        return self.shown(self.jobs.cancel(job_id))
 
 
 def _check_styles(styles: Sequence[str] | None, known: set[str], what: str) -> None:

@@ -356,3 +356,14 @@ def test_store_failures_name_the_store_by_its_setting_not_its_path(tmp_path: Pat
         assert r.status_code == 500 and r.json()["code"] == "corrupt", r.text
         assert "FPCA_HOME" in r.json()["message"], r.text
         no_server_path(r.text, tmp_path)
+
+
+def test_a_job_that_failed_on_the_server_names_no_path(tmp_path: Path) -> None:
+    with make_client(tmp_path / "home", None) as c:
+        store = c.app.state.service.store  # type: ignore[attr-defined]
+        job = store.create_job("build", "raise", {"dataset": "west"})
+        store.update_job(job["id"], state="failed", error={  # what the server writes when its disk is full
+            "code": "internal", "message": f"storing the result failed: no room for a blob in {store.blob_dir}"})
+        for r in (c.get(f"/v1/jobs/{job['id']}"), c.get("/v1/jobs"), c.get(f"/v1/jobs/{job['id']}/events")):
+            assert r.status_code == 200 and "FPCA_HOME/blobs" in r.text, r.text
+            no_server_path(r.text, tmp_path)
