@@ -14,6 +14,7 @@ from fastapi.responses import Response
 
 import fpca
 from service.api.deps import ServiceDep, service
+from service.core.errors import ServiceError
 from service.core.service import Service
 from service.metrics import MEDIA_TYPE
 from service.schemas import Health, Ready
@@ -38,15 +39,16 @@ class DefaultBuild:
             return None
         if self.error is not None:
             return f"kernel set {self.name!r} could not be built: {self.error}"
-        found = svc.store.job(self.job) if self.job is not None else None
-        if found is None:
+        if self.job is None:
             return f"kernel set {self.name!r} does not exist yet"
-        if found["state"] in ("queued", "running"):
-            return (f"building kernel set {self.name!r} (job {self.job}: {found['state']}, {found.get('stage') or '-'}"
-                    f", {float(found.get('progress') or 0.0):.0%})")
-        error = (found.get("error") or {}).get("message", "")
-        return f"kernel set {self.name!r} was not built: job {self.job} {found['state']}" + (f": {error}" if error
-                                                                                          else "")
+        try:
+            job = svc.builds.job(self.job)  # (its error as clients see it: no server path)
+        except ServiceError:
+            return f"kernel set {self.name!r} does not exist yet (its build job {self.job} is gone)"
+        if job.state in ("queued", "running"):
+            return f"building kernel set {self.name!r} (job {job.id}: {job.state}, {job.stage}, {job.progress:.0%})"
+        error = f": {job.error.message}" if job.error is not None else ""
+        return f"kernel set {self.name!r} was not built: job {job.id} {job.state}{error}"
 
 
 @router.get("/v1/health", response_model=Health, summary="liveness")
