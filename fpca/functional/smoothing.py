@@ -23,6 +23,7 @@ from numpy.typing import ArrayLike
 from scipy.optimize import minimize_scalar
 
 from fpca.arrays import FloatArray
+from fpca.cache import LRU, nbytes_of
 from fpca.errors import InputError
 from fpca.functional.bspline import BSplineBasis
 from fpca.functional.data import FunctionalData
@@ -32,7 +33,6 @@ from fpca.functional.data import FunctionalData
 GCV_DECADES = (-12.0, 6.0)
 GCV_GRID_POINTS = 55
 _MAX_CACHED_LAMBDAS = 16
-_MAX_CACHED_SMOOTHERS = 64
 
 
 class Smoother:
@@ -203,30 +203,23 @@ class Smoother:
         return values
 
 
-_smoothers: OrderedDict[tuple[BSplineBasis, bytes, tuple[int, ...]], Smoother] = OrderedDict()
-_smoothers_lock = threading.Lock()
+def _smoother_bytes(smoother: Smoother) -> int:
+    """A smoother's bytes as it may grow: its matrices now and up to _MAX_CACHED_LAMBDAS coefficient maps."""
+    return nbytes_of(smoother) + _MAX_CACHED_LAMBDAS * smoother.design.nbytes
+
+
+# counted in the process's cache budget (fpca.cache): a 100,000-frame trial's smoother holds 24 MB a matrix
+_smoothers: LRU[Smoother] = LRU(size_of=_smoother_bytes)
 
 
 def smoother_for(basis: BSplineBasis, t: ArrayLike) -> Smoother:
     """A ``Smoother`` for ``basis`` and times ``t``, shared across calls (and threads) with equal arguments.
 
-    The last 64 (basis, times) pairs are kept. Concurrent first calls may both build one; the first stored is
-    the one every caller gets.
+    Kept in the process's byte-bounded cache (:mod:`fpca.cache`). Concurrent first calls may both build one;
+    the first stored is the one every caller gets.
     """
     times = np.ascontiguousarray(t, dtype=np.float64)
-    key = (basis, times.tobytes(), times.shape)
-    with _smoothers_lock:
-        hit = _smoothers.get(key)
-        if hit is not None:
-            _smoothers.move_to_end(key)
-            return hit
-    built = Smoother(basis, times)  # outside the lock: building takes milliseconds
-    with _smoothers_lock:
-        hit = _smoothers.setdefault(key, built)
-        _smoothers.move_to_end(key)
-        if len(_smoothers) > _MAX_CACHED_SMOOTHERS:
-            _smoothers.popitem(last=False)
-    return hit
+    return _smoothers.get_or((basis, times.tobytes(), times.shape), lambda: Smoother(basis, times))
 
 
 def smooth_curves(t: ArrayLike, Y: ArrayLike, basis: BSplineBasis, lam: float | None = None) -> FunctionalData:

@@ -24,7 +24,7 @@ frame set. Infeasible requests are diagnosed
 Thread safety: one Planner serves concurrent :meth:`Planner.plan` calls from many threads, and each result is
 bit-identical to the same request planned alone. Everything cached (grids, structures, Hessians, gains,
 active-set rows) is a pure function of its key, read-only once stored, and held in a locked cache bounded in
-bytes (:mod:`fpca.planning.cache`: one total for every planner of the process): a value is built outside the
+bytes (:mod:`fpca.cache`: one total for every planner of the process): a value is built outside the
 lock and the first one stored wins, so every caller of a key sees the same object. Nothing
 mutable is shared between calls: the active-set kernel allocates its work arrays per call (and runs without
 the GIL), and the PIQP fallback sets up a fresh solver per solve, because a re-solved PIQP solver carries state
@@ -43,10 +43,10 @@ import scipy.linalg
 from numpy.typing import NDArray
 
 from fpca.arrays import read_only
+from fpca.cache import LRU
 from fpca.errors import InputError
 from fpca.motion_kernels import ClassKernels
 from fpca.planning.active_set import LIMIT_TOL, InequalityRows, dual_active_set, feasible
-from fpca.planning.cache import LRU
 from fpca.planning.constraints import PlanError, PlanRequest, PlanResult
 from fpca.planning.prior import score_prior
 from fpca.registration.warp import Warp

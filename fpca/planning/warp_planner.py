@@ -15,9 +15,9 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 from fpca.arrays import FloatArray
+from fpca.cache import LRU
 from fpca.errors import InputError
 from fpca.motion_kernels import ClassKernels
-from fpca.planning.cache import LRU
 from fpca.planning.constraints import PlanRequest, PlanResult
 from fpca.planning.planner import Planner
 from fpca.registration.phase import PhaseModel

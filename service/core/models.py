@@ -1,6 +1,6 @@
 """The model cache: loaded kernel sets by digest and one read-only planner per (digest, class), each built once
 (concurrent first requests wait for the one build instead of building twice), all counted against the process's
-cache budget (``FPCA_CACHE_BYTES``, :mod:`fpca.planning.cache`) with the planners' own caches: the least recently
+cache budget (``FPCA_CACHE_BYTES``, :mod:`fpca.cache`) with the planners' own caches: the least recently
 used goes first, and is loaded or built again when next asked for."""
 
 from __future__ import annotations
@@ -9,9 +9,9 @@ import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
+from fpca.cache import LRU, ByteBudget
 from fpca.kernel_set import KernelSet
 from fpca.planning import ClassPlanner
-from fpca.planning.cache import LRU, ByteBudget
 
 
 class Models:

@@ -147,7 +147,7 @@ def serve(conn: Connection, cache_bytes: int) -> None:
     """The worker's loop: plan each request it is sent, reply with the arrays or the error body."""
     from threadpoolctl import threadpool_limits
 
-    from fpca.planning.cache import set_process_budget
+    from fpca.cache import set_process_budget
     from service.core.models import Models
 
     threadpool_limits(1)  # one BLAS thread: the service's process computes on the other core

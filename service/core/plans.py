@@ -11,10 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fpca.cache import DEFAULT_CACHE_BYTES
 from fpca.errors import FpcaError
 from fpca.kernel_set import KernelSet
 from fpca.planning import ClassPlanner, PlanRequest, PlanResult
-from fpca.planning.cache import DEFAULT_CACHE_BYTES
 from fpca.planning.cost import PlanCost, plan_cost
 from service.core.errors import Document, ServiceError, from_fpca_error, non_finite_plan, parse
 from service.core.kernel_sets import KernelSets

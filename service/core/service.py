@@ -7,7 +7,7 @@ from __future__ import annotations
 import logging
 from dataclasses import dataclass
 
-from fpca.planning.cache import set_process_budget
+from fpca.cache import set_process_budget
 from service.core.builds import Builds
 from service.core.classifications import Classifications
 from service.core.datasets import Datasets

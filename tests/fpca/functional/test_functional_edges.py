@@ -8,6 +8,7 @@ import pytest
 from skfda.misc.operators import LinearDifferentialOperator, gram_matrix
 from skfda.representation.basis import BSplineBasis as SkBSplineBasis
 
+from fpca.cache import PROCESS_BUDGET, set_process_budget
 from fpca.errors import InputError
 from fpca.functional import BSplineBasis, FunctionalData, Smoother, smooth_curves, smoother_for
 from fpca.functional.smoothing import GCV_DECADES
@@ -101,14 +102,21 @@ def test_shared_smoothers_are_reused_for_equal_arguments() -> None:
     assert smoother_for(basis, t.copy()) is first  # equal basis and times: the cached one, not a new build
 
 
-def test_the_last_64_shared_smoothers_are_kept() -> None:
-    """The docstring keeps the last 64 (basis, times) pairs: after 65 new ones the first is gone, the second not."""
-    basis = BSplineBasis(6)
-    times = [np.linspace(0.0, 1.0, 1000 + k) for k in range(65)]  # sizes no other test uses
-    built = [smoother_for(basis, t) for t in times]
-    assert smoother_for(basis, times[1]) is built[1]
-    assert smoother_for(basis, times[0]) is not built[0]
-    assert smoother_for(basis, times[-1]) is built[-1]
+def test_shared_smoothers_are_kept_within_the_cache_budget() -> None:
+    """Smoothers count against the process's byte budget (fpca.cache), least recently used first: with a 40 MB
+    budget, 40 smoothers of 20,000-20,039 samples (each counted as 16 MB: its 1 MB design matrix and up to 15
+    coefficient maps as big) do not all stay, the newest does, and the budget is never passed."""
+    before = PROCESS_BUDGET.limit
+    set_process_budget(40 * 1024 * 1024)
+    try:
+        basis = BSplineBasis(6)
+        times = [np.linspace(0.0, 1.0, 20_000 + k) for k in range(40)]  # sizes no other test uses
+        built = [smoother_for(basis, t) for t in times]
+        assert PROCESS_BUDGET.used <= PROCESS_BUDGET.limit
+        assert smoother_for(basis, times[-1]) is built[-1]
+        assert smoother_for(basis, times[0]) is not built[0]
+    finally:
+        set_process_budget(before)
 
 
 def test_cached_smoothing_matrices_are_read_only() -> None:

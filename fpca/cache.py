@@ -5,7 +5,7 @@ A cache bounded by entry count is not bounded in memory: one 10,000-frame grid i
 hold 7 GB per planner. Here each entry is weighed (:func:`nbytes_of`: the arrays it holds) when it is stored,
 and the budget evicts the least recently used entries of *all* its caches until the total fits. A value larger
 than the whole budget is returned but not kept. :data:`PROCESS_BUDGET` is the budget of a process's planners
-(``FPCA_CACHE_BYTES``; :func:`set_process_budget`).
+(``FPCA_CACHE_BYTES``; :func:`set_process_budget`): planners, loaded kernel sets and smoothers (classification).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Caches bounded in bytes (:mod:`fpca.planning.cache`): one budget over many caches, least recently used first,
+"""Caches bounded in bytes (:mod:`fpca.cache`): one budget over many caches, least recently used first,
 values bigger than the budget not kept, a planner's caches within the process budget however many lengths."""
 
 from __future__ import annotations
@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fpca.cache import LRU, PROCESS_BUDGET, ByteBudget, nbytes_of, set_process_budget
 from fpca.datasets.bandai import load_bandai
 from fpca.kernel_build import build_kernel_set
 from fpca.planning import ClassPlanner, Constraint, PlanRequest
-from fpca.planning.cache import LRU, PROCESS_BUDGET, ByteBudget, nbytes_of, set_process_budget
 
 MB = 1024 * 1024
 
