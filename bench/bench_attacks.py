@@ -30,8 +30,10 @@ from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from bench.bench_service import Http, ZenohQuery, ms_stats, verdict, zenoh_session  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT / "bench"), str(ROOT)]
+from bench_service import Http, ZenohQuery, ms_stats, verdict, zenoh_session  # noqa: E402 - the sibling's transports
+
 from tests.support.requests import thesis_task  # noqa: E402
 from tests.support.service_process import ServiceProcess, start_with_kernel_set  # noqa: E402
 

@@ -61,30 +61,42 @@ class ByteBudget:
         self._entries: OrderedDict[tuple[int, Hashable], int] = OrderedDict()  # (cache id, key) -> bytes
         self._caches: dict[int, weakref.WeakMethod[Callable[[Hashable], None]]] = {}  # cache id -> its drop(key)
         self._used = 0
+        self._dead: list[int] = []  # caches gone (appended by their finalizers, which must not take the lock)
         self.limit = limit
 
     @property
     def used(self) -> int:
         """Bytes held now."""
-        return self._used
+        with self._lock:
+            self._reap()
+            return self._used
 
     def set_limit(self, limit: int) -> None:
         """Change the total (bytes); evicts at once if what is held is more."""
         if limit < 0:
             raise ValueError(f"a cache budget of {limit} bytes: give 0 or more")
         with self._lock:
+            self._reap()
             self.limit = limit
             evicted = self._evict_over(0)
         self._drop_all(evicted)
 
     def register(self, cache_id: int, drop: Callable[[Hashable], None]) -> None:
         """A cache's ``drop(key)`` (a bound method: held weakly, so the budget keeps no cache alive)."""
+        ref = weakref.WeakMethod(drop)  # outside the lock: allocating may collect garbage, and run forget
         with self._lock:
-            self._caches[cache_id] = weakref.WeakMethod(drop)
+            self._reap()
+            self._caches[cache_id] = ref
 
     def forget(self, cache_id: int) -> None:
-        """A cache went away: its entries stop counting."""
-        with self._lock:
+        """A cache went away: its entries stop counting (at the next use of the budget). Called by finalizers,
+        which may run during any allocation, also while this thread holds the lock: so it only appends."""
+        self._dead.append(cache_id)
+
+    def _reap(self) -> None:
+        """(lock held) Uncount the entries of the caches that went away."""
+        while self._dead:
+            cache_id = self._dead.pop()
             self._caches.pop(cache_id, None)
             for entry in [e for e in self._entries if e[0] == cache_id]:
                 self._used -= self._entries.pop(entry)
@@ -95,6 +107,7 @@ class ByteBudget:
         if size > self.limit:
             return False
         with self._lock:
+            self._reap()
             self._used -= self._entries.pop((cache_id, key), 0)
             evicted = self._evict_over(size)
             self._entries[(cache_id, key)] = size

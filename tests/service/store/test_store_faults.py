@@ -229,7 +229,7 @@ def test_a_full_disk_fails_writes_cleanly_and_keeps_serving(home: Path, data_roo
                 return j if j["state"] not in ("queued", "running") else None
 
             job = wait_until(ended, 900, interval=0.2, message="the build ending")
-            assert job["state"] == "failed" and "full" in job["error"]["message"], job
+            assert job["state"] == "failed" and "no room" in job["error"]["message"], job
         else:
             assert r.status_code == 507 and r.json()["code"] == "storage_full", r.text
         raw = gzip.decompress(big.read_bytes())  # a real recording bigger than the limit
