@@ -19,11 +19,15 @@ class ServeOptions:
     zenoh_mode: str | None = None
     zenoh_listen: str | None = None
     zenoh_connect: str | None = None
+    cache_bytes: int | None = None
+    plan_deadline_s: float | None = None
+    max_plan_cost: int | None = None
 
     @classmethod
     def from_args(cls, ns: argparse.Namespace) -> ServeOptions:
         return cls(host=ns.host, port=ns.port, data_dir=ns.data_dir, zenoh_mode=ns.zenoh_mode,
-                   zenoh_listen=ns.zenoh_listen, zenoh_connect=ns.zenoh_connect)
+                   zenoh_listen=ns.zenoh_listen, zenoh_connect=ns.zenoh_connect, cache_bytes=ns.cache_bytes,
+                   plan_deadline_s=ns.plan_deadline, max_plan_cost=ns.max_plan_cost)
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -34,6 +38,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     sv.add_argument("--zenoh-mode", choices=["peer", "client", "router"], help="FPCA_ZENOH_MODE")
     sv.add_argument("--zenoh-listen", metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447, or none (FPCA_ZENOH_LISTEN)")
     sv.add_argument("--zenoh-connect", metavar="ENDPOINT", help="e.g. tcp/router:7447 (FPCA_ZENOH_CONNECT)")
+    sv.add_argument("--cache-bytes", type=int, metavar="BYTES",
+                    help="bytes of every cache together (default 512 MiB; FPCA_CACHE_BYTES)")
+    sv.add_argument("--plan-deadline", type=float, metavar="SECONDS",
+                    help="seconds a costly plan may compute (default 2; FPCA_PLAN_DEADLINE_S)")
+    sv.add_argument("--max-plan-cost", type=int, metavar="MULTIPLY_ADDS",
+                    help="what one plan may cost (default 2e9; FPCA_MAX_PLAN_COST)")
     sv.set_defaults(run=lambda ns: run(ServeOptions.from_args(ns)))
 
 
@@ -45,7 +55,9 @@ def run(opts: ServeOptions) -> int:
 
     overrides: dict[str, Any] = {k: v for k, v in {"host": opts.host, "port": opts.port, "home": opts.data_dir,
                                     "zenoh_listen": opts.zenoh_listen, "zenoh_connect": opts.zenoh_connect,
-                                    "zenoh_mode": opts.zenoh_mode}.items() if v is not None}
+                                    "zenoh_mode": opts.zenoh_mode, "cache_bytes": opts.cache_bytes,
+                                    "plan_deadline_s": opts.plan_deadline_s,
+                                    "max_plan_cost": opts.max_plan_cost}.items() if v is not None}
     try:
         settings = Settings(**overrides)
     except ValidationError as exc:
