@@ -355,7 +355,7 @@ class IngestStartIn(WireModel):
     dof_names: list[Annotated[str, StringConstraints(min_length=1, max_length=200)]] = Field(
         min_length=1, max_length=2000)
     units: list[IngestUnit] = Field(min_length=1, max_length=2000, description="one per DOF")
-    frame_rate: Positive = Field(description="Hz")
+    frame_rate: PlanScale = Field(description="Hz (0.001 to 1e6)")
     label: Name | None = Field(default=None, description="the motion class, when known (builds use it)")
     skeleton: Annotated[str, StringConstraints(max_length=1_000_000)] | None = Field(
         default=None, description="BVH HIERARCHY text; the frames are then its channels in file order")

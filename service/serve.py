@@ -22,6 +22,7 @@ from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 from service.app import create_app
 from service.settings import Settings
+from service.zenoh.trust import require_key
 
 MAX_CONNECTIONS = 1000  # open HTTP connections (and requests in progress); more are answered 503
 TIMEOUT_RESPONSE = (b"HTTP/1.1 408 Request Timeout\r\ncontent-type: application/json\r\nconnection: close\r\n"
@@ -142,6 +143,7 @@ def banner(settings: Settings) -> str:
 
 def serve(settings: Settings) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    require_key(settings)  # a mirror without FPCA_REPLICATION_KEY: one line (InputError), before anything starts
     if not settings.node_id:
         settings = settings.model_copy(update={"node_id": uuid.uuid4().hex[:12]})
     app = create_app(settings)

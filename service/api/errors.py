@@ -35,17 +35,9 @@ def error_response(status: int, code: str, message: str, field: str | None = Non
 
 
 def without_paths(request: Request, error: ServiceError) -> bytes:
-    """The error's body, the store's and the data root's folders named by their settings (``FPCA_HOME``,
-    ``FPCA_DATA``) rather than their paths on the server (a full disk or a corrupt blob names the store)."""
+    """The error's body without server paths (:meth:`ServiceError.without_paths`)."""
     service = getattr(request.app.state, "service", None)
-    message = error.body.message
-    if service is not None and "/" in message:
-        for folder, name in ((service.settings.home, "FPCA_HOME"), (service.settings.data, "FPCA_DATA")):
-            if folder and str(folder) in message:
-                message = message.replace(str(folder), name)
-        if message != error.body.message:
-            return error.body.model_copy(update={"message": message}).model_dump_json(exclude_none=True).encode()
-    return error.json_bytes()
+    return error.json_bytes() if service is None else error.without_paths(service.settings).json_bytes()
 
 
 def allowed_methods(request: Request) -> list[str]:

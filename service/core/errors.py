@@ -28,6 +28,22 @@ class ServiceError(Exception):
         self.status = status
         self.body = ErrorBody(code=code, message=message, field=field, constraint=constraint)
 
+    def without_paths(self, settings: Settings) -> ServiceError:
+        """This error with the store's and the data root's folders named by their settings (``FPCA_HOME``,
+        ``FPCA_DATA``) rather than their paths on the server (a full disk or a corrupt blob names the store):
+        what every transport sends."""
+        message = self.body.message
+        if "/" not in message:
+            return self
+        for folder, name in ((settings.home, "FPCA_HOME"), (settings.data, "FPCA_DATA")):
+            if folder and str(folder) in message:
+                message = message.replace(str(folder), name)
+        if message == self.body.message:
+            return self
+        copy = ServiceError(self.status, self.body.code, message)
+        copy.body = self.body.model_copy(update={"message": message})
+        return copy
+
     def json_bytes(self, with_status: bool = False) -> bytes:
         """The error body as JSON; ``with_status`` adds ``"status"`` (Zenoh error replies carry it)."""
         body = self.body.model_copy(update={"status": self.status}) if with_status else self.body

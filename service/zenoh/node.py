@@ -201,7 +201,7 @@ class ZenohNode:
                     attachment = self._signatures.sign_reply(str(query.key_expr), payload)
                 query.reply(query.key_expr, payload, encoding=JSON, attachment=attachment)
             else:
-                failure = self._service_error(query, error)
+                failure = self._service_error(query, error).without_paths(self.service.settings)
                 query.reply_err(failure.json_bytes(with_status=True), encoding=JSON)
                 outcome = str(failure.status)
         except Exception as exc:  # noqa: BLE001 - e.g. the session is closing: nobody left to tell

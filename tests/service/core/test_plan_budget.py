@@ -151,3 +151,14 @@ def test_a_costly_plan_gives_the_same_document_as_in_process(service: Service, d
 
 def answered_bytes(outcome: bytes | Future[bytes]) -> bytes:
     return outcome if isinstance(outcome, bytes) else outcome.result(timeout=300)
+
+
+def test_errors_name_the_store_and_the_data_root_by_their_settings_on_every_transport(tmp_path: Path) -> None:
+    """The one scrubbing of server paths (HTTP and Zenoh error replies both send ``without_paths``)."""
+    settings = Settings(home=tmp_path / "home", data=tmp_path / "data", rerun_live="none")
+    error = ServiceError(507, "storage_full", f"no room for a blob in {settings.home}/blobs (reading "
+                                              f"{settings.data}/bandai/x.bvh)", field="body")
+    clean = error.without_paths(settings)
+    assert clean.body.message == "no room for a blob in FPCA_HOME/blobs (reading FPCA_DATA/bandai/x.bvh)"
+    assert (clean.status, clean.body.code, clean.body.field) == (507, "storage_full", "body")
+    assert str(tmp_path) not in clean.json_bytes(with_status=True).decode()

@@ -122,8 +122,10 @@ def test_fpca_serve_as_a_mirror_without_the_key_does_not_start(tmp_path: Path) -
                 "FPCA_BUILD_DEFAULT": "false"})
     done = subprocess.run([sys.executable, "-m", "service.cli", "serve"], cwd=PROJECT_ROOT, capture_output=True,
                           text=True, timeout=120, env=env)
-    assert done.returncode != 0, done.stderr[-2000:]
-    assert "needs FPCA_REPLICATION_KEY" in done.stderr, done.stderr[-2000:]
+    assert done.returncode == 2, done.stderr[-2000:]
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "needs FPCA_REPLICATION_KEY" in lines[0], done.stderr[-2000:]  # one line, no traceback
+    assert not (tmp_path / "home").exists()  # refused before the store is opened
 
 
 # ------------------------------------------------------------------------------------------ on loopback
