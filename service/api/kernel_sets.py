@@ -118,7 +118,7 @@ PLAN_ROUTE = Route("/v1/kernel-sets/{name}/versions/{version}/plan", _plan_route
 async def classify(request: Request, name: NameArg, version: VersionArg) -> Response:
     svc = service(request)
     body = await json_body(request)
-    result = await asyncio.wrap_future(svc.lane.submit(svc.classifications.classify, name, version, body))
+    result = await asyncio.wrap_future(svc.classify_lane.submit(svc.classifications.classify, name, version, body))
     return Response(result.model_dump_json(by_alias=True), media_type=JSON)
 
 

@@ -1,4 +1,5 @@
-"""The compute lane: one computation at a time (plans and classifications, whichever transport asked).
+"""The compute lane: one computation at a time (plans, whichever transport asked; classifications have a lane of
+their own, so that a long one never holds the plans').
 
 Two threads computing at once (the HTTP loop and a Zenoh callback) would share one GIL and each wait out the
 other's switch interval: a Zenoh plan took 3x an HTTP one under mixed load (bench_load). So every computation

@@ -36,7 +36,8 @@ class Service:
     store: Store
     events: Events
     status: ServiceStatus
-    lane: ComputeLane  # plans and classifications of every transport, in arrival order
+    lane: ComputeLane  # plans of every transport, in arrival order (costly ones: the plan worker)
+    classify_lane: ComputeLane  # classifications: a 50,000-frame trial (0.65 s) must not hold the plans' lane
     kernel_sets: KernelSets
     plans: Plans
     classifications: Classifications
@@ -53,6 +54,7 @@ class Service:
         if self.live is not None:
             self.live.close()
         self.lane.close()
+        self.classify_lane.close()
         self.plans.close()
         self.store.close()
 
@@ -81,7 +83,8 @@ def build_service(settings: Settings, *, jobs_enabled: bool = True, live_enabled
     plans = Plans(kernel_sets, lane, record=PlanRecordings(store, live), observe=observe_plan,
                   budget=PlanBudget(settings.max_plan_cost, settings.cache_bytes),
                   worker=PlanWorker(settings.cache_bytes // 2, settings.plan_deadline_s))
-    return Service(settings=settings, store=store, events=events, status=status, lane=lane, kernel_sets=kernel_sets,
+    return Service(settings=settings, store=store, events=events, status=status, lane=lane,
+                   classify_lane=ComputeLane(), kernel_sets=kernel_sets,
                    plans=plans,
                    classifications=classifications, datasets=Datasets(settings, store),
                    builds=Builds(settings, store, jobs, ingest), ingest=ingest, live=live, jobs=jobs)

@@ -29,8 +29,9 @@ Replication (:mod:`.trust`): with ``FPCA_REPLICATION_KEY`` every announcement an
 HTTP bodies unchanged); a mirror refuses to start without the key.
 
 A cheap plan is answered on Zenoh's callback thread when the compute lane is free (no hand-off:
-:meth:`service.core.plans.Plans.answer`); other plans and classifications queue on the lane beside the HTTP
-ones; metadata and blobs go to a small pool so the callback thread never waits on the store's disk.
+:meth:`service.core.plans.Plans.answer`); other plans queue on the lane beside the HTTP ones (costly ones on the
+plan worker), classifications on their own lane; metadata and blobs go to a small pool so the callback thread
+never waits on the store's disk.
 """
 
 from __future__ import annotations
@@ -84,11 +85,11 @@ class ZenohNode:
         session = self.session = zenoh.open(zenoh_config(mode=s.zenoh_mode, listen=s.endpoints("listen"),
                                                          connect=s.endpoints("connect")))
         declare = session.declare_queryable
-        lane = self.service.lane.submit
+        classify_lane = self.service.classify_lane.submit
         self._declared += [
             # a cheap plan is answered on Zenoh's thread when the lane is free (Plans.answer), others on the lane
             declare(f"{ROOT}/plan/*/*", self._inline(self._plan, "plan")),
-            declare(f"{ROOT}/classify/*/*", self._submitted(lane, self._classify, "classify")),
+            declare(f"{ROOT}/classify/*/*", self._submitted(classify_lane, self._classify, "classify")),
             # kernel-sets/** also matches fpca/v1/kernel-sets itself (** is zero or more chunks): one queryable
             declare(f"{ROOT}/kernel-sets/**", self._submitted(self._pool.submit, self._kernel_sets, "kernel-sets",
                                                               signed=True)),
