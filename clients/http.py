@@ -266,8 +266,10 @@ class FpcaClient:
     def wait(self, job_id: str, on_progress: Callable[[JobOut], None] | None = None,
              timeout: float | None = 600.0) -> JobOut:
         """Follow the job until it ends and return its last state (``succeeded``, ``failed``, ``cancelled`` or
-        ``interrupted``: check ``.state`` and ``.error``). ``on_progress`` sees every state on the way. Raises
-        :class:`FpcaApiError` (code ``timeout``, status 0) when the job has not ended after ``timeout`` s."""
+        ``interrupted``: check ``.state`` and ``.error``). ``on_progress`` sees every state on the way. While the
+        service cannot be reached (it is restarting: its jobs that were running then read ``interrupted``), it
+        keeps looking. Raises :class:`FpcaApiError` (code ``timeout``, status 0) when the job has not ended after
+        ``timeout`` s; a 404 or another answer of the service is raised as it came."""
         deadline = None if timeout is None else time.monotonic() + timeout
         while True:
             remaining = None if deadline is None else deadline - time.monotonic()
@@ -286,16 +288,20 @@ class FpcaClient:
             except FpcaApiError as exc:
                 if exc.status != 0 or exc.code != "unavailable":
                     raise
-                if deadline is None or time.monotonic() < deadline:
-                    # the stream broke or stayed silent: look once, then follow again
+                # the stream broke or stayed silent, or the service is down (restarting): look once, then follow
+                # again; a service that is not back yet is looked at again until the deadline
+                try:
                     last = self.job(job_id)
-                    if last.state in TERMINAL:
-                        if on_progress is not None:
-                            on_progress(last)
-                        return last
-                    time.sleep(0.2)
-                    continue
-                raise FpcaApiError(0, _timeout_body(job_id, timeout)) from None
+                except FpcaApiError as down:
+                    if down.status != 0 or down.code != "unavailable":
+                        raise
+                    last = None
+                if last is not None and last.state in TERMINAL:
+                    if on_progress is not None:
+                        on_progress(last)
+                    return last
+                time.sleep(0.2 if deadline is None else max(0.0, min(0.2, deadline - time.monotonic())))
+                continue
             # the stream ended before a terminal state (the service restarted, a proxy cut it): look and follow
             if last is None or last.state not in TERMINAL:
                 time.sleep(0.2)

@@ -77,6 +77,33 @@ def files_digest(files: Iterable[tuple[str, str]]) -> str:
 
 
 @dataclass(frozen=True)
+class JobLink:
+    """The build job a new version comes from: its row takes ``fields`` in the version's transaction, only while
+    its state is ``expect``."""
+
+    job_id: str
+    expect: str
+    fields: dict[str, Any]
+
+
+_JOB_FIELDS = frozenset({"state", "stage", "progress", "result", "error", "stages"})
+
+
+def _update_job(db: sqlite3.Connection, job_id: str, expect: str | None, fields: dict[str, Any]) -> bool:
+    """One job row's fields, within the caller's transaction; False when ``expect`` is given and not its state."""
+    columns, values = [], []
+    for key, value in fields.items():
+        if key not in _JOB_FIELDS:
+            raise KeyError(key)
+        columns.append(f"{key} = ?")
+        values.append(json.dumps(value) if key in {"result", "error", "stages"} else value)
+    where, args = ("id = ?", [job_id]) if expect is None else ("id = ? AND state = ?", [job_id, expect])
+    cur = db.execute(f"UPDATE jobs SET {', '.join([*columns, 'updated_at = ?'])} WHERE {where}",  # noqa: S608
+                     (*values, now(), *args))
+    return cur.rowcount == 1
+
+
+@dataclass(frozen=True)
 class VersionRow:
     name: str
     version: int
@@ -204,9 +231,16 @@ class Store:
 
     # ------------------------------------------------------------------ kernel-set versions
     def create_version(self, name: str, digest: str, blob: str, provenance: dict[str, Any],
-                       summary: dict[str, Any]) -> VersionRow:
-        """The next version of ``name`` (1, 2, ... never reused), visible from this transaction's commit."""
+                       summary: dict[str, Any], job: JobLink | None = None) -> VersionRow:
+        """The next version of ``name`` (1, 2, ... never reused), visible from this transaction's commit.
+
+        ``job``: the build job that made it. Its id is recorded in the version's provenance (``"job"``) and the
+        job's row takes ``job.fields`` and ``result`` (this version) in the same transaction, only if the job is
+        still in ``job.expect``; otherwise nothing is written and :class:`StoreError` is raised. So a version and
+        its job's ``succeeded`` are committed together or not at all."""
         created = now()
+        if job is not None:
+            provenance = {**provenance, "job": job.job_id}
         with self.transaction() as db:
             row = db.execute("SELECT next_version FROM names WHERE name = ?", (name,)).fetchone()
             version = int(row["next_version"]) if row else 1
@@ -215,6 +249,10 @@ class Store:
             db.execute("INSERT INTO versions(name, version, digest, blob, created_at, provenance, summary) "
                        "VALUES (?, ?, ?, ?, ?, ?, ?)",
                        (name, version, digest, blob, created, json.dumps(provenance), json.dumps(summary)))
+            if job is not None:
+                result = {"name": name, "version": version, "digest": digest}
+                if not _update_job(db, job.job_id, job.expect, {**job.fields, "result": result}):
+                    raise StoreError(f"job {job.job_id} is no longer {job.expect}: its version was not stored")
         return VersionRow(name, version, digest, blob, created, provenance, summary)
 
     def version(self, name: str, version: int | None = None) -> VersionRow | None:
@@ -304,17 +342,12 @@ class Store:
         assert job is not None
         return job
 
-    def update_job(self, job_id: str, **fields: Any) -> dict[str, Any] | None:
-        """Set job fields (state, stage, progress, result, error, stages); JSON fields are serialised."""
-        columns, values = [], []
-        for key, value in fields.items():
-            if key not in {"state", "stage", "progress", "result", "error", "stages"}:
-                raise KeyError(key)
-            columns.append(f"{key} = ?")
-            values.append(json.dumps(value) if key in {"result", "error", "stages"} else value)
+    def update_job(self, job_id: str, expect: str | None = None, **fields: Any) -> dict[str, Any] | None:
+        """Set job fields (state, stage, progress, result, error, stages); JSON fields are serialised. With
+        ``expect``, only while the job's state is ``expect`` (None when it is not: nothing written)."""
         with self.transaction() as db:
-            db.execute(f"UPDATE jobs SET {', '.join(columns)}, updated_at = ? WHERE id = ?",  # noqa: S608
-                       (*values, now(), job_id))
+            if not _update_job(db, job_id, expect, fields):
+                return None
         return self.job(job_id)
 
     def job(self, job_id: str) -> dict[str, Any] | None:
@@ -332,14 +365,17 @@ class Store:
         rows = db.execute("SELECT * FROM jobs ORDER BY created_at DESC LIMIT ?", (limit,)).fetchall()
         return [_job_row(r) for r in rows]
 
-    def interrupt_active_jobs(self) -> int:
-        """At start: jobs a previous process left queued or running can never finish; mark them."""
-        error = json.dumps({"code": "interrupted", "message": "the service stopped while this job ran; "
-                                                               "submit the build again"})
-        with self.transaction() as db:
-            cur = db.execute("UPDATE jobs SET state = 'interrupted', error = ?, updated_at = ? "
-                             "WHERE state IN ('queued', 'running')", (error, now()))
-        return cur.rowcount
+    def active_jobs(self) -> list[dict[str, Any]]:
+        """Jobs in a state that is not final (queued, running), oldest first."""
+        rows = self._db().execute("SELECT * FROM jobs WHERE state IN ('queued', 'running') ORDER BY created_at, id")
+        return [_job_row(r) for r in rows.fetchall()]
+
+    def job_versions(self) -> dict[str, dict[str, Any]]:
+        """``{job id: {"name", "version", "digest"}}`` of every version a build job made (its provenance's
+        ``job``, written in the version's own transaction)."""
+        rows = self._db().execute("SELECT name, version, digest, json_extract(provenance, '$.job') AS job "
+                                  "FROM versions WHERE json_extract(provenance, '$.job') IS NOT NULL").fetchall()
+        return {r["job"]: {"name": r["name"], "version": int(r["version"]), "digest": r["digest"]} for r in rows}
 
     # ------------------------------------------------------------------ integrity
     def check(self) -> list[str]:

@@ -34,7 +34,7 @@ def test_a_store_that_refuses_to_record_a_failure_does_not_stall_the_build_lane(
             raise StoreFull("no space left on device")
 
         monkeypatch.setattr(store, "update_job", full)
-        manager._on_message(("failed", first, {"code": "internal", "message": "boom"}))
+        manager._on_message(lane, None, ("failed", first, {"code": "internal", "message": "boom"}))
         assert lane.running is None and not started  # freed; the second could not be marked running either
         assert list(lane.queue) == [second]  # so it waits, first in line
         monkeypatch.undo()
