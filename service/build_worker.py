@@ -3,8 +3,10 @@ reads a dataset and learns a kernel set (``build``), or computes a version's ana
 recording (``report``), reporting stage and progress to the server over a pipe.
 
 Reading a few hundred recordings and the analysis are CPU-bound (seconds): in the server they would hold the GIL
-while plans are served. The worker dies with the server (``PR_SET_PDEATHSIG``) and writes nothing: the server
-stores what it sends (:class:`service.core.jobs.JobManager`). Messages, each a tuple: ``("progress", job, stage,
+while plans are served. The worker dies with the server (``PR_SET_PDEATHSIG``: in fact with the *thread* that
+started it, so :class:`service.core.jobs.JobManager` starts every worker from one thread that lives as long as it
+does) and writes nothing: the server stores what it sends. A build's ``done`` only frees the worker: its job
+succeeded when the server committed its kernels. Messages, each a tuple: ``("progress", job, stage,
 fraction, stage times)``, ``("kernels", job, blob, digest, summary, provenance, stage times)``, ``("report", job,
 report, stage times)``, ``("recording", job, rrd bytes, stage times)``, ``("done", job, stage times)``,
 ``("failed", job, error body)``.
