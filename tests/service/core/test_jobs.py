@@ -43,3 +43,32 @@ def test_a_store_that_refuses_to_record_a_failure_does_not_stall_the_build_lane(
                 and (job := store.job(second)) is not None and job["state"] == "running")
     finally:
         store.close()
+
+
+def test_a_worker_outlives_the_thread_that_asked_for_it(tmp_path: Path) -> None:
+    # PR_SET_PDEATHSIG fires when the *thread* that started a process ends: a worker started from a reader thread
+    # (after a crash) or a request's thread (after a cancel) died with that thread once it had set it up. Workers
+    # start on the manager's own long-lived thread instead.
+    import threading
+    import time
+
+    store = Store(tmp_path / "home")
+    manager = JobManager(store, KernelSets(store, Models(), Events()), Events())
+    try:
+        lane = manager._lanes["build"]
+        started: list[Any] = []
+
+        def ask() -> None:
+            manager._replace_worker(lane)
+            started.append(lane.process)
+            time.sleep(8.0)
+
+        asker = threading.Thread(target=ask)
+        asker.start()  # it outlives the worker's start-up (imports, then the death signal is set up)
+        asker.join()
+        time.sleep(1.0)
+        assert started[0] is not None and started[0].is_alive()  # (started inline here: killed, -9, and replaced)
+        assert lane.process is started[0]
+    finally:
+        manager.close()
+        store.close()
