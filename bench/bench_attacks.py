@@ -24,7 +24,7 @@ import sys
 import tempfile
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -55,10 +55,13 @@ def tree_kib(svc: ServiceProcess, field: str = "VmRSS") -> int:
 
 
 def children(pid: int) -> list[int]:
+    """Every descendant of ``pid`` (the children of each of its threads: the plan worker is started by one)."""
     found = []
     with contextlib.suppress(OSError):
-        for child in Path(f"/proc/{pid}/task/{pid}/children").read_text().split():
-            found += [int(child), *children(int(child))]
+        for task in Path(f"/proc/{pid}/task").iterdir():
+            with contextlib.suppress(OSError):
+                for child in (task / "children").read_text().split():
+                    found += [int(child), *children(int(child))]
     return found
 
 
@@ -81,7 +84,8 @@ def plan_path(version: str = "latest") -> str:
 def memory_case(svc: ServiceProcess, task: dict[str, Any], n_plans: int) -> dict[str, Any]:
     http = Http(int(svc.base_url.rsplit(":", 1)[1]), timeout=300)
     http.call("POST", plan_path(), json.dumps(task).encode())
-    before = tree_kib(svc)
+    http.call("POST", plan_path(), json.dumps(stretched(task, 2000)).encode())  # the worker up: its imports are no
+    before = tree_kib(svc)  # growth
     lengths = np.unique(np.linspace(2, N_MAX, n_plans).astype(int))
     statuses: dict[int, int] = {}
     t0 = time.perf_counter()
@@ -126,19 +130,23 @@ def multipart(files: list[tuple[str, bytes]]) -> tuple[bytes, str]:
 class Background(threading.Thread):
     """Repeats one request until stopped; counts answers by status."""
 
-    def __init__(self, port: int, path: str, body: bytes, content_type: str) -> None:
+    def __init__(self, port: int, path: str, body: bytes | Callable[[int], bytes], content_type: str) -> None:
         super().__init__(daemon=True)
-        self.port, self.path, self.body, self.content_type = port, path, body, content_type
+        self.port, self.path, self.content_type = port, path, content_type
+        self.body = body if callable(body) else (lambda _i, b=body: b)
         self.stop = threading.Event()
         self.statuses: dict[int, int] = {}
         self.seconds: list[float] = []
 
     def run(self) -> None:
+        i = 0
         while not self.stop.is_set():
             conn = http.client.HTTPConnection("127.0.0.1", self.port, timeout=600)
+            body = self.body(i)
+            i += 1
             t = time.perf_counter()
             try:
-                conn.request("POST", self.path, body=self.body, headers={"Content-Type": self.content_type})
+                conn.request("POST", self.path, body=body, headers={"Content-Type": self.content_type})
                 r = conn.getresponse()
                 r.read()
                 self.statuses[r.status] = self.statuses.get(r.status, 0) + 1
@@ -154,7 +162,10 @@ def latency_case(svc: ServiceProcess, task: dict[str, Any], data: Path, n_normal
                  ) -> dict[str, Any]:
     port = int(svc.base_url.rsplit(":", 1)[1])
     normal = json.dumps(task).encode()
-    maximal = json.dumps(stretched(task, N_MAX, joint_limits=[[-3.0, 3.0]] * 4, limit_stride=1)).encode()
+    def maximal_of(i: int) -> bytes:  # a new length each time (9,951-10,000 frames): a cold grid, about a second
+        return json.dumps(stretched(task, N_MAX - i % 50, joint_limits=[[-3.0, 3.0]] * 4, limit_stride=1)).encode()
+
+    maximal = maximal_of(0)
     upload, content_type = multipart([("big.bvh.gz", big_bvh(data, upload_frames))])
     http = Http(port, timeout=120)
     session = zenoh_session(svc.zenoh_endpoint)
@@ -162,7 +173,8 @@ def latency_case(svc: ServiceProcess, task: dict[str, Any], data: Path, n_normal
     for _ in range(20):  # warm: the planner and the grid of 75 frames
         http.call("POST", plan_path(), normal)
         query.get(normal)
-    load = [Background(port, plan_path(), maximal, "application/json"),
+    http.call("POST", plan_path(), maximal)  # and the costly-plan worker (started on first use)
+    load = [Background(port, plan_path(), lambda i: maximal_of(i + 1), "application/json"),
             Background(port, "/v1/datasets", upload, content_type)]
     for b in load:
         b.start()
@@ -245,12 +257,22 @@ def chunked_case(svc: ServiceProcess, path: str, content_type: str, total: int, 
 
 # ---------------------------------------------------------------------------------------- report
 def print_report(r: dict[str, Any]) -> None:
-    m = r["memory"]
+    if "memory" in r:
+        print_memory(r["memory"])
+    if "latency" in r:
+        print_latency(r["latency"])
+    if "chunked" in r:
+        print_chunked(r["chunked"])
+
+
+def print_memory(m: dict[str, Any]) -> None:
     print("\n1. Memory after plans of distinct lengths (service + costly-plan worker, resident)")
     print(f"  {m['plans']} plans of 2..{N_MAX} frames in {m['seconds']:.0f} s, answers {m['statuses']}")
     print(f"  before {m['before_mib']:.0f} MiB, after {m['after_mib']:.0f} MiB, peak {m['peak_mib']:.0f} MiB: growth "
           f"{m['growth_mib']:.0f} MiB ({verdict(m['growth_mib'], m['target_mib'])}: the cache budget + 100 MB)")
-    lat = r["latency"]
+
+
+def print_latency(lat: dict[str, Any]) -> None:
     print("\n2. Normal plans (thesis task, 75 frames) while a maximal plan and a maximal upload repeat (ms)")
     print("  transport   median      p99      max  errors  target p99")
     for t in ("http", "zenoh"):
@@ -261,8 +283,11 @@ def print_report(r: dict[str, Any]) -> None:
     print(f"  beside them: maximal plans {big['statuses']} (median {big['median_s']:.2f} s each), uploads of "
           f"{up['frames']:,} frames ({up['bytes'] / MB:.1f} MB gzipped) {up['statuses']} (median "
           f"{up['median_s']:.2f} s each)")
+
+
+def print_chunked(cases: list[dict[str, Any]]) -> None:
     print("\n3. A 300 MB chunked body")
-    for c in r["chunked"]:
+    for c in cases:
         print(f"  {c['path']}: {c['status']} after {c['sent_mib']:.1f} MiB sent in {c['seconds'] * 1000:.0f} ms; "
               f"the service grew {c['growth_mib']:.1f} MiB (limit {c['limit_mib']:.0f} MiB; beyond it "
               f"{c['beyond_limit_mib']:.1f} MiB, {verdict(c['beyond_limit_mib'], c['target_beyond_mib'])})")
@@ -288,22 +313,27 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--upload-frames", type=int, default=100_000, help="frames of the maximal upload's file")
     p.add_argument("--chunked-mb", type=int, default=300)
     p.add_argument("--data", type=Path, default=None, help="recordings root (default $FPCA_DATA)")
+    p.add_argument("--parts", default="1,2,3", help="which cases to run (default 1,2,3)")
     p.add_argument("--json", action="store_true")
     args = p.parse_args(argv)
     data = args.data or data_root_of()
     task = thesis_task(data)
     report: dict[str, Any] = {}
-    with served(data, None) as svc:
-        print("1. memory ...", file=sys.stderr, flush=True)
-        report["memory"] = memory_case(svc, task, args.plans)
-    with served(data, None) as svc:
-        print("2. latency under load ...", file=sys.stderr, flush=True)
-        report["latency"] = latency_case(svc, task, data, args.normal, args.upload_frames)
-    with served(data, None) as svc:
-        print("3. chunked bodies ...", file=sys.stderr, flush=True)
-        report["chunked"] = [
-            chunked_case(svc, plan_path(), "application/json", args.chunked_mb * MB, 4 * MB),
-            chunked_case(svc, "/v1/datasets", "multipart/form-data; boundary=x", args.chunked_mb * MB, 200 * MB)]
+    parts = set(args.parts.split(","))
+    if "1" in parts:
+        with served(data, None) as svc:
+            print("1. memory ...", file=sys.stderr, flush=True)
+            report["memory"] = memory_case(svc, task, args.plans)
+    if "2" in parts:
+        with served(data, None) as svc:
+            print("2. latency under load ...", file=sys.stderr, flush=True)
+            report["latency"] = latency_case(svc, task, data, args.normal, args.upload_frames)
+    if "3" in parts:
+        with served(data, None) as svc:
+            print("3. chunked bodies ...", file=sys.stderr, flush=True)
+            report["chunked"] = [
+                chunked_case(svc, plan_path(), "application/json", args.chunked_mb * MB, 4 * MB),
+                chunked_case(svc, "/v1/datasets", "multipart/form-data; boundary=x", args.chunked_mb * MB, 200 * MB)]
     print(json.dumps(report, indent=1) if args.json else "", end="")
     print_report(report)
     return 0
