@@ -115,7 +115,7 @@ def test_cancelling_a_running_build_lets_the_queued_one_succeed(tmp_path: Path, 
         r = httpx.delete(f"{svc.base_url}/v1/jobs/{first}", timeout=30)
         assert r.status_code == 200 and r.json()["state"] == "cancelled", r.text
         after = ended(svc, second)
-        assert after["state"] == "succeeded", after  # was: failed, "the worker died" (3 of 3 runs)
+        assert after["state"] == "succeeded", after  # issue 26 saw: failed, "the worker died"
         assert after["result"]["name"] == "second" and after["result"]["version"] == 1
         assert version_numbers(svc, "second") == [1]
         assert job(svc, first)["state"] == "cancelled" and version_numbers(svc, "first") == []
@@ -214,7 +214,7 @@ def test_a_worker_that_dies_by_itself_fails_its_job_and_the_next_build_runs(tmp_
         assert version_numbers(svc, "doomed") == []
         after = submit(svc, "after", ACTIVE_RAISES)
         done = ended(svc, after)
-        assert done["state"] == "succeeded", done  # was: failed, "the worker died" (its fresh worker died too)
+        assert done["state"] == "succeeded", done  # its fresh worker takes it
         assert svc.alive()
     finally:
         svc.stop()
