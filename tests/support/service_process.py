@@ -275,8 +275,8 @@ def start_keyed_replica(home: Path, data_root: Path, connect: str, *, role: str,
                         kernel_set: bool = False, key: str = TEST_REPLICATION_KEY,
                         extra_env: Mapping[str, str] | None = None) -> ServiceProcess:
     """An ``fpca serve`` replica that joins the Zenoh router at ``connect`` as a client (no default build), with the
-    deployment's replication key ``key``: the settings of ``tests.support.zenoh_cluster.start_replica`` plus
-    ``FPCA_REPLICATION_KEY``. ``kernel_set``: its store starts with ``default@1`` (:func:`start_with_kernel_set`)."""
+    deployment's replication key ``key`` (``FPCA_REPLICATION_KEY``). ``kernel_set``: its store starts with
+    ``default@1`` (:func:`start_with_kernel_set`)."""
     env = {"FPCA_ROLE": role, "FPCA_ZENOH_MODE": "client", "FPCA_ZENOH_CONNECT": connect, "FPCA_ZENOH_LISTEN": "",
            "FPCA_BUILD_DEFAULT": "false", "FPCA_REPLICATION_KEY": key, **(extra_env or {})}
     if primary is not None:

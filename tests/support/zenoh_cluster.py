@@ -1,9 +1,10 @@
 """Replicas on loopback for tests: a Zenoh router process and ``fpca serve`` replicas (one primary, mirrors)
 that join it as Zenoh clients, each with its own store and HTTP port.
 
-    router = start_router(tmp_path)
-    primary = start_replica(tmp_path / "a", data_root, router, role="primary", kernel_set=True)
-    mirror = start_replica(tmp_path / "b", data_root, router, role="mirror", primary=primary)
+    with running_replicas(tmp_path, data_root, mirrors=2) as (router, (primary, *mirrors)):
+        ...
+
+Every replica has the deployment's replication key (mirrors refuse to start without one).
 """
 
 from __future__ import annotations
@@ -14,11 +15,13 @@ import signal
 import socket
 import subprocess
 import sys
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from tests.support.paths import PROJECT_ROOT
-from tests.support.service_process import ServiceProcess, free_port, start, start_with_kernel_set, wait_until
+from tests.support.service_process import ServiceProcess, free_port, http_json, start_keyed_replica, wait_until
 
 
 @dataclass
@@ -63,14 +66,25 @@ def start_router(folder: Path) -> Router:
     return router
 
 
-def start_replica(home: Path, data_root: Path, router: Router, *, role: str, primary: ServiceProcess | None = None,
-                  kernel_set: bool = False) -> ServiceProcess:
-    """An ``fpca serve`` replica joined to ``router`` as a Zenoh client (no default build). ``kernel_set``: its
-    store starts with ``default@1`` (see :func:`tests.support.service_process.start_with_kernel_set`)."""
-    env = {"FPCA_ROLE": role, "FPCA_ZENOH_MODE": "client", "FPCA_ZENOH_CONNECT": router.endpoint,
-           "FPCA_ZENOH_LISTEN": "", "FPCA_BUILD_DEFAULT": "false"}
-    if primary is not None:
-        env["FPCA_PRIMARY"] = primary.base_url
-    if kernel_set:
-        return start_with_kernel_set(home, data_root, env)
-    return start(home, data_root, env)
+@contextlib.contextmanager
+def running_replicas(root: Path, data_root: Path, *, mirrors: int) -> Iterator[tuple[Router, list[ServiceProcess]]]:
+    """A router and ``fpca serve`` replicas joined to it: a primary whose store starts with ``default@1``, then
+    ``mirrors`` mirrors naming it (folders ``a``, ``b``, ...). Everything is stopped at the end."""
+    router = start_router(root)
+    started: list[ServiceProcess] = []
+    try:
+        started.append(start_keyed_replica(root / "a", data_root, router.endpoint, role="primary", kernel_set=True))
+        for i in range(mirrors):
+            started.append(start_keyed_replica(root / chr(ord("b") + i), data_root, router.endpoint, role="mirror",
+                                               primary=started[0]))
+        yield router, started
+    finally:
+        for svc in reversed(started):
+            svc.stop()
+        router.stop()
+
+
+def versions(svc: ServiceProcess, name: str = "default") -> list[dict[str, Any]]:
+    """The versions ``svc`` lists of ``name`` (none while it does not answer)."""
+    status, body = http_json(f"{svc.base_url}/v1/kernel-sets/{name}/versions")
+    return body["versions"] if status == 200 else []

@@ -47,15 +47,6 @@ def raise_file(data_root: Path) -> Path:
     return sorted((data_root / "bandai-namco-2" / "raise-up-right-hand").glob("*_normal_*.bvh.gz"))[-1]
 
 
-@pytest.fixture
-def rig(served: ServiceProcess, request: pytest.FixtureRequest) -> Iterator[Rig]:
-    r = Rig(served.zenoh_endpoint, request.node.name.replace("test_", "")[:60].replace("_", "-"))
-    try:
-        yield r
-    finally:
-        r.close()
-
-
 def trial_doc(svc: ServiceProcess, dataset: str, trial: str) -> dict[str, Any]:
     status, doc = http_json(f"{svc.base_url}/v1/datasets/{dataset}/trials/{trial}")
     assert status == 200, doc

@@ -37,15 +37,6 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServiceProcess]
         svc.stop()
 
 
-@pytest.fixture
-def rig(served: ServiceProcess, request: pytest.FixtureRequest) -> Iterator[Rig]:
-    r = Rig(served.zenoh_endpoint, request.node.name.replace("test_", "")[:60].replace("_", "-"))
-    try:
-        yield r
-    finally:
-        r.close()
-
-
 def stream_with(rig: Rig, trial: str, bad: bytes) -> tuple[dict[str, Any], dict[str, Any]]:
     """A trial of one good frame, the ``bad`` message, then its end: (the error event, the trial event)."""
     rig.send(trial, {"start": GLOVE})

@@ -26,8 +26,8 @@ import pytest
 from clients import FpcaApiError, FpcaClient, FpcaZenohClient
 from clients.retry import RetryPolicy
 from tests.support.requests import thesis_task
-from tests.support.service_process import ServiceProcess, http_json, metric_value, start_keyed_replica, wait_until
-from tests.support.zenoh_cluster import Router, start_router
+from tests.support.service_process import ServiceProcess, http_json, metric_value, wait_until
+from tests.support.zenoh_cluster import Router, running_replicas, versions
 
 PROPAGATION_BOUND_S = 60.0  # stated bound; the measured time is printed (a few hundred ms here)
 N_ZENOH = 600
@@ -50,26 +50,8 @@ class Cluster:
 
 @pytest.fixture(scope="module")
 def cluster(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[Cluster]:
-    root = tmp_path_factory.mktemp("replicas")
-    router = start_router(root)
-    started: list[ServiceProcess] = []
-    try:
-        a = start_keyed_replica(root / "a", data_root, router.endpoint, role="primary", kernel_set=True)
-        started.append(a)
-        b = start_keyed_replica(root / "b", data_root, router.endpoint, role="mirror", primary=a)
-        started.append(b)
-        c = start_keyed_replica(root / "c", data_root, router.endpoint, role="mirror", primary=a)
-        started.append(c)
+    with running_replicas(tmp_path_factory.mktemp("replicas"), data_root, mirrors=2) as (router, (a, b, c)):
         yield Cluster(router, a, b, c, thesis_task(data_root))
-    finally:
-        for svc in reversed(started):
-            svc.stop()
-        router.stop()
-
-
-def versions(svc: ServiceProcess, name: str = "default") -> list[dict[str, Any]]:
-    status, body = http_json(f"{svc.base_url}/v1/kernel-sets/{name}/versions")
-    return body["versions"] if status == 200 else []
 
 
 def test_mirrors_catch_up_on_start_with_the_primarys_numbers_and_digests(cluster: Cluster) -> None:

@@ -38,10 +38,9 @@ from tests.support.service_process import (
     free_port,
     http_json,
     metric_value,
-    start_keyed_replica,
     wait_until,
 )
-from tests.support.zenoh_cluster import Router, start_router
+from tests.support.zenoh_cluster import Router, running_replicas, versions
 
 KEY = "s3cret-replication-key"
 DIGEST = "ab" * 32
@@ -140,24 +139,8 @@ class Pair:
 
 @pytest.fixture(scope="module")
 def pair(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> Iterator[Pair]:
-    root = tmp_path_factory.mktemp("trust")
-    router = start_router(root)
-    started: list[ServiceProcess] = []
-    try:
-        a = start_keyed_replica(root / "a", data_root, router.endpoint, role="primary", kernel_set=True)
-        started.append(a)
-        b = start_keyed_replica(root / "b", data_root, router.endpoint, role="mirror", primary=a)
-        started.append(b)
+    with running_replicas(tmp_path_factory.mktemp("trust"), data_root, mirrors=1) as (router, (a, b)):
         yield Pair(router, a, b)
-    finally:
-        for svc in reversed(started):
-            svc.stop()
-        router.stop()
-
-
-def versions(svc: ServiceProcess) -> list[dict[str, Any]]:
-    status, body = http_json(f"{svc.base_url}/v1/kernel-sets/default/versions")
-    return body["versions"] if status == 200 else []
 
 
 def rejected(svc: ServiceProcess, message: str) -> float:
