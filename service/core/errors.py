@@ -7,6 +7,7 @@ from __future__ import annotations
 import json
 from typing import TypeVar
 
+import numpy as np
 from pydantic import BaseModel, ValidationError
 
 from fpca.errors import FpcaError, InputError
@@ -115,6 +116,16 @@ def from_store_error(exc: StoreError) -> ServiceError:
     if isinstance(exc, StoreFull):
         return ServiceError(507, "storage_full", str(exc))
     return ServiceError(500, "corrupt", f"{exc}; `fpca store check` lists the damage")
+
+
+# What a planner raises for a request it cannot plan: the library's refusal, or arithmetic the request's numbers
+# broke (schemathesis found weights near 1e308 and durations of 1e202 s)
+PLAN_FAILURES = (FpcaError, OverflowError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError)
+
+
+def plan_refusal(exc: BaseException) -> ServiceError:
+    """The 422 of one of :data:`PLAN_FAILURES` (in this process or the plan worker's)."""
+    return from_fpca_error(exc) if isinstance(exc, FpcaError) else non_finite_plan()
 
 
 def non_finite_plan() -> ServiceError:

@@ -25,12 +25,13 @@ from multiprocessing.connection import Connection
 from multiprocessing.process import BaseProcess
 from typing import Any, TypeVar
 
-import numpy as np
+from threadpoolctl import threadpool_limits
 
-from fpca.errors import FpcaError
+from fpca.cache import set_process_budget
 from fpca.kernel_set import KernelSet
 from fpca.planning import PlanRequest, PlanResult
-from service.core.errors import ServiceError, from_fpca_error, non_finite_plan
+from service.core.errors import PLAN_FAILURES, ServiceError, plan_refusal
+from service.core.models import Models
 
 T = TypeVar("T")
 log = logging.getLogger("fpca.service.plan_worker")
@@ -79,19 +80,10 @@ class PlanWorker:
     def _plan(self, kernel_set: KernelSet, label: str, request: PlanRequest) -> PlanResult:
         try:
             conn = self._ready()
-            blob = None if kernel_set.digest in self._sent else kernel_set.to_bytes()
-            conn.send(("plan", kernel_set.digest, blob, label, request))
+            reply = self._exchange(conn, kernel_set, label, request, kernel_set.digest not in self._sent)
             self._sent.add(kernel_set.digest)
-            if not conn.poll(self.deadline_s):
-                self._kill()
-                raise too_slow(self.deadline_s)
-            reply = conn.recv()
             if reply[0] == "need":  # the worker evicted that kernel set: send it again (its time counts too)
-                conn.send(("plan", kernel_set.digest, kernel_set.to_bytes(), label, request))
-                if not conn.poll(self.deadline_s):
-                    self._kill()
-                    raise too_slow(self.deadline_s)
-                reply = conn.recv()
+                reply = self._exchange(conn, kernel_set, label, request, True)
             return _result_of(reply)
         except (EOFError, OSError, BrokenPipeError):
             self._kill()
@@ -99,6 +91,17 @@ class PlanWorker:
         finally:
             with self._lock:
                 self._waiting -= 1
+
+    def _exchange(self, conn: Connection, kernel_set: KernelSet, label: str, request: PlanRequest,
+                  with_blob: bool) -> tuple[Any, ...]:
+        """Send one request (with the kernel set's bytes when the worker lacks them); its reply within the
+        deadline, else the worker is killed and ServiceError 422 ``too_costly``."""
+        conn.send(("plan", kernel_set.digest, kernel_set.to_bytes() if with_blob else None, label, request))
+        if not conn.poll(self.deadline_s):
+            self._kill()
+            raise too_slow(self.deadline_s)
+        reply: tuple[Any, ...] = conn.recv()
+        return reply
 
     def _ready(self) -> Connection:
         if self._process is not None and self._process.is_alive() and self._conn is not None:
@@ -145,11 +148,6 @@ def _result_of(reply: tuple[Any, ...]) -> PlanResult:
 # ------------------------------------------------------------------------------------------ the worker process
 def serve(conn: Connection, cache_bytes: int) -> None:
     """The worker's loop: plan each request it is sent, reply with the arrays or the error body."""
-    from threadpoolctl import threadpool_limits
-
-    from fpca.cache import set_process_budget
-    from service.core.models import Models
-
     threadpool_limits(1)  # one BLAS thread: the service's process computes on the other core
     set_process_budget(cache_bytes)
     models = Models()
@@ -166,15 +164,13 @@ def serve(conn: Connection, cache_bytes: int) -> None:
         conn.send(_answer(models, digest, blob, label, request))
 
 
-def _answer(models: Any, digest: str, blob: bytes | None, label: str, request: PlanRequest) -> tuple[Any, ...]:
+def _answer(models: Models, digest: str, blob: bytes | None, label: str, request: PlanRequest) -> tuple[Any, ...]:
     try:
         kernel_set = models.kernel_set(digest, lambda: KernelSet.from_bytes(blob or b"", source="the service"))
         result = models.planner(kernel_set, label).plan(request)
         derivatives = (result.velocities, result.accelerations)
-    except FpcaError as exc:
-        return ("error", _body(from_fpca_error(exc)))
-    except (OverflowError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError):
-        return ("error", _body(non_finite_plan()))
+    except PLAN_FAILURES as exc:
+        return ("error", _body(plan_refusal(exc)))
     except MemoryError:
         return ("error", _body(ServiceError(422, "too_costly", "the plan needs more memory than the worker has",
                                             field="body", constraint="cache_bytes")))

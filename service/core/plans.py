@@ -9,14 +9,11 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
 
-import numpy as np
-
 from fpca.cache import DEFAULT_CACHE_BYTES
-from fpca.errors import FpcaError
 from fpca.kernel_set import KernelSet
 from fpca.planning import ClassPlanner, PlanRequest, PlanResult
 from fpca.planning.cost import PlanCost, plan_cost
-from service.core.errors import Document, ServiceError, from_fpca_error, non_finite_plan, parse
+from service.core.errors import PLAN_FAILURES, Document, ServiceError, parse, plan_refusal
 from service.core.kernel_sets import KernelSets
 from service.core.lane import BUSY, ComputeLane
 from service.core.plan_worker import PlanWorker
@@ -78,10 +75,8 @@ def plan_checked(planner: ClassPlanner, request: PlanRequest) -> PlanResult:
     """The plan of a checked request; ServiceError 422 (``infeasible`` or ``invalid_request``) when none exists."""
     try:
         return planner.plan(request)
-    except FpcaError as exc:
-        raise from_fpca_error(exc) from None
-    except (OverflowError, FloatingPointError, ZeroDivisionError, np.linalg.LinAlgError):  # the request's numbers
-        raise non_finite_plan() from None
+    except PLAN_FAILURES as exc:
+        raise plan_refusal(exc) from None
 
 
 def cost_of(ks: KernelSet, label: str, request: PlanRequest) -> PlanCost:
