@@ -315,6 +315,8 @@ def test_build_events_wait_and_new_version(served_default: ServiceProcess, api: 
                 seen: list[JobOut] = []
                 final = api.wait(job.id, on_progress=seen.append, timeout=BUILD_TIMEOUT_S)
                 assert got_version.wait(30), "no version event over zenoh"
+                # the same publication reaches the "*" subscriber on its own callback, not necessarily first
+                wait_until(lambda: final.result in any_versions, 30, message="the version event on '*'")
                 wait_until(lambda: any(u.state in TERMINAL for u in job_updates), 30,
                            message="the job's terminal state over zenoh")
         assert final.state == "succeeded", final.error
