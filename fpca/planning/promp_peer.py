@@ -6,7 +6,9 @@ ProMP conditions positions only (``condition_position``), so it cannot meet velo
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -44,9 +46,22 @@ class ProMPPeer:
         self.promp = ProMP(n_dims=Y.shape[2], n_weights_per_dim=n_weights_per_dim)
         self.promp.imitate(T.copy(), Y)
 
-    def plan(self, times: Sequence[float], poses: FloatArray, n_frames: int) -> FloatArray:
-        """Mean trajectory after conditioning on ``poses[i]`` at normalised ``times[i]``, (n_frames, n_dof)."""
+    def conditioned(self, times: Sequence[float], poses: FloatArray) -> Any:
+        """The ProMP conditioned on ``poses[i]`` (n_dof,) at normalised ``times[i]`` (exactly: no pose noise)."""
         conditioned = self.promp
         for t, pose in zip(times, np.asarray(poses, dtype=np.float64), strict=True):
             conditioned = conditioned.condition_position(np.array(pose), t=float(t))
-        return np.asarray(conditioned.mean_trajectory(np.linspace(0.0, 1.0, n_frames)))
+        return conditioned
+
+    def plan(self, times: Sequence[float], poses: FloatArray, n_frames: int) -> FloatArray:
+        """Mean trajectory after conditioning on ``poses[i]`` at normalised ``times[i]``, (n_frames, n_dof)."""
+        return np.asarray(self.conditioned(times, poses).mean_trajectory(np.linspace(0.0, 1.0, n_frames)))
+
+    def sample(self, times: Sequence[float], poses: FloatArray, n_frames: int, n: int, seed: int) -> FloatArray:
+        """``n`` trajectories drawn from the conditioned ProMP's weight distribution, (n, n_frames, n_dof)
+        (movement_primitives' ``sample_trajectories`` with ``RandomState(seed)``)."""
+        conditioned = self.conditioned(times, poses)
+        with warnings.catch_warnings():  # the conditioned covariance is PSD only up to rounding
+            warnings.simplefilter("ignore", RuntimeWarning)
+            return np.asarray(conditioned.sample_trajectories(np.linspace(0.0, 1.0, n_frames), n,
+                                                              np.random.RandomState(seed)))

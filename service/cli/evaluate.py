@@ -31,6 +31,7 @@ if TYPE_CHECKING:
     from service.recording import RecordingTarget
 
 DEFAULT_HOLDOUT = 0.3
+MAX_SAMPLES = 100  # as a plan request's samples.n (fpca.planning.sampling.MAX_SAMPLES; not imported: it loads scipy)
 
 
 @dataclass(frozen=True)
@@ -50,6 +51,8 @@ class EvaluateOptions:
     json: bool = False
     progress: bool = False
     arm: ArmSelection | None = None
+    samples: int = 0
+    sample_seed: int | None = None  # None: --seed
 
     @classmethod
     def from_args(cls, ns: argparse.Namespace) -> EvaluateOptions:
@@ -62,7 +65,8 @@ class EvaluateOptions:
                    local_variance=non_negative(ns.local_variance, "--local-variance"),
                    score_bounds=ns.score_bounds, out=Path(ns.out) if ns.out else None,
                    rerun=recording_target(ns.rerun, ns.spawn), json=ns.json, progress=ns.progress,
-                   arm=arm_selection(ns))
+                   arm=arm_selection(ns), samples=_samples(ns.samples),
+                   sample_seed=None if ns.sample_seed is None else non_negative(ns.sample_seed, "--sample-seed"))
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -83,6 +87,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     e.add_argument("--json", action="store_true")
     add_arm_options(e)
     e.add_argument("--progress", action="store_true")
+    e.add_argument("--samples", type=int, default=0, metavar="N",
+                   help="also score N sampled plans per test trial (and N conditioned ProMP samples) as forecasts: "
+                        f"energy score, closest sample, jerk and lateral hand speed (1..{MAX_SAMPLES}; default 0: off)")
+    e.add_argument("--sample-seed", type=int, metavar="SEED",
+                   help="seed of the sampled plans (default: --seed)")
     e.set_defaults(run=lambda ns: run(EvaluateOptions.from_args(ns)))
 
 
@@ -98,7 +107,8 @@ def run(opts: EvaluateOptions) -> int:
     else:
         train, test = holdout_split(train, opts.holdout, opts.seed)
     config = EvaluationConfig(n_harmonics=opts.n_harmonics, score_bounds=opts.score_bounds,
-                              local_variance=opts.local_variance)
+                              local_variance=opts.local_variance, samples=opts.samples,
+                              sample_seed=opts.seed if opts.sample_seed is None else opts.sample_seed)
     report = evaluate(train, test, config, progress=_trial_bar(len(test), progress))
     if opts.out is not None:
         _write_evaluation(report, test, opts.out)
@@ -109,6 +119,12 @@ def run(opts: EvaluateOptions) -> int:
     else:
         print(render_evaluation(report, train, test, opts.out))
     return 0
+
+
+def _samples(n: int) -> int:
+    if not 0 <= n <= MAX_SAMPLES:
+        raise InputError(f"--samples: {n} is outside 0..{MAX_SAMPLES}")
+    return n
 
 
 def _trial_bar(total: int, enabled: bool) -> Callable[[int, int], None] | None:
@@ -134,6 +150,8 @@ def render_evaluation(report: EvaluationReport, train: MotionSet, test: MotionSe
              "of the six constraints (rad or rad/s); peak t: hand-speed peak as a fraction of the movement; "
              "straight: first-PC share of the hand path; jerk: integral of squared joint jerk (rad^2/s^5).", "",
              "All classes:", report.table(), ""]
+    if report.config.samples:
+        lines += [report.sampling_table(), ""]
     lines.append("Per class: median SSE relative to quintic's / median hand RMSE (cm):")
     width = max(10, *(len(c) for c in test.classes))
     lines.append(f"  {'class':{width}s} " + " ".join(f"{m:>13s}" for m in report.methods))
