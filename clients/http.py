@@ -29,6 +29,7 @@ from pydantic import BaseModel
 
 from clients.errors import FpcaApiError
 from clients.retry import DEFAULT_RETRY, NO_RETRY, RetryPolicy, no_answer
+from clients.sampling import asking_samples
 from service.schemas import (
     API_PREFIX,
     ClassifyResultOut,
@@ -191,9 +192,12 @@ class FpcaClient:
         return self._send("GET", path, idempotent=True).content
 
     # ------------------------------------------------------------------ plan and classify
-    def plan(self, ref: str, request: PlanRequestIn | dict[str, Any]) -> PlanResultOut:
-        """Plan against ``ref`` (``name`` or ``name@version``)."""
-        response = self._post_json(f"{_version_path(ref)}/plan", _request_json(request), idempotent=True)
+    def plan(self, ref: str, request: PlanRequestIn | dict[str, Any], *, samples: int | None = None,
+             seed: int = 0) -> PlanResultOut:
+        """Plan against ``ref`` (``name`` or ``name@version``); ``samples``: also draw that many sampled plans
+        with ``seed`` (the result's ``samples`` and ``sample_max_residual``)."""
+        body = _request_json(asking_samples(request, samples, seed))
+        response = self._post_json(f"{_version_path(ref)}/plan", body, idempotent=True)
         return PlanResultOut.model_validate_json(response.content)
 
     def classify(self, ref: str, frames: Any, units: str = "rad") -> ClassifyResultOut:

@@ -36,6 +36,7 @@ from pydantic import BaseModel
 
 from clients.errors import FpcaApiError
 from clients.retry import DEFAULT_RETRY, RetryPolicy, no_answer
+from clients.sampling import asking_samples
 from service.schemas import (
     ClassifyResultOut,
     JobOut,
@@ -211,9 +212,12 @@ class FpcaZenohClient:
         name, version = parse_ref(ref)
         return f"{ROOT}/{kind}/{name}/{'latest' if version is None else version}"
 
-    def plan(self, ref: str, request: PlanRequestIn | dict[str, Any]) -> PlanResultOut:
-        """Plan against ``ref`` (``name`` or ``name@version``); the same request and result as HTTP."""
-        return self._get(PlanResultOut, self._version_key("plan", ref), _request_json(request), reuse=True)
+    def plan(self, ref: str, request: PlanRequestIn | dict[str, Any], *, samples: int | None = None,
+             seed: int = 0) -> PlanResultOut:
+        """Plan against ``ref`` (``name`` or ``name@version``); the same request and result as HTTP (``samples``,
+        ``seed``: sampled plans beside the plan, as :meth:`clients.http.FpcaClient.plan`)."""
+        body = _request_json(asking_samples(request, samples, seed))
+        return self._get(PlanResultOut, self._version_key("plan", ref), body, reuse=True)
 
     def classify(self, ref: str, frames: Any, units: str = "rad") -> ClassifyResultOut:
         """The class of one trial (frames: n_frames x n_dof, nested lists or an array)."""

@@ -98,6 +98,19 @@ class ConstraintIn(WireModel):
         return self
 
 
+MAX_SAMPLES = 100  # samples a plan request may ask for (fpca.planning.sampling.MAX_SAMPLES)
+
+
+class SamplesIn(WireModel):
+    """Sampled plans beside the plan: ``n`` draws of the class's score prior conditioned on the request's
+    constraints (each meets every constraint exactly and every limit on every frame); the same ``seed`` gives
+    the same samples on every transport."""
+
+    n: Annotated[int, Field(strict=True, ge=1, le=MAX_SAMPLES)] = Field(description=f"samples, 1 to {MAX_SAMPLES}")
+    seed: Annotated[int, Field(strict=True, ge=0, le=2**63 - 1)] = Field(
+        default=0, description="seed of the draws (a non-negative integer)")
+
+
 class PlanRequestIn(WireModel):
     """A plan request: the task's constraints, limits and the objective, for one motion class."""
 
@@ -120,6 +133,7 @@ class PlanRequestIn(WireModel):
     constraints: list[ConstraintIn] = Field(default_factory=list, max_length=1000)
     limit_stride: Annotated[int, Field(strict=True, ge=1, le=1000)] = 5
     record: bool = Field(default=False, description="also write a Rerun recording of this plan")
+    samples: SamplesIn | None = Field(default=None, description="also draw sampled plans (absent: none)")
 
     @model_validator(mode="after")
     def _rate_or_duration(self) -> PlanRequestIn:
@@ -175,6 +189,13 @@ class PlanResultOut(WireModel):
     label: str = Field(alias="class")
     kernel_set: KernelSetRef
     recording: str | None = None
+    # present only when the request asked for samples (absent, not null, otherwise: as the service writes it)
+    samples: list[list[list[float]]] | None = Field(
+        default=None, exclude_if=lambda v: v is None,
+        description="sampled plans (n x n_frames x n_dof, rad), when the request asked for samples")
+    sample_max_residual: float | None = Field(
+        default=None, exclude_if=lambda v: v is None,
+        description="largest constraint miss over the samples (rad, rad/s or rad/s^2)")
 
 
 # ------------------------------------------------------------------------------------------ classify

@@ -238,7 +238,7 @@ def trajectories(x0: FloatArray, J: FloatArray, Z: FloatArray) -> FloatArray:
     """``x0 + J z`` for each row of ``Z``: x0 (n_frames, n_dof), J (n_frames, n_dof, n_var), Z (n, n_var) ->
     (n, n_frames, n_dof)."""
     flat = J.reshape(-1, J.shape[-1]) @ Z.T  # (n_frames * n_dof, n)
-    return np.asarray(x0[None] + flat.T.reshape(Z.shape[0], *x0.shape))
+    return np.ascontiguousarray(x0[None] + flat.T.reshape(Z.shape[0], *x0.shape))
 
 
 def _truncated(rng: np.random.Generator, n: int, M: FloatArray, z_c: FloatArray, z_p: FloatArray,

@@ -34,10 +34,10 @@ from service.cli.options import (
     recording_target,
 )
 from service.core.errors import ServiceError, parse
-from service.core.plans import checked_request, plan_checked
+from service.core.plans import checked_request, plan_checked, with_samples
 from service.core.wire import plan_document
 from service.plan_io import write_result
-from service.schemas import KernelSetRef, PlanRequestIn, PlanResultOut
+from service.schemas import MAX_SAMPLES, KernelSetRef, PlanRequestIn, PlanResultOut, SamplesIn
 
 if TYPE_CHECKING:
     from fpca.io.arm import ArmSelection
@@ -50,7 +50,7 @@ _NEGATIVE_VALUE = re.compile(r"-(\d|\.\d|nan|inf)", re.IGNORECASE)
 # The flag behind each top-level field of the request the flags build.
 FIELD_FLAGS = {"class": "--class", "label": "--class", "n_frames": "--n-frames", "frame_rate": "--frame-rate",
                "objective": "--objective", "score_bounds": "--score-bounds", "joint_limits": "--joint-limits",
-               "units": "--degrees"}
+               "units": "--degrees", "samples": "--samples"}
 
 
 @dataclass(frozen=True)
@@ -82,6 +82,8 @@ class PlanOptions:
     remote: str | None = None
     arm: ArmSelection | None = None  # which arm of --reference a .bvh output is written into
     rerun: RecordingTarget | None = None
+    samples: int | None = None  # sampled plans beside the plan (--samples; overrides a request file's)
+    seed: int = 0
 
     @classmethod
     def from_args(cls, ns: argparse.Namespace) -> PlanOptions:
@@ -103,7 +105,22 @@ class PlanOptions:
                    degrees=ns.degrees, objective=ns.objective or "map", score_bounds=bool(ns.score_bounds),
                    joint_limits=ns.joint_limits, out=Path(ns.out) if ns.out else None,
                    reference=Path(ns.reference) if ns.reference else None, json=ns.json, remote=ns.remote,
-                   arm=arm_selection(ns), rerun=recording_target(ns.rerun, ns.spawn))
+                   arm=arm_selection(ns), rerun=recording_target(ns.rerun, ns.spawn),
+                   **_samples_options(ns))
+
+
+def _samples_options(ns: argparse.Namespace) -> dict[str, Any]:
+    """``samples`` and ``seed`` of ``--samples N --seed S`` (checked as the wire checks ``samples``)."""
+    if ns.samples is None:
+        if ns.seed is not None:
+            raise flag_error("--seed", "is the seed of --samples: give --samples N too")
+        return {}
+    seed = 0 if ns.seed is None else ns.seed
+    if not 1 <= ns.samples <= MAX_SAMPLES:
+        raise flag_error("--samples", f"{ns.samples} is outside 1..{MAX_SAMPLES}")
+    if seed < 0:
+        raise flag_error("--seed", f"must be a non-negative integer, got {seed}")
+    return {"samples": ns.samples, "seed": seed}
 
 
 def parse_pose(text: str, flag: str) -> Pose:
@@ -178,6 +195,11 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     pl.add_argument("--reference", help="BVH whose skeleton a .bvh output uses")
     add_arm_options(pl)
     pl.add_argument("--json", action="store_true")
+    pl.add_argument("--samples", type=int, metavar="N",
+                    help=f"also draw N sampled plans (1..{MAX_SAMPLES}): the class's score prior conditioned on the "
+                         "constraints, each meeting them exactly; overrides a request file's \"samples\"")
+    pl.add_argument("--seed", type=int, metavar="SEED",
+                    help="seed of --samples (default 0): the same seed gives the same samples everywhere")
     add_recording_options(pl, "the plan (with --reference: the skeleton and NAO's arm moving with it)")
     pl.add_argument("--remote", metavar="URL", help="plan on a running service (e.g. http://127.0.0.1:8000; "
                     "$FPCA_URL) instead of a local kernel set")
@@ -215,10 +237,19 @@ def plan_locally(opts: PlanOptions, ks: KernelSet) -> tuple[str, PlanResult, byt
         label, request, flags = _request_and_flags(opts, ks)
         located = lambda exc: _as_flag(exc, flags)  # noqa: E731
     try:
-        result = plan_checked(ClassPlanner.of(ks, label), request)
-        return label, result, plan_document(result, label, local_ref(ks, opts.kernels))
+        planner = ClassPlanner.of(ks, label)
+        result = plan_checked(planner, request)
+        document = plan_document(result, label, local_ref(ks, opts.kernels))
+        return label, result, with_samples(document, planner, request, result, _samples_of(opts))
     except ServiceError as exc:
         raise located(exc) from None
+
+
+def _samples_of(opts: PlanOptions) -> SamplesIn | None:
+    """The samples the plan asks for: ``--samples`` (and ``--seed``), else the request file's."""
+    if opts.samples is not None:
+        return SamplesIn(n=opts.samples, seed=opts.seed)
+    return read_request(opts.request).samples if opts.request is not None else None
 
 
 def local_ref(ks: KernelSet, path: Path) -> KernelSetRef:
@@ -250,6 +281,8 @@ def run_remote(opts: PlanOptions) -> int:
             doc: dict[str, Any] = read_request(opts.request).model_dump(by_alias=True, exclude_unset=True)
             if opts.label is not None:
                 doc["class"] = opts.label
+            if opts.samples is not None:
+                doc["samples"] = {"n": opts.samples, "seed": opts.seed}
         else:
             doc, _ = request_document(opts, len(call(api.version, ref).dof_names))
         result = call(api.plan, ref, doc)
@@ -332,6 +365,8 @@ def request_document(opts: PlanOptions, n_dof: int) -> tuple[dict[str, Any], lis
         doc["frame_rate"] = opts.frame_rate
     if opts.joint_limits is not None:
         doc["joint_limits"] = "nao" if opts.joint_limits == "nao" else read_json(Path(opts.joint_limits))
+    if opts.samples is not None:
+        doc["samples"] = {"n": opts.samples, "seed": opts.seed}
     return doc, flags
 
 

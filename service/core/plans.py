@@ -9,16 +9,19 @@ from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
 
+import orjson
+
 from fpca.cache import DEFAULT_CACHE_BYTES
 from fpca.kernel_set import KernelSet
 from fpca.planning import ClassPlanner, PlanRequest, PlanResult
 from fpca.planning.cost import PlanCost, plan_cost
+from fpca.planning.sampling import sample_cost, sample_plan
 from service.core.errors import PLAN_FAILURES, Document, ServiceError, parse, plan_refusal
 from service.core.kernel_sets import KernelSets
 from service.core.lane import BUSY, ComputeLane
 from service.core.plan_worker import PlanWorker
 from service.core.wire import class_label, plan_document, ref_of, wire_plan_request
-from service.schemas import PlanRequestIn
+from service.schemas import PlanRequestIn, SamplesIn
 from service.store import VersionRow
 
 PlannerOf = Callable[[KernelSet, str], ClassPlanner]
@@ -79,10 +82,31 @@ def plan_checked(planner: ClassPlanner, request: PlanRequest) -> PlanResult:
         raise plan_refusal(exc) from None
 
 
-def cost_of(ks: KernelSet, label: str, request: PlanRequest) -> PlanCost:
-    """The cost of a checked request for its class (:func:`fpca.planning.cost.plan_cost`)."""
+def cost_of(ks: KernelSet, label: str, request: PlanRequest, samples: SamplesIn | None = None) -> PlanCost:
+    """The cost of a checked request for its class (:func:`fpca.planning.cost.plan_cost`), with its samples'
+    (:func:`fpca.planning.sampling.sample_cost`) when it asks for some."""
     kernels = ks[label]
-    return plan_cost(request, len(ks.dof_names), kernels.n_postures * kernels.n_harmonics)
+    n_dof, n_var = len(ks.dof_names), kernels.n_postures * kernels.n_harmonics
+    cost = plan_cost(request, n_dof, n_var)
+    if samples is None:
+        return cost
+    extra = sample_cost(request, n_dof, n_var, samples.n)
+    return PlanCost(cost.multiply_adds + extra.multiply_adds, cost.nbytes + extra.nbytes)
+
+
+def with_samples(document: bytes, planner: ClassPlanner, request: PlanRequest, result: PlanResult,
+                 samples: SamplesIn | None) -> bytes:
+    """The plan document with the request's sampled plans (``samples``: n arrays n_frames x n_dof, and
+    ``sample_max_residual``) after its other keys; the document unchanged when the request asked for none.
+    ServiceError 422 when a sample fails its check (:mod:`fpca.planning.sampling`)."""
+    if samples is None:
+        return document
+    try:
+        drawn = sample_plan(planner, request, result, samples.n, samples.seed)
+    except PLAN_FAILURES as exc:
+        raise plan_refusal(exc) from None
+    return b"".join((document[:-1], b',"samples":', orjson.dumps(drawn.trajectories, option=orjson.OPT_SERIALIZE_NUMPY),
+                     b',"sample_max_residual":', orjson.dumps(drawn.max_residual), b"}"))
 
 
 @dataclass(frozen=True)
@@ -95,6 +119,7 @@ class PreparedPlan:
     request: PlanRequest
     record: bool
     cost: PlanCost
+    samples: SamplesIn | None = None
 
 
 class Plans:
@@ -122,9 +147,9 @@ class Plans:
                                                     "'Authorization: Bearer <token>'", field="record")
         ks = self.kernel_sets.kernel_set_of(row)
         label, request = checked_request(ks, wire)
-        cost = cost_of(ks, label, request)
+        cost = cost_of(ks, label, request, wire.samples)
         self.budget.check(cost)
-        return PreparedPlan(row, ks, label, request, wire.record, cost)
+        return PreparedPlan(row, ks, label, request, wire.record, cost, wire.samples)
 
     def run(self, prepared: PreparedPlan) -> bytes:
         """The plan document of a prepared request, computed in this process."""
@@ -138,7 +163,10 @@ class Plans:
         recording = None
         if prepared.record and self._record is not None:
             recording = self._record(result, f"{row.name}@{row.version}/{label}")
-        return plan_document(result, label, ref_of(row), recording)
+        document = plan_document(result, label, ref_of(row), recording)
+        planner = self.kernel_sets.models.planner(prepared.kernel_set, label) if prepared.samples else None
+        return document if planner is None else with_samples(document, planner, prepared.request, result,
+                                                             prepared.samples)
 
     def plan(self, name: str, version: str | int | None, body: Document | PlanRequestIn, *,
              may_write: bool = True) -> bytes:
