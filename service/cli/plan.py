@@ -34,12 +34,14 @@ from service.cli.options import (
     recording_target,
 )
 from service.core.errors import ServiceError, parse
-from service.core.plans import checked_request, plan_checked, with_samples
+from service.core.plans import checked_request, drawn_samples, plan_checked, with_samples
 from service.core.wire import plan_document
 from service.plan_io import write_result
 from service.schemas import MAX_SAMPLES, KernelSetRef, PlanRequestIn, PlanResultOut, SamplesIn
 
 if TYPE_CHECKING:
+    import rerun as rr
+
     from fpca.io.arm import ArmSelection
     from service.recording import RecordingTarget
 
@@ -217,7 +219,7 @@ def run(opts: PlanOptions) -> int:
     if opts.out is not None:
         write_result(result, document, opts.out, opts.reference, opts.arm)
     if opts.rerun is not None:
-        _record(result, label, opts.rerun, opts.reference)
+        _record(result, label, opts.rerun, opts.reference, json.loads(document).get("samples"))
     if opts.json or opts.out is None:
         print(document.decode())
     else:
@@ -240,7 +242,7 @@ def plan_locally(opts: PlanOptions, ks: KernelSet) -> tuple[str, PlanResult, byt
         planner = ClassPlanner.of(ks, label)
         result = plan_checked(planner, request)
         document = plan_document(result, label, local_ref(ks, opts.kernels))
-        return label, result, with_samples(document, planner, request, result, _samples_of(opts))
+        return label, result, with_samples(document, drawn_samples(planner, request, result, _samples_of(opts)))
     except ServiceError as exc:
         raise located(exc) from None
 
@@ -258,16 +260,27 @@ def local_ref(ks: KernelSet, path: Path) -> KernelSetRef:
     return KernelSetRef(name=name or "local", digest=ks.digest, path=str(path))
 
 
-def _record(result: PlanResult, label: str, target: RecordingTarget, reference: Path | None) -> None:
-    """The plan per DOF with its velocities and constraints (and, with a reference BVH, the bodies moving)."""
+def _record(result: PlanResult, label: str, target: RecordingTarget, reference: Path | None,
+            samples: list[Any] | None = None) -> None:
+    """The plan per DOF with its velocities and constraints (and, with a reference BVH, the bodies moving; with
+    samples, their fan around the plan)."""
+    import numpy as np
+
     from fpca.io.arm import read_arm_trial
     from service.recording import PLAN_APPLICATION_ID
     from service.recording.plans import PlanLayout
+    from service.recording.samples import log_samples
     from service.recording.stream import record_to
 
     trial = read_arm_trial(str(reference)) if reference is not None and reference.suffix != ".json" else None
     layout = PlanLayout.of({"plan": result}, label, None, None, None, None, None, trial)
-    record_to(target, PLAN_APPLICATION_ID, layout.blueprint(), layout.log)
+
+    def write(rec: rr.RecordingStream) -> None:
+        layout.log(rec)
+        if samples is not None:
+            log_samples(rec, layout.base, np.asarray(samples), layout.names, layout.frame_rate)
+
+    record_to(target, PLAN_APPLICATION_ID, layout.blueprint(), write)
     print(f"Rerun recording of the plan sent to {target.describe()}", file=sys.stderr)
 
 

@@ -3,9 +3,14 @@ document) and the plan shown on the service's live stream."""
 
 from __future__ import annotations
 
+import rerun as rr
+
 from fpca.planning import PlanResult
+from fpca.planning.sampling import SampleSet
 from service.live import LiveRecording
 from service.recording import log_plan, plan_recording_bytes
+from service.recording.plans import PLAN_ROOT
+from service.recording.samples import log_samples, plan_with_samples_bytes
 from service.store import Store
 
 
@@ -14,11 +19,20 @@ class PlanRecordings:
         self.store = store
         self.live = live
 
-    def __call__(self, result: PlanResult, plan_id: str) -> str:
-        """Store the plan's recording and log it live; returns ``/v1/recordings/{sha256}``."""
-        sha = self.store.put_blob(plan_recording_bytes(result, plan_id), "recording")
+    def __call__(self, result: PlanResult, plan_id: str, samples: SampleSet | None = None) -> str:
+        """Store the plan's recording (with its samples' fan) and log it live; returns ``/v1/recordings/{sha256}``."""
+        blob = plan_recording_bytes(result, plan_id) if samples is None else \
+            plan_with_samples_bytes(result, plan_id, samples.trajectories)
+        sha = self.store.put_blob(blob, "recording")
         live = self.live
         if live is not None:
             live_id = live.next_id(plan_id)
-            live.log(lambda stream: log_plan(stream, result, live_id))
+
+            def show(stream: rr.RecordingStream) -> None:
+                log_plan(stream, result, live_id)
+                if samples is not None:
+                    log_samples(stream, f"{PLAN_ROOT}/{rr.escape_entity_path_part(live_id)}", samples.trajectories,
+                                result.dof_names, result.frame_rate)
+
+            live.log(show)
         return f"/v1/recordings/{sha}"

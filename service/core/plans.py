@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
+from typing import Protocol
 
 import orjson
 
@@ -15,7 +16,7 @@ from fpca.cache import DEFAULT_CACHE_BYTES
 from fpca.kernel_set import KernelSet
 from fpca.planning import ClassPlanner, PlanRequest, PlanResult
 from fpca.planning.cost import PlanCost, plan_cost
-from fpca.planning.sampling import sample_cost, sample_plan
+from fpca.planning.sampling import SampleSet, sample_cost, sample_plan
 from service.core.errors import PLAN_FAILURES, Document, ServiceError, parse, plan_refusal
 from service.core.kernel_sets import KernelSets
 from service.core.lane import BUSY, ComputeLane
@@ -25,7 +26,13 @@ from service.schemas import PlanRequestIn, SamplesIn
 from service.store import VersionRow
 
 PlannerOf = Callable[[KernelSet, str], ClassPlanner]
-RecordPlan = Callable[[PlanResult, str], str]  # (plan, its id) -> the URL of its stored recording
+
+
+class RecordPlan(Protocol):
+    def __call__(self, result: PlanResult, plan_id: str, samples: SampleSet | None = None) -> str:
+        """Record a plan (and its samples' fan) under its id; returns the URL of its stored recording."""
+
+
 ObservePlan = Callable[[float], None]  # told each plan's solve time (seconds; metrics)
 # Where a plan runs, by its cost (:func:`fpca.planning.cost.plan_cost`, multiply-adds): at most INLINE_MAX_COST
 # (the thesis task costs 7.4e6, 1.7e7 with joint limits; ~10 ms cold, ~0.2 ms warm) on the caller's thread when
@@ -94,19 +101,26 @@ def cost_of(ks: KernelSet, label: str, request: PlanRequest, samples: SamplesIn 
     return PlanCost(cost.multiply_adds + extra.multiply_adds, cost.nbytes + extra.nbytes)
 
 
-def with_samples(document: bytes, planner: ClassPlanner, request: PlanRequest, result: PlanResult,
-                 samples: SamplesIn | None) -> bytes:
-    """The plan document with the request's sampled plans (``samples``: n arrays n_frames x n_dof, and
-    ``sample_max_residual``) after its other keys; the document unchanged when the request asked for none.
-    ServiceError 422 when a sample fails its check (:mod:`fpca.planning.sampling`)."""
+def drawn_samples(planner: ClassPlanner, request: PlanRequest, result: PlanResult,
+                  samples: SamplesIn | None) -> SampleSet | None:
+    """The request's sampled plans around its plan (None when it asked for none); ServiceError 422 when a sample
+    fails its check (:mod:`fpca.planning.sampling`)."""
     if samples is None:
-        return document
+        return None
     try:
-        drawn = sample_plan(planner, request, result, samples.n, samples.seed)
+        return sample_plan(planner, request, result, samples.n, samples.seed)
     except PLAN_FAILURES as exc:
         raise plan_refusal(exc) from None
-    return b"".join((document[:-1], b',"samples":', orjson.dumps(drawn.trajectories, option=orjson.OPT_SERIALIZE_NUMPY),
-                     b',"sample_max_residual":', orjson.dumps(drawn.max_residual), b"}"))
+
+
+def with_samples(document: bytes, drawn: SampleSet | None) -> bytes:
+    """The plan document with its sampled plans (``samples``: n arrays n_frames x n_dof, and
+    ``sample_max_residual``) after its other keys; the document unchanged without samples."""
+    if drawn is None:
+        return document
+    samples = orjson.dumps(drawn.trajectories, option=orjson.OPT_SERIALIZE_NUMPY)
+    return b"".join((document[:-1], b',"samples":', samples, b',"sample_max_residual":',
+                     orjson.dumps(drawn.max_residual), b"}"))
 
 
 @dataclass(frozen=True)
@@ -160,13 +174,12 @@ class Plans:
         row, label = prepared.row, prepared.label
         if self._observe is not None:
             self._observe(result.solve_time_s)
+        drawn = None if prepared.samples is None else drawn_samples(
+            self.kernel_sets.models.planner(prepared.kernel_set, label), prepared.request, result, prepared.samples)
         recording = None
         if prepared.record and self._record is not None:
-            recording = self._record(result, f"{row.name}@{row.version}/{label}")
-        document = plan_document(result, label, ref_of(row), recording)
-        planner = self.kernel_sets.models.planner(prepared.kernel_set, label) if prepared.samples else None
-        return document if planner is None else with_samples(document, planner, prepared.request, result,
-                                                             prepared.samples)
+            recording = self._record(result, f"{row.name}@{row.version}/{label}", drawn)
+        return with_samples(plan_document(result, label, ref_of(row), recording), drawn)
 
     def plan(self, name: str, version: str | int | None, body: Document | PlanRequestIn, *,
              may_write: bool = True) -> bytes:

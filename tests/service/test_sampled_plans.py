@@ -121,3 +121,27 @@ def test_bad_samples_are_422_naming_the_field(served_kernel_set: ServiceProcess,
     assert caught.value.code == 422
     error = json.loads(caught.value.read())
     assert error["code"] == "invalid_request" and error["field"] == field, error
+
+
+def test_a_recorded_plan_shows_its_samples_as_a_fan(served_kernel_set: ServiceProcess, data_root: Path,
+                                                    tmp_path: Path) -> None:
+    """``"record": true`` with samples: the stored recording has, in each joint's position plot, the plan and
+    one entity of n sample curves, equal to the document's samples."""
+    import datafusion  # noqa: F401  (rerun-sdk[catalog]: RrdReader reads the .rrd back)
+    import rerun as rr
+    from rerun.chunk import RrdReader
+
+    from tests.service.recording.test_recording import frame_series
+
+    plan = http_plan(served_kernel_set, {**thesis_task(data_root), "samples": SAMPLES, "record": True})
+    with urllib.request.urlopen(f"{served_kernel_set.base_url}{plan['recording']}", timeout=60) as response:  # noqa: S310
+        (tmp_path / "plan.rrd").write_bytes(response.read())
+    reader = RrdReader(tmp_path / "plan.rrd")
+    base = f"/plan/{rr.escape_entity_path_part('default@1/normal')}/position"
+    paths = set(reader.store().schema().entity_paths())
+    store = reader.store().stream().collect()
+    X = np.asarray(plan["samples"])
+    for j, dof in enumerate(plan["dof_names"]):
+        part = rr.escape_entity_path_part(dof)
+        assert {f"{base}/{part}/plan", f"{base}/{part}/samples"} <= paths
+        assert np.array_equal(frame_series(store, f"{base}/{part}/samples"), X[:, :, j].T)
