@@ -407,8 +407,8 @@ def score_samples(trial: Trial, task: ReachTask, models: _ClassModels, config: E
     samples of the conditioned ProMP), ``es_map_point`` / ``es_promp_point`` (the ``map`` plan and ProMP's mean
     as point masses); ``closest_sse_*`` (the closest sample's SSE, rad^2); ``jerk_*`` (median over the samples
     of :func:`jerk_cost`; ``jerk_real`` the trial's); ``lateral_speed_*`` (median over samples of
-    :func:`lateral_speed`, cm/s); ``max_sample_residual`` (sampled plans' largest equality miss) and
-    ``max_sample_violation``."""
+    :func:`lateral_speed`, cm/s; ``lateral_speed_map_plan`` the ``map`` plan's); ``max_sample_residual``
+    (sampled plans' largest equality miss) and ``max_sample_violation``."""
     assert models.sampler is not None
     n, rate, y = trial.n_frames, trial.frame_rate, trial.data
     seed = int(np.random.SeedSequence([config.sample_seed, index]).generate_state(1)[0])
@@ -429,6 +429,9 @@ def score_samples(trial: Trial, task: ReachTask, models: _ClassModels, config: E
     real_hand = hand_positions(trial) if axis is not None else None
     if axis is not None and real_hand is not None:
         out["lateral_speed_real"] = lateral_speed(real_hand, axis, rate)
+        plan_hand = hand_positions(trial, plan.trajectory)
+        if plan_hand is not None:
+            out["lateral_speed_map_plan"] = lateral_speed(plan_hand, axis, rate)
     for method, X in sets.items():
         out[f"closest_sse_{method}"] = min(sse(x, y).total for x in X)
         out[f"jerk_{method}"] = float(np.median([jerk_cost(x, rate) for x in X]))
