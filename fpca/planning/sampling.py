@@ -14,11 +14,12 @@ so every draw meets every equality constraint exactly (``A N = 0``; the residual
 With joint limits, velocity limits (on every frame) or the score region, the conditional is that Gaussian
 truncated to the polytope ``lo <= G z <= hi`` (the planner's own inequality rows, see
 :meth:`Planner._build_active_set`): exact rejection first (draws of the untruncated conditional, kept when
-inside; exact when it accepts enough), else a hit-and-run sampler in the whitened coordinates ``v`` started from
-the plan (feasible): a uniformly random direction, the chord of the polytope along it, and the exact truncated
-1-D normal on the chord by its inverse CDF (the chain's stationary law is the truncated Gaussian); ``BURN_IN``
-steps, then ``THIN`` steps per kept sample. Every sample is then checked against every constraint and every
-limit on every frame.
+inside, up to ``REJECTION_BUDGET`` draws per sample), and for the samples it does not find a hit-and-run sampler
+in the whitened coordinates ``v``: a uniformly random direction, the chord of the polytope along it, and the
+exact truncated 1-D normal on the chord by its inverse CDF (the chain's stationary law is the truncated
+Gaussian); one sample kept per sweep of k steps; started from an accepted draw (stationary at once) or else from
+the plan (feasible; ``BURN_IN_SWEEPS`` sweeps of burn-in). Every sample is then checked against every
+constraint and every limit on every frame.
 
 Reproducible: the draws are a function of the request, the kernels and the ``seed`` only
 (``numpy.random.default_rng(seed)``), so the same seed gives the same samples through every caller.
@@ -26,6 +27,7 @@ Reproducible: the draws are a function of the request, the kernels and the ``see
 
 from __future__ import annotations
 
+import math
 import threading
 import weakref
 from dataclasses import dataclass
@@ -47,9 +49,8 @@ from fpca.registration.warp import Warp
 
 FloatArray = NDArray[np.float64]
 MAX_SAMPLES = 100
-REJECTION_BUDGET = 20  # rejection draws per requested sample before switching to hit-and-run
-BURN_IN = 200  # hit-and-run steps before the first kept sample
-THIN = 10  # hit-and-run steps between kept samples
+REJECTION_BUDGET = 200  # rejection draws per requested sample (an acceptance down to 0.5 % stays exact)
+BURN_IN_SWEEPS = 2  # hit-and-run sweeps (k steps each) of burn-in when no draw was accepted
 
 
 @dataclass(frozen=True, eq=False)
@@ -228,9 +229,10 @@ def sample_cost(request: PlanRequest, n_dof: int, n_var: int, n: int) -> PlanCos
     m = len(request.constraints) * n_dof
     rows = limit_rows(request, n_dof, n_var)
     values = n * request.n_frames * n_dof
-    draws = (REJECTION_BUDGET * n + BURN_IN + THIN * n) if rows else 0
-    work = m * n_var**2 + n_var**3 + 2 * values * n_var + draws * rows * n_var
-    nbytes = 8 * (3 * values + 2 * n_var**2 + (BURN_IN + (THIN + 2) * n) * rows) + 24 * values
+    steps = (BURN_IN_SWEEPS + n) * n_var if rows else 0  # hit-and-run, at most
+    draws = REJECTION_BUDGET * n if rows else 0
+    work = m * n_var**2 + n_var**3 + 2 * values * n_var + (draws + 2 * steps) * rows * n_var
+    nbytes = 8 * (3 * values + 2 * n_var**2 + (steps + max(64, 4 * n)) * rows) + 24 * values
     return PlanCost(multiply_adds=int(work), nbytes=int(nbytes))
 
 
@@ -243,49 +245,58 @@ def trajectories(x0: FloatArray, J: FloatArray, Z: FloatArray) -> FloatArray:
 
 def _truncated(rng: np.random.Generator, n: int, M: FloatArray, z_c: FloatArray, z_p: FloatArray,
                rows: _Rows) -> tuple[FloatArray, str, float]:
-    """(V (n, k), method, acceptance) of the whitened coordinates of ``n`` draws inside ``lo <= G z <= hi``."""
+    """(V (n, k), method, acceptance) of the whitened coordinates of ``n`` draws inside ``lo <= G z <= hi``:
+    exact rejection within a budget of draws; the samples it does not find by hit-and-run, started from an
+    accepted draw (then the chain is in its stationary law from the first step: no burn-in) or else from the
+    plan (``BURN_IN_SWEEPS`` sweeps of burn-in)."""
     GM = rows.G @ M  # (m_i, k)
     lo, hi = rows.lo - rows.G @ z_c, rows.hi - rows.G @ z_c  # bounds on GM v
     k = M.shape[1]
     kept: list[FloatArray] = []
     drawn = 0
+    batch_size = max(64, 4 * n)
     while drawn < REJECTION_BUDGET * n and len(kept) < n:
-        batch = rng.standard_normal((2 * n, k))
-        drawn += batch.shape[0]
+        batch = rng.standard_normal((batch_size, k))
+        drawn += batch_size
         g = batch @ GM.T
-        inside = np.all((g >= lo) & (g <= hi), axis=1)
-        kept += list(batch[inside])
+        kept += list(batch[np.all((g >= lo) & (g <= hi), axis=1)])
     acceptance = len(kept) / drawn
     if len(kept) >= n:
         return np.array(kept[:n]), "rejection", acceptance
-    # hit-and-run from the plan (the planner's answer meets every row to LIMIT_TOL), bounds relaxed by that much
-    v = np.asarray(np.linalg.lstsq(M, z_p - z_c, rcond=None)[0], dtype=np.float64)  # z_p - z_c: in range(M)
-    return _hit_and_run(rng, n, GM, lo - LIMIT_TOL / 2, hi + LIMIT_TOL / 2, v), "hit-and-run", acceptance
+    if kept:
+        start, burn_in = kept[-1], 0
+    else:  # the plan meets every row to LIMIT_TOL: the chain's bounds are relaxed by half of that
+        start = np.asarray(np.linalg.lstsq(M, z_p - z_c, rcond=None)[0], dtype=np.float64)  # z_p - z_c in range(M)
+        burn_in = BURN_IN_SWEEPS * k
+    chain = _hit_and_run(rng, n - len(kept), GM, lo - LIMIT_TOL / 2, hi + LIMIT_TOL / 2, start, burn_in)
+    return np.vstack([np.array(kept).reshape(len(kept), k), chain]), "hit-and-run", acceptance
 
 
 def _hit_and_run(rng: np.random.Generator, n: int, GM: FloatArray, lo: FloatArray, hi: FloatArray,
-                 v: FloatArray) -> FloatArray:
-    """``n`` hit-and-run samples of N(0, I_k) truncated to ``lo <= GM v <= hi``, from the feasible ``v``."""
+                 v: FloatArray, burn_in: int) -> FloatArray:
+    """``n`` hit-and-run samples of N(0, I_k) truncated to ``lo <= GM v <= hi`` from the feasible ``v``: after
+    ``burn_in`` steps, one kept every sweep (k steps: as many random directions as dimensions)."""
+    k = v.size
     g = GM @ v
-    out = np.empty((n, v.size))
-    steps = BURN_IN + THIN * n
-    directions = rng.standard_normal((steps, v.size))
+    out = np.empty((n, k))
+    steps = burn_in + k * n
+    directions = rng.standard_normal((steps, k))
     directions /= np.linalg.norm(directions, axis=1, keepdims=True)
     along = directions @ GM.T  # (steps, m_i): every step's row products in one product
+    with np.errstate(divide="ignore"):
+        # rows a direction does not move (|a| ~ 0) give the chord 0 at both ends: no bound beyond the current point
+        inverse = np.where(np.abs(along) > 1e-14, 1.0 / along, 0.0)
     uniforms = rng.random(steps)
     for step in range(steps):
-        d, a = directions[step], along[step]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t1, t2 = (lo - g) / a, (hi - g) / a
-        moving = np.abs(a) > 1e-14
-        t_lo = float(np.where(moving, np.minimum(t1, t2), -np.inf).max())
-        t_hi = float(np.where(moving, np.maximum(t1, t2), np.inf).min())
+        d, a, inv = directions[step], along[step], inverse[step]
+        t1, t2 = (lo - g) * inv, (hi - g) * inv
+        t_lo, t_hi = float(np.minimum(t1, t2).max()), float(np.maximum(t1, t2).min())
         t = _truncated_normal(-float(v @ d), min(t_lo, 0.0), max(t_hi, 0.0), float(uniforms[step]))
         v = v + t * d
         g = g + t * a
-        kept = step - BURN_IN
-        if kept >= 0 and (kept + 1) % THIN == 0:
-            out[(kept + 1) // THIN - 1] = v
+        kept = step + 1 - burn_in
+        if kept > 0 and kept % k == 0:
+            out[kept // k - 1] = v
     return out
 
 
@@ -297,5 +308,5 @@ def _truncated_normal(mean: float, lo: float, hi: float, u: float) -> float:
         a, b, sign = -b, -a, -1.0
     la, lb = scipy.special.log_ndtr(a), scipy.special.log_ndtr(b)
     # log(Phi(a) + u (Phi(b) - Phi(a))) = log Phi(b) + log(u + (1 - u) Phi(a) / Phi(b))
-    x = float(scipy.special.ndtri_exp(lb + np.log(u + (1.0 - u) * np.exp(la - lb))))
+    x = float(scipy.special.ndtri_exp(lb + math.log(u + (1.0 - u) * math.exp(la - lb))))
     return mean + sign * min(max(x, a), b)
