@@ -35,17 +35,24 @@ def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, z
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         svc = build_service(settings, jobs_enabled=jobs_enabled, observe_plan=metrics.plan_solve.observe)
         app.state.service = svc
-        node = None
+        node = ros2 = None
         try:
             if settings.zenoh_enabled if zenoh_enabled is None else zenoh_enabled:
                 node = ZenohNode(svc, metrics)
                 node.open()
+            if settings.ros2:  # the ROS 2 node /fpca over rmw_zenoh (FPCA_ROS2=on; docs/ros2.md)
+                from service.ros2.node import Ros2Node  # rosbags' types load only when the node runs
+
+                ros2 = app.state.ros2 = Ros2Node(svc)
+                ros2.open()
             app.state.default_build = None
             if (settings.build_default if build_default is None else build_default) and svc.jobs is not None \
                     and settings.role == "primary":
                 app.state.default_build = _build_default(svc)
             yield
         finally:
+            if ros2 is not None:
+                ros2.close()
             if node is not None:
                 node.close()
             svc.close()

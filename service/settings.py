@@ -9,7 +9,10 @@ the primary answers, named in a mirror's 409 to a build), upload limits,
 ``FPCA_RERUN_LIVE`` (``HOST:PORT`` of the live Rerun gRPC stream on loopback, default 127.0.0.1:9877; ``none``
 disables it), ``FPCA_INGEST_TIMEOUT_S`` (seconds an ingest trial may stay silent, default 10), and the bounds of
 sharing safely (``FPCA_CACHE_BYTES``, ``FPCA_PLAN_DEADLINE_S``, ``FPCA_MAX_PLAN_COST``, ``FPCA_HEADER_TIMEOUT_S``,
-``FPCA_UPLOAD_TIMEOUT_S``, ``FPCA_REPLICATION_KEY``: docs/RELIABILITY.md).
+``FPCA_UPLOAD_TIMEOUT_S``, ``FPCA_REPLICATION_KEY``: docs/RELIABILITY.md), and the ROS 2 node (docs/ros2.md):
+``FPCA_ROS2`` (``on`` starts it; off by default), ``FPCA_ROS_DOMAIN_ID`` (0), ``FPCA_ROS2_NAMESPACE`` (``/``),
+``FPCA_ROS2_TRAJECTORY_TOPIC`` (where plans go when a request names no topic; empty: nowhere) and
+``FPCA_ROS2_ROUTER`` (the Zenoh router of the ROS 2 graph, default ``tcp/127.0.0.1:7447``).
 """
 
 from __future__ import annotations
@@ -88,6 +91,17 @@ class Settings(BaseSettings):
                                     description="seconds the recordings of one upload may take to check")
     replication_key: str | None = Field(default=None, description="shared by the replicas of one deployment: "
                                                                    "signs version announcements (HMAC-SHA256)")
+
+    # ROS 2 over rmw_zenoh (service/ros2, docs/ros2.md)
+    ros2: bool = Field(default=False, description="start the ROS 2 node /fpca (FPCA_ROS2=on)")
+    ros_domain_id: int = Field(default=0, ge=0, le=232, description="the ROS domain id (ROS_DOMAIN_ID)")
+    ros2_namespace: str = Field(default="/", pattern=r"^/([A-Za-z][A-Za-z0-9_]*(/[A-Za-z][A-Za-z0-9_]*)*)?$",
+                                description="the node's namespace (/ or /ns)")
+    ros2_trajectory_topic: str = Field(default="", pattern=r"^(/?[A-Za-z~][A-Za-z0-9_/]*)?$",
+                                       description="topic plans are published on when a request names none")
+    ros2_router: str = Field(default=DEFAULT_ZENOH_LISTEN, description="the Zenoh router of the ROS 2 graph "
+                                                                       "(rmw_zenoh's, e.g. ros2 run rmw_zenoh_cpp "
+                                                                       "rmw_zenohd)")
 
     @field_validator("token", "replication_key")
     @classmethod

@@ -22,12 +22,13 @@ class ServeOptions:
     cache_bytes: int | None = None
     plan_deadline_s: float | None = None
     max_plan_cost: int | None = None
+    ros2: dict[str, Any] | None = None  # the ROS 2 node's settings given as flags (add_ros2_flags)
 
     @classmethod
     def from_args(cls, ns: argparse.Namespace) -> ServeOptions:
         return cls(host=ns.host, port=ns.port, data_dir=ns.data_dir, zenoh_mode=ns.zenoh_mode,
                    zenoh_listen=ns.zenoh_listen, zenoh_connect=ns.zenoh_connect, cache_bytes=ns.cache_bytes,
-                   plan_deadline_s=ns.plan_deadline, max_plan_cost=ns.max_plan_cost)
+                   plan_deadline_s=ns.plan_deadline, max_plan_cost=ns.max_plan_cost, ros2=ros2_overrides(ns))
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -44,7 +45,31 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                     help="seconds a costly plan may compute (default 2; FPCA_PLAN_DEADLINE_S)")
     sv.add_argument("--max-plan-cost", type=int, metavar="MULTIPLY_ADDS",
                     help="what one plan may cost (default 2e9; FPCA_MAX_PLAN_COST)")
+    add_ros2_flags(sv)
     sv.set_defaults(run=lambda ns: run(ServeOptions.from_args(ns)))
+
+
+def add_ros2_flags(sv: argparse.ArgumentParser) -> None:
+    """The ROS 2 node's flags (docs/ros2.md); each overrides its ``FPCA_*`` variable."""
+    g = sv.add_argument_group("ROS 2 (rmw_zenoh)")
+    g.add_argument("--ros2", choices=["on", "off"], help="start the ROS 2 node /fpca: the PlanMotion service, "
+                   "trajectory publishers, JointState recording (default off; FPCA_ROS2)")
+    g.add_argument("--ros-domain-id", type=int, metavar="ID", help="the ROS domain id (default 0; FPCA_ROS_DOMAIN_ID)")
+    g.add_argument("--ros2-namespace", metavar="NS", help="the node's namespace, / or /ns (default /; "
+                   "FPCA_ROS2_NAMESPACE)")
+    g.add_argument("--ros2-trajectory-topic", metavar="TOPIC", help="where plans are published when a request "
+                   "names no topic, e.g. /arm_controller/joint_trajectory (default: nowhere; "
+                   "FPCA_ROS2_TRAJECTORY_TOPIC)")
+    g.add_argument("--ros2-router", metavar="ENDPOINT", help="the Zenoh router of the ROS 2 graph (default "
+                   "tcp/127.0.0.1:7447; FPCA_ROS2_ROUTER)")
+
+
+def ros2_overrides(ns: argparse.Namespace) -> dict[str, Any]:
+    """The settings the ROS 2 flags give (only those given)."""
+    given = {"ros2": None if ns.ros2 is None else ns.ros2 == "on", "ros_domain_id": ns.ros_domain_id,
+             "ros2_namespace": ns.ros2_namespace, "ros2_trajectory_topic": ns.ros2_trajectory_topic,
+             "ros2_router": ns.ros2_router}
+    return {k: v for k, v in given.items() if v is not None}
 
 
 def run(opts: ServeOptions) -> int:
@@ -58,6 +83,7 @@ def run(opts: ServeOptions) -> int:
                                     "zenoh_mode": opts.zenoh_mode, "cache_bytes": opts.cache_bytes,
                                     "plan_deadline_s": opts.plan_deadline_s,
                                     "max_plan_cost": opts.max_plan_cost}.items() if v is not None}
+    overrides |= opts.ros2 or {}
     try:
         settings = Settings(**overrides)
     except ValidationError as exc:
