@@ -1,4 +1,5 @@
-"""A folder (or list) of recordings as one motion set: BVH arm trials, glove CSV files, CyberGlove ``.mat``.
+"""A folder (or list) of recordings as one motion set: BVH arm trials, glove CSV files, CyberGlove ``.mat``, and
+MCAP bags of ``sensor_msgs/msg/JointState`` (one trial per ``.mcap``: :mod:`fpca.io.mcap_bag`).
 
 Labels: the style of a Bandai-style name (``dataset-2_{motion}_{style}_{id}``), else the parent folder's name
 (``all`` for files directly in the folder given). A West-style ``.mat`` cell file (preprocessed,
@@ -17,7 +18,7 @@ from fpca.motion import MotionSet, Trial
 if TYPE_CHECKING:
     from fpca.io.arm import ArmSelection
 
-RECORDING_SUFFIXES = (".bvh", ".bvh.gz", ".csv", ".mat")
+RECORDING_SUFFIXES = (".bvh", ".bvh.gz", ".csv", ".mat", ".mcap")
 
 
 def is_recording_name(name: str) -> bool:
@@ -38,7 +39,7 @@ def recording_files(path: Path) -> list[Path]:
         raise DataNotFoundError(f"{path}: no such file or folder")
     files = [path] if path.is_file() else sorted(p for p in path.rglob("*") if is_recording_name(p.name))
     if not files:
-        raise InputError("no .bvh, .bvh.gz, .csv or .mat recordings found", source=path)
+        raise InputError("no .bvh, .bvh.gz, .csv, .mat or .mcap recordings found", source=path)
     return files
 
 
@@ -46,9 +47,12 @@ def read_recording(file: Path, label: str, arm: ArmSelection | None = None) -> l
     """The trials of one file (one, except for a CyberGlove cell file); ``arm``: which arm of a BVH file."""
     from fpca.io.arm import read_arm_trial
     from fpca.io.glove_csv import read_glove_csv
+    from fpca.io.mcap_bag import read_mcap_trial
     from fpca.io.west_mat import read_west_cell
 
     name = file.name.lower()
+    if name.endswith(".mcap"):
+        return [read_mcap_trial(file, label=label)]
     if name.endswith(".csv"):
         return [read_glove_csv(file, label=label)]
     if name.endswith(".mat"):

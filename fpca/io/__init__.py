@@ -8,6 +8,7 @@ a missing file is always :class:`~fpca.errors.DataNotFoundError`.
 - :mod:`~fpca.io.glove_csv`: data-glove CSV exports and their calibration recordings;
   :mod:`~fpca.io.calibration`: the [0, 1] calibration of a glove's sensors;
 - :mod:`~fpca.io.west_mat`: the West & Hogan CyberGlove MATLAB cells;
+- :mod:`~fpca.io.mcap_bag`: MCAP bags of ROS 2 ``sensor_msgs/msg/JointState`` (one trial per bag);
 - :mod:`~fpca.io.curves_csv`: sampled curves (the functional-data reference sets);
 - shared: :mod:`~fpca.io.csv_table` (the numeric CSV parser), :mod:`~fpca.io.resample` (fixed-rate
   grids), :mod:`~fpca.io.atomic` (atomic writes).
