@@ -11,7 +11,7 @@ from fastapi import FastAPI
 from fastapi.openapi.utils import get_openapi
 
 import fpca
-from service.api import datasets, errors, health, ingest, jobs, kernel_sets
+from service.api import bags, datasets, errors, health, ingest, jobs, kernel_sets
 from service.api.limits import BodyLimit
 from service.api.links import add_links
 from service.api.metrics import MetricsMiddleware
@@ -29,7 +29,7 @@ def http_app(lifespan: Lifespan, metrics: Metrics) -> FastAPI:
                               "classification. The same operations are on Zenoh (`fpca/v1/...`).")
     errors.install(app)
     app.router.routes.append(kernel_sets.PLAN_ROUTE)  # the hot path first (its documented twin follows)
-    for module in (health, kernel_sets, jobs, datasets, ingest):
+    for module in (health, kernel_sets, jobs, datasets, ingest, bags):
         app.include_router(module.router)
     app.state.metrics = metrics
     app.add_middleware(BodyLimit)  # bodies counted while they arrive (inside the metrics: 413s are counted)

@@ -24,10 +24,11 @@ from collections.abc import Mapping, Sequence  # noqa: E402
 from types import ModuleType  # noqa: E402
 
 from fpca.errors import FpcaError, InputError  # noqa: E402
-from service.cli import analyze, data, demo, evaluate, fda, inspect, plan, remote, replay, serve, view  # noqa: E402
+from service.cli import analyze, bag, data, demo, evaluate, fda, inspect, plan, remote, replay, serve, view  # noqa: E402
 
 #: The command groups, in the order ``fpca --help`` lists them.
-COMMANDS: tuple[ModuleType, ...] = (analyze, fda, demo, evaluate, plan, serve, remote, data, inspect, replay, view)
+COMMANDS: tuple[ModuleType, ...] = (analyze, fda, demo, evaluate, plan, serve, remote, data, inspect, replay, view,
+                                    bag)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -240,6 +240,12 @@ class Recorder:
             raise not_found(f"no trial {trial!r} in ingest dataset {dataset!r}", field="trial")
         return row
 
+    def stored_trial(self, dataset: str, trial: str) -> tuple[TrialRow, np.ndarray]:
+        """A stored trial's row (its start document: DOF names, units, rate, skeleton) and its frames
+        (n_frames, n_dof); 404 when there is none (exports such as MCAP bags)."""
+        row = self._row(dataset, trial)
+        return row, self.frames_of(row)
+
     def trial_out(self, dataset: str, trial: str) -> TrialOut:
         return trial_out(self._row(dataset, trial))
 

@@ -14,8 +14,10 @@ dependencies included) and CDR messages (:mod:`.messages`). Its contents:
 
 from __future__ import annotations
 
+import gzip
 import io
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -97,3 +99,29 @@ def plan_bag(plan: dict[str, Any], joint_names: Sequence[str] | None = None, *, 
                 state(header=messages.header(stamp), name=names, position=point.positions,
                       velocity=point.velocities, effort=empty), stamp)
     return bag.finish()
+
+
+def recording_bag(path: Path) -> bytes:
+    """The MCAP bytes of a recording file: a BVH file (``.bvh`` / ``.bvh.gz``) as motion capture (every channel,
+    ``Joint.Channel``, with its skeleton: read back, the same arm trial as the file), any other recording the
+    readers know (glove CSV, ...) as its trial's DOF."""
+    from fpca.datasets.recordings import read_recording
+    from fpca.io.bvh import read_bvh
+
+    if path.name.lower().endswith((".bvh", ".bvh.gz")):
+        motion = read_bvh(path)
+        channels = [f"{j.name}.{c}" for j in motion.skeleton.joints for c in j.channels]
+        return trial_bag(channels, motion.frames, motion.frame_rate, skeleton=_hierarchy_text(path),
+                         frame_time=motion.frame_time)
+    trials = read_recording(path, label="")
+    if len(trials) != 1:
+        raise ValueError(f"{path.name} holds {len(trials)} trials; a bag holds one")
+    t = trials[0]
+    return trial_bag(t.dof_names, t.data, t.frame_rate, units=t.units)
+
+
+def _hierarchy_text(path: Path) -> str:
+    """The HIERARCHY part of a BVH file (plain or gzip), as written (read_bvh checked the whole file)."""
+    raw = path.read_bytes()
+    text = (gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw).decode("utf-8", errors="replace")
+    return text[:text.index("MOTION")]

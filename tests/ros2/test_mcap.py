@@ -4,7 +4,6 @@ recordings, and real Bandai raises as JointState bags give the kernels of their 
 
 from __future__ import annotations
 
-import gzip
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +16,6 @@ from rosbags.typesys import Stores, get_typestore
 from fpca.datasets.bandai import list_bandai, load_bandai
 from fpca.datasets.recordings import load_recordings
 from fpca.errors import InputError
-from fpca.io.bvh import read_bvh
 from fpca.io.mcap_bag import read_mcap_trial
 from fpca.kernel_build import build_kernel_set
 from fpca.motion import MotionSet
@@ -120,13 +118,6 @@ def test_a_bag_that_is_no_joint_state_recording_is_refused(tmp_path: Path) -> No
     assert got.data.shape == (5, 1) and got.frame_rate == pytest.approx(10.0)
 
 
-def _hierarchy_text(path: Path) -> str:
-    """The HIERARCHY part of a BVH file (plain or gzip), as written."""
-    raw = path.read_bytes()
-    text = (gzip.decompress(raw) if raw[:2] == b"\x1f\x8b" else raw).decode()
-    return text[:text.index("MOTION")]
-
-
 def test_real_raises_as_joint_state_bags_give_the_kernels_of_their_bvh_source(tmp_path: Path,
                                                                              data_root: Path) -> None:
     """The Bandai 'normal' and 'elderly' raises, each BVH file written as a JointState bag of its channels (with
@@ -134,12 +125,9 @@ def test_real_raises_as_joint_state_bags_give_the_kernels_of_their_bvh_source(tm
     motion kept for forward kinematics) and give the same kernels (the same digest) as the BVH files."""
     files = [f for f in list_bandai(data_root) if f.style in ("normal", "elderly")]
     for i, f in enumerate(files):
-        motion = read_bvh(f.path)
-        channels = [f"{j.name}.{c}" for j in motion.skeleton.joints for c in j.channels]
         path = tmp_path / f.style / f"{i:04d}.mcap"
         path.parent.mkdir(exist_ok=True)
-        path.write_bytes(bags.trial_bag(channels, motion.frames, motion.frame_rate,
-                                        skeleton=_hierarchy_text(f.path), frame_time=motion.frame_time))
+        path.write_bytes(bags.recording_bag(f.path))
     by_bag_order = sorted(range(len(files)), key=lambda i: (files[i].style, i))
     bvh = load_bandai(data_root, styles=["normal", "elderly"])  # the BVH files, as fpca reads them
     source = MotionSet([bvh[i] for i in by_bag_order])
