@@ -134,7 +134,7 @@ class UploadFolder:
         limits = self.settings
         base = safe_name(name)
         if not is_recording_name(base):
-            raise _refused(f"{base}: not a recording (accepted: .bvh, .bvh.gz, .csv, .mat)")
+            raise _refused(f"{base}: not a recording (accepted: .bvh, .bvh.gz, .csv, .mat, .mcap)")
         if base in self.names:
             raise _refused(f"{base}: sent twice")
         if len(self.names) >= limits.max_upload_files:
@@ -298,7 +298,8 @@ def _exit(code: int | None) -> str:
     return f"exit code {code}"
 
 
-_PRELOAD = ["service.dataset_files", "fpca.io.arm", "fpca.io.bvh", "fpca.io.glove_csv", "fpca.io.west_mat"]
+_PRELOAD = ["service.dataset_files", "fpca.io.arm", "fpca.io.bvh", "fpca.io.glove_csv", "fpca.io.west_mat",
+            "fpca.io.mcap_bag"]
 
 
 def _forkserver() -> Any:

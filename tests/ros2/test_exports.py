@@ -19,9 +19,11 @@ from fpca.datasets.recordings import read_recording
 from fpca.io.mcap_bag import read_mcap_trial
 from service.ros2 import bags
 from tests.ros2.conftest import Graph
+from tests.service.api.test_attacks_http import multipart
 from tests.support.ingest_rig import post_json
 from tests.support.paths import PROJECT_ROOT
 from tests.support.requests import thesis_task
+from tests.support.service_process import http_json, wait_until
 
 
 def _messages(path: Path) -> dict[str, list[object]]:
@@ -97,3 +99,31 @@ def test_fpca_bag_recording_writes_a_bag_fpca_reads_as_the_bvh(tmp_path: Path, d
     assert got.data.tobytes() == bvh.data.tobytes() and got.frame_rate == bvh.frame_rate
     bad = _fpca("bag", "recording", str(tmp_path / "nosuch.bvh"), "-o", str(tmp_path / "y.mcap"))
     assert bad.returncode != 0 and "no such file" in bad.stderr
+
+
+def test_uploaded_bags_build_the_kernels_of_their_bvh_files(graph: Graph, tmp_path: Path, data_root: Path) -> None:
+    """Motion-capture bags of real raises uploaded as a dataset (checked as any upload) build a kernel set whose
+    digest is that of the same BVH files uploaded."""
+    listed = list_bandai(data_root)
+    files = [f for style in ("normal", "elderly") for f in [f for f in listed if f.style == style][:6]]
+    digests = []
+    for kind in ("bag", "bvh"):
+        parts = [((f.path.name.split(".bvh")[0] + ".mcap" if kind == "bag" else f.path.name).encode(),
+                  bags.recording_bag(f.path) if kind == "bag" else f.path.read_bytes()) for f in files]
+        body, content_type = multipart(parts)
+        request = urllib.request.Request(f"{graph.service.base_url}/v1/datasets", data=body, method="POST",
+                                         headers={"Content-Type": content_type})
+        with urllib.request.urlopen(request, timeout=300) as r:  # noqa: S310 - loopback
+            dataset = json.loads(r.read())
+        status, accepted = post_json(f"{graph.service.base_url}/v1/kernel-sets/from-{kind}/builds",
+                                     {"dataset": dataset["id"]})
+        assert status == 202, accepted
+        job_url = f"{graph.service.base_url}{accepted['job']['url']}"
+        job = wait_until(lambda u=job_url: (lambda j: j if j["state"] not in ("queued", "running") else None)(
+            http_json(u)[1]), 600, interval=0.5, message=f"the build of the {kind} upload")
+        assert job["state"] == "succeeded", job
+        status, version = http_json(f"{graph.service.base_url}/v1/kernel-sets/from-{kind}/versions/latest")
+        assert status == 200 and version["provenance"]["n_trials"] == len(files)
+        assert sorted(c["class"] for c in version["classes"]) == ["elderly", "normal"]
+        digests.append(version["digest"])
+    assert digests[0] == digests[1]
