@@ -9,6 +9,7 @@ import sys
 import urllib.error
 import urllib.request
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from rosbags.highlevel import AnyReader
@@ -101,6 +102,11 @@ def test_fpca_bag_recording_writes_a_bag_fpca_reads_as_the_bvh(tmp_path: Path, d
     assert bad.returncode != 0 and "no such file" in bad.stderr
 
 
+def _finished(job_url: str) -> dict[str, Any] | None:
+    job: dict[str, Any] = http_json(job_url)[1]
+    return job if job["state"] not in ("queued", "running") else None
+
+
 def test_uploaded_bags_build_the_kernels_of_their_bvh_files(graph: Graph, tmp_path: Path, data_root: Path) -> None:
     """Motion-capture bags of real raises uploaded as a dataset (checked as any upload) build a kernel set whose
     digest is that of the same BVH files uploaded."""
@@ -119,8 +125,7 @@ def test_uploaded_bags_build_the_kernels_of_their_bvh_files(graph: Graph, tmp_pa
                                      {"dataset": dataset["id"]})
         assert status == 202, accepted
         job_url = f"{graph.service.base_url}{accepted['job']['url']}"
-        job = wait_until(lambda u=job_url: (lambda j: j if j["state"] not in ("queued", "running") else None)(
-            http_json(u)[1]), 600, interval=0.5, message=f"the build of the {kind} upload")
+        job = wait_until(lambda u=job_url: _finished(u), 600, interval=0.5, message=f"the build of the {kind} upload")
         assert job["state"] == "succeeded", job
         status, version = http_json(f"{graph.service.base_url}/v1/kernel-sets/from-{kind}/versions/latest")
         assert status == 200 and version["provenance"]["n_trials"] == len(files)
