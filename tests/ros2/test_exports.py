@@ -3,6 +3,7 @@ with rosbags (not the writer's library) and as recordings."""
 
 from __future__ import annotations
 
+import functools
 import json
 import subprocess
 import sys
@@ -125,7 +126,8 @@ def test_uploaded_bags_build_the_kernels_of_their_bvh_files(graph: Graph, tmp_pa
                                      {"dataset": dataset["id"]})
         assert status == 202, accepted
         job_url = f"{graph.service.base_url}{accepted['job']['url']}"
-        job = wait_until(lambda u=job_url: _finished(u), 600, interval=0.5, message=f"the build of the {kind} upload")
+        job = wait_until(functools.partial(_finished, job_url), 600, interval=0.5,
+                         message=f"the build of the {kind} upload")
         assert job["state"] == "succeeded", job
         status, version = http_json(f"{graph.service.base_url}/v1/kernel-sets/from-{kind}/versions/latest")
         assert status == 200 and version["provenance"]["n_trials"] == len(files)
