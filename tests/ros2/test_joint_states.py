@@ -110,6 +110,12 @@ def test_twenty_joint_state_streams_are_recorded_bit_for_bit_and_classified(grap
         out = _record(graph, dataset, "all7", {"start": {"topic": topics[0], "joints": names, "frame_rate": RATE,
                                                          "n_frames": N_FRAMES}})
         assert out["state"] == "receiving", out
+        from zenoh_ros2_sdk import get_topic_info
+
+        info = get_topic_info(topics[0], router_port=graph.router_port, timeout=5, verbose=True)
+        assert info is not None  # the recordings' subscriptions are in the graph (ros2 topic info -v)
+        assert sorted((e.node_name, e.type_hash) for e in info.subscribers) == \
+            [("fpca", messages.type_hash(messages.JOINT_STATE))] * 2
         _publish(graph, topics, names, frames)
         ended: dict[str, dict[str, Any]] = {}
         while len(ended) < N_STREAMS + 1:

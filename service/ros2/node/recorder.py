@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -44,6 +45,7 @@ class _Recording:
     joints: tuple[str, ...]
     n_frames: int | None
     subscriber: Any = None
+    token: Any = None  # the subscription's liveliness token (MS)
     next_seq: int = 0  # frames taken
     pending: list[np.ndarray] = field(default_factory=list)
     pending_seq: int = 0  # seq of the first pending frame
@@ -56,10 +58,16 @@ class _Recording:
 class JointStateRecorder:
     """The JointState recordings of one ROS 2 node; :meth:`close` ends open ones as incomplete."""
 
-    def __init__(self, recorder: Recorder, session: zenoh.Session, domain: int) -> None:
+    def __init__(self, recorder: Recorder, session: zenoh.Session, domain: int, *,
+                 resolve: Callable[[str], str] = lambda name: name,
+                 announce: Callable[[str], Any] | None = None) -> None:
+        """``resolve``: a topic's fully qualified name (the node's namespace); ``announce``: declares the
+        liveliness token of a subscription to a (resolved) topic, returns it."""
         self.recorder = recorder
         self.session = session
         self.domain = domain
+        self.resolve = resolve
+        self.announce = announce
         self._open: dict[tuple[str, str], _Recording] = {}
         self._lock = threading.Lock()
         self._stop = threading.Event()
@@ -73,14 +81,22 @@ class JointStateRecorder:
         if (dataset, trial) in self._open:
             raise conflict(f"trial {dataset}/{trial} is recording already", field="trial")
         topic, joints, n_frames, start = _start_document(spec)
+        topic = self.resolve(topic)
         t = self.recorder.begin(dataset, trial, start)
         rec = _Recording(t, joints, n_frames)
         key = data_key(self.domain, topic, messages.dds_type(messages.JOINT_STATE), "*")  # any hash: Humble's too
         with self._lock:
             self._open[(dataset, trial)] = rec
-        rec.subscriber = self.session.declare_subscriber(key, lambda sample: self._on_sample(rec, sample))
+        try:
+            rec.subscriber = self.session.declare_subscriber(key, lambda sample: self._on_sample(rec, sample))
+            rec.token = self.announce(topic) if self.announce is not None else None
+        except Exception as exc:
+            with self._lock:
+                self._open.pop((dataset, trial), None)
+            self._finish(rec, f"subscribing to {topic} failed: {exc}")
+            raise
         log.info("recording %s/%s from %s (%d joints)", dataset, trial, topic, len(joints))
-        return {"dataset": dataset, "trial": trial, "state": "receiving", "key": key}
+        return {"dataset": dataset, "trial": trial, "state": "receiving", "topic": topic, "key": key}
 
     def end(self, dataset: str, trial: str) -> dict[str, Any]:
         """End a recording as complete (classified); its trial event."""
@@ -165,9 +181,10 @@ class JointStateRecorder:
             self._finish(rec, done)
 
     def _finish(self, rec: _Recording, outcome: str) -> dict[str, Any]:
-        if rec.subscriber is not None:
-            rec.subscriber.undeclare()
-            rec.subscriber = None
+        for declared in (rec.subscriber, rec.token):
+            if declared is not None:
+                declared.undeclare()
+        rec.subscriber = rec.token = None
         with rec.lock:
             rec.done = rec.done or outcome
             batch = _take(rec)

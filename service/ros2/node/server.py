@@ -94,7 +94,8 @@ class Ros2Node:
             liveliness.declare_token(self.node.entity_token(self._entity(), "SS", service_name, dds, type_hash)),
             session.declare_queryable(RECORD_KEYS, self._on_record),
         ]
-        self.recordings = JointStateRecorder(self.service.ingest, session, s.ros_domain_id)
+        self.recordings = JointStateRecorder(self.service.ingest, session, s.ros_domain_id, resolve=self.resolve,
+                                             announce=self._subscription_token)
         if s.ros2_trajectory_topic:
             self.publisher(s.ros2_trajectory_topic)  # on the graph from the start
         log.info("ROS 2 node %s up (domain %d, router %s): service %s", self.resolve(NODE_NAME), s.ros_domain_id,
@@ -115,6 +116,13 @@ class Ros2Node:
         if self.session is not None:
             self.session.close()
             self.session = None
+
+    def _subscription_token(self, topic: str) -> Any:
+        """The liveliness token (MS) of a recording's JointState subscription to ``topic`` (resolved)."""
+        assert self.session is not None and self.node is not None
+        key = self.node.entity_token(self._entity(), "MS", topic, messages.dds_type(messages.JOINT_STATE),
+                                     messages.type_hash(messages.JOINT_STATE))
+        return self.session.liveliness().declare_token(key)
 
     # ------------------------------------------------------------------ trajectories
     def publisher(self, topic: str) -> _Publisher:
