@@ -26,8 +26,9 @@ JOINT_TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 PLAN_MOTION = "fpca_interfaces/srv/PlanMotion"
 SERVICE_EVENT_INFO = "service_msgs/msg/ServiceEventInfo"
-# the interface package's definition (the ROS package in ros2/, read once)
-SRV_FILE = Path(__file__).resolve().parents[2] / "ros2" / "fpca_interfaces" / "srv" / "PlanMotion.srv"
+# the service's definition, shipped with the Python package (an installed service has no ros2/ folder); the
+# tests check it is the ROS interface package's ros2/fpca_interfaces/srv/PlanMotion.srv, byte for byte
+SRV_FILE = Path(__file__).with_name("PlanMotion.srv")
 _COPIED = (JOINT_TRAJECTORY, JOINT_STATE, SERVICE_EVENT_INFO)
 
 

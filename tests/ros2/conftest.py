@@ -14,9 +14,12 @@ from pathlib import Path
 import pytest
 from rosbags.typesys import Stores, get_typestore
 
-from service.ros2.messages import JOINT_STATE, JOINT_TRAJECTORY, SRV_FILE
+from service.ros2.messages import JOINT_STATE, JOINT_TRAJECTORY
+from tests.support.paths import PROJECT_ROOT
 from tests.support.service_process import ServiceProcess, start_with_kernel_set
 from tests.support.zenoh_cluster import Router, start_router
+
+INTERFACE_SRV = PROJECT_ROOT / "ros2" / "fpca_interfaces" / "srv" / "PlanMotion.srv"  # the ROS package's
 
 
 @dataclass
@@ -52,7 +55,7 @@ def sdk_messages(tmp_path_factory: pytest.TempPathFactory) -> Path:
     folder = tmp_path_factory.mktemp("sdk-messages")
     write_msg_files(folder, (JOINT_TRAJECTORY, JOINT_STATE))
     (folder / "fpca_interfaces" / "srv").mkdir(parents=True)
-    shutil.copy(SRV_FILE, folder / "fpca_interfaces" / "srv" / "PlanMotion.srv")
+    shutil.copy(INTERFACE_SRV, folder / "fpca_interfaces" / "srv" / "PlanMotion.srv")
     get_registry(str(folder))
     return folder
 

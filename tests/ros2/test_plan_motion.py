@@ -18,7 +18,7 @@ from rosbags.typesys import Stores, get_typestore
 from service.ros2 import messages
 from service.ros2.keys import Attachment
 from service.zenoh_config import zenoh_config
-from tests.ros2.conftest import Graph
+from tests.ros2.conftest import INTERFACE_SRV, Graph
 from tests.support.ingest_rig import post_json
 from tests.support.requests import thesis_task
 
@@ -58,7 +58,7 @@ def test_service_hashes_equal_the_published_one_and_the_sdk(sdk_messages: Path) 
                                                                                              "builtin"))})
     store.register(messages.service_types("example_interfaces/srv/AddTwoInts", "int64 a\nint64 b\n---\nint64 sum"))
     assert store.hash_rihs01("example_interfaces/srv/AddTwoInts") == ADD_TWO_INTS
-    request, response = messages.SRV_FILE.read_text().split("\n---\n")
+    request, response = INTERFACE_SRV.read_text().split("\n---\n")
     trajectory = (sdk_messages / "trajectory_msgs/msg/JointTrajectory.msg").read_text()
     deps = load_dependencies_recursive(messages.JOINT_TRAJECTORY, trajectory, get_registry())
     deps[messages.JOINT_TRAJECTORY] = trajectory

@@ -3,6 +3,8 @@ ROS 2 settings and ``fpca serve`` flags."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from pydantic import ValidationError
 from zenoh.ext import Int64, UInt8, z_deserialize, z_serialize
@@ -12,6 +14,7 @@ from service.cli.serve import ServeOptions
 from service.ros2 import messages
 from service.ros2.keys import Attachment, NodeId, data_key, fully_qualified, mangle
 from service.settings import Settings
+from tests.support.paths import PROJECT_ROOT
 
 # rmw_zenoh docs/design.md (rolling) and a captured graph: a service server's token and the add_two_ints key
 SS_TOKEN = ("@ros2_lv/0/f1eec80b0794deb18ff9ee5a0182029d/0/10/SS/%/%/simple_service_server/%add_two_ints/"
@@ -47,6 +50,13 @@ def test_attachments_are_zenoh_ext_serialized() -> None:
     assert Attachment.decode(theirs) == Attachment(5, 1_734_000_000_123_456_789, gid)
     with pytest.raises(ValueError, match="attachment"):
         Attachment.decode(theirs[:-1])
+
+
+def test_the_service_definition_is_the_interface_packages() -> None:
+    """The .srv the service reads (shipped in the Python package) is the ROS package's, byte for byte."""
+    ros_package = PROJECT_ROOT / "ros2" / "fpca_interfaces" / "srv" / "PlanMotion.srv"
+    assert messages.SRV_FILE.read_bytes() == ros_package.read_bytes()
+    assert messages.SRV_FILE.parent == Path(messages.__file__).parent
 
 
 def test_serve_flags_give_the_ros2_settings(monkeypatch: pytest.MonkeyPatch) -> None:
