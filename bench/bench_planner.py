@@ -64,8 +64,9 @@ LIMIT_SHRINK = 0.1  # of the recorded span, at each side
 LIMIT_MARGIN = 1e-3  # rad kept between a constrained pose and its widened limit
 TARGETS_MS = {"2a": 0.3, "2b": 0.3, "3": 1.0, "1w": 0.5}
 VIA_RANGE = (0.25, 0.6)  # via fractions of cases 1v / 1vw
-STAGES = ("grid", "_checked_limits", "_structure", "hessian", "_closed_form", "_active_set_of", "_bounds",
-          "_solve_qp", "_piqp", "_polish", "_violated_frames", "_result")
+STAGES = ("frames", "grid", "_checked_limits", "_structure", "_build_layout", "hessian", "_inverse_factor",
+          "_closed_form", "_gain", "_active_set_of", "_bounds", "_solve_qp", "_piqp", "_polish", "_violated_frames",
+          "_result")
 
 
 @dataclass(frozen=True)
@@ -228,18 +229,26 @@ def time_both(planner: AnyPlanner, peer: ProMPPeer | None, case: Case) -> tuple[
     return Timing(np.array(ours), tuple(results)), (Timing(np.array(theirs)) if peer is not None else None)
 
 
-def cold_ms(make: Callable[[], AnyPlanner], case: Case) -> float:
-    """Median over the distinct n_frames of the first request on a fresh Planner (grid, gain, solver setup)."""
+def cold_ms(make: Callable[[], AnyPlanner], case: Case, make_peer: Callable[[], ProMPPeer] | None = None
+            ) -> tuple[float, float | None]:
+    """Median over the distinct n_frames of the first request on a fresh Planner (grid, gain, solver setup), and
+    of the first conditioning on a fresh peer (its imitation not timed, as the Planner's construction is not),
+    interleaved."""
     planner = make()
-    firsts: dict[int, PlanRequest] = {}
-    for req in case.requests:
-        firsts.setdefault(req.n_frames, req)
-    seconds = []
-    for req in firsts.values():
+    peer = None if make_peer is None else make_peer()
+    firsts: dict[int, tuple[PlanRequest, Task]] = {}
+    for req, task in zip(case.requests, case.tasks, strict=True):
+        firsts.setdefault(req.n_frames, (req, task))
+    ours, theirs = [], []
+    for req, task in firsts.values():
         start = time.perf_counter()
         planner.plan(req)
-        seconds.append(time.perf_counter() - start)
-    return float(np.median(seconds) * 1e3)
+        ours.append(time.perf_counter() - start)
+        if peer is not None:
+            start = time.perf_counter()
+            peer.plan(task.times, task.poses, task.n_frames)
+            theirs.append(time.perf_counter() - start)
+    return float(np.median(ours) * 1e3), (float(np.median(theirs) * 1e3) if theirs else None)
 
 
 def qp_rounds(planner: Planner, case: Case) -> Counter[int]:
@@ -306,17 +315,26 @@ def limit_frames_summary(timing: Timing) -> str:
     return f"{int(np.median(counts))} ({min(counts)}-{max(counts)})"
 
 
-def print_table(rows: list[tuple[Case, Timing, Timing | None, float]]) -> None:
-    print(f"{'case':46s} {'methods':26s} {'limit frames':>13s} {'ours med':>9s} {'ours p99':>9s} "
-          f"{'cold':>7s} {'ProMP med':>10s} {'ProMP p99':>10s} {'ProMP/ours':>11s} {'target':>14s}")
-    for case, ours, peer, cold in rows:
+def _ratio(theirs: float | None, ours: float) -> str:
+    return f"{theirs / ours:6.2f}x" if theirs is not None else f"{'n/a':>7s}"
+
+
+def print_table(rows: list[tuple[Case, Timing, Timing | None, tuple[float, float | None]]]) -> None:
+    """One line a case: our median / p99 / cold (first request per n_frames on fresh planners), the peer's, and
+    the ratios ProMP / ours of each (>= 1: ours is at least as fast)."""
+    print(f"{'case':46s} {'methods':26s} {'limit frames':>13s} {'ours med':>9s} {'ours p99':>9s} {'cold':>8s} "
+          f"{'ProMP med':>10s} {'ProMP p99':>10s} {'ProMP cold':>10s} {'ratio med':>9s} {'p99':>7s} {'cold':>7s} "
+          f"{'target':>14s}")
+    for case, ours, peer, (cold, peer_cold) in rows:
         peer_med = f"{peer.median_ms:8.3f}ms" if peer else f"{'n/a':>10s}"
         peer_p99 = f"{peer.p99_ms:8.3f}ms" if peer else f"{'n/a':>10s}"
-        ratio = f"{peer.median_ms / ours.median_ms:10.2f}x" if peer else f"{'n/a':>11s}"
+        peer_c = f"{peer_cold:8.3f}ms" if peer_cold is not None else f"{'n/a':>10s}"
+        ratios = (f"{_ratio(peer.median_ms if peer else None, ours.median_ms):>9s} "
+                  f"{_ratio(peer.p99_ms if peer else None, ours.p99_ms)} {_ratio(peer_cold, cold)}")
         target = TARGETS_MS.get(case.key)
         verdict = "" if target is None else f"<= {target:g} ms {'met' if ours.median_ms <= target else 'NOT met'}"
         print(f"{case.key + ' ' + case.title:46s} {describe_methods(ours):26s} {limit_frames_summary(ours):>13s} "
-              f"{ours.median_ms:7.3f}ms {ours.p99_ms:7.3f}ms {cold:5.1f}ms {peer_med} {peer_p99} {ratio} "
+              f"{ours.median_ms:7.3f}ms {ours.p99_ms:7.3f}ms {cold:6.3f}ms {peer_med} {peer_p99} {peer_c} {ratios} "
               f"{verdict:>14s}")
 
 
@@ -349,7 +367,8 @@ def main(argv: list[str] | None = None) -> int:
         setup_ms = (time.perf_counter() - start) * 1e3
         phase = class_phase_kernels(ms, LABEL, BuildConfig(n_harmonics=args.n_harmonics, n_basis=30), 75)
         warp = WarpPlanner(phase.amplitude, phase.phase)
-        peer = ProMPPeer(trials, n_weights_per_dim=12, n_steps=75) if promp_available() else None
+        make_peer = (lambda: ProMPPeer(trials, n_weights_per_dim=12, n_steps=75)) if promp_available() else None
+        peer = None if make_peer is None else make_peer()
         cases = [feasible_only(planner, c) for c in build_cases(mk, ck, trials, args.requests, args.n_frames, rng)]
         warped = [feasible_only(warp, c) for c in warp_cases(cases)]
         rows, timings = [], {}
@@ -361,7 +380,7 @@ def main(argv: list[str] | None = None) -> int:
             if peer is not None:
                 peer.plan(case.tasks[0].times, case.tasks[0].poses, case.tasks[0].n_frames)  # warm-up
             ours, theirs = time_both(used, peer, case)
-            rows.append((case, ours, theirs, cold_ms(make, case)))
+            rows.append((case, ours, theirs, cold_ms(make, case, make_peer)))
             timings[case.key] = ours
         rounds = qp_rounds(planner, cases[3])
         stages = {case.key: stage_profile(planner, case) for case in cases} if args.profile else {}

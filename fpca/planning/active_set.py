@@ -48,14 +48,22 @@ class InequalityRows:
     HiG: FloatArray  # (H^-1 G')' = G H^-1, rows contiguous for the compiled kernel
     HiA: FloatArray  # (H^-1 A')' = A H^-1, likewise
     n_identity: int  # the first rows of G are identity rows (the score box): their products are lookups
+    rows_of_kind: tuple[IntArray, IntArray, IntArray]  # indices of the rows of kinds 0, 1 and 2
 
     @classmethod
     def build(cls, H: FloatArray, A: FloatArray, G: FloatArray, *, offset: FloatArray, kinds: IntArray,
-              joints: IntArray, frames: IntArray, names: tuple[str, ...]) -> InequalityRows:
-        """The cached products for objective Hessian H (n, n), equality rows A (m_e, n), inequality rows G."""
-        chol = scipy.linalg.cho_factor(H)
-        HiGt = scipy.linalg.cho_solve(chol, G.T)
-        HiAt = scipy.linalg.cho_solve(chol, A.T) if A.shape[0] else np.zeros((H.shape[0], 0))
+              joints: IntArray, frames: IntArray, names: tuple[str, ...],
+              inverse_factor: FloatArray | None = None) -> InequalityRows:
+        """The cached products for objective Hessian H (n, n), equality rows A (m_e, n), inequality rows G;
+        ``inverse_factor``: ``L^-1`` of H's Cholesky factor when the caller has it (``H^-1 = L^-T L^-1``)."""
+        if inverse_factor is None:
+            chol = scipy.linalg.cho_factor(H)
+            HiGt = scipy.linalg.cho_solve(chol, G.T)
+            HiAt = scipy.linalg.cho_solve(chol, A.T) if A.shape[0] else np.zeros((H.shape[0], 0))
+        else:
+            HiGt = inverse_factor.T @ (inverse_factor @ G.T)
+            HiAt = inverse_factor.T @ (inverse_factor @ A.T) if A.shape[0] else np.zeros((H.shape[0], 0))
+        kinds = np.asarray(kinds, dtype=np.intp)
         scale = np.maximum(np.linalg.norm(HiGt, axis=0) * np.linalg.norm(G, axis=1), 1e-300)
         # The products are computed here and held by no one else: frozen in place (copy=False), not copied.
         return cls(HiAt=read_only(HiAt, copy=False), S_e=read_only(A @ HiAt, copy=False),
@@ -65,7 +73,9 @@ class InequalityRows:
                    joints=read_only(joints, np.intp), frames=read_only(frames, np.intp),
                    row_scale=read_only(scale, copy=False), HiG=read_only(np.ascontiguousarray(HiGt.T), copy=False),
                    HiA=read_only(np.ascontiguousarray(HiAt.T), copy=False),
-                   n_identity=_leading_identity_rows(G))
+                   n_identity=_leading_identity_rows(G),
+                   rows_of_kind=(read_only(np.flatnonzero(kinds == 0)), read_only(np.flatnonzero(kinds == 1)),
+                                 read_only(np.flatnonzero(kinds == 2))))
 
 
 def _leading_identity_rows(G: FloatArray) -> int:
@@ -96,6 +106,14 @@ def feasible(g: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
     return bool(np.all(g >= lo - LIMIT_TOL) and np.all(g <= hi + LIMIT_TOL))
 
 
+def meets(active: InequalityRows, z: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
+    """Whether ``z`` meets every inequality row (``feasible(active.G @ z, lo, hi)``; the leading identity rows
+    read off z)."""
+    k = active.n_identity
+    g = z[:k] if k == active.G.shape[0] else np.concatenate([z[:k], active.G[k:] @ z])
+    return feasible(g, lo, hi)
+
+
 # ----------------------------------------------------------------------------------------- compiled kernel
 # The working set's N = C H^-1 C' and Qt = C H^-1 (equality rows first, then the active inequality rows with
 # their signs) live in preallocated buffers; ``size = m_e + k``. HiG = G H^-1 and HiA = A H^-1 by rows.
@@ -122,10 +140,23 @@ def _column(p: int, s_p: float, AHG: FloatArray, G: FloatArray, HiG: FloatArray,
 
 @numba.njit(cache=True, nogil=True)
 def _combine(Qt: FloatArray, size: int, coef: FloatArray) -> FloatArray:  # pragma: no cover - compiled
-    """Qt[:size]' coef, shape (n,)."""
-    out = np.zeros(Qt.shape[1])
+    """Qt[:size]' coef, shape (n,) (explicit loops: no temporary array per row)."""
+    n = Qt.shape[1]
+    out = np.zeros(n)
     for i in range(size):
-        out += coef[i] * Qt[i]
+        c = coef[i]
+        for j in range(n):
+            out[j] += c * Qt[i, j]
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def _direction(HiG: FloatArray, p: int, s_p: float, Qt: FloatArray, size: int, r: FloatArray
+               ) -> FloatArray:  # pragma: no cover - compiled
+    """The primal step direction ``s_p H^-1 g_p - Qt[:size]' r``, shape (n,)."""
+    out = _combine(Qt, size, r)
+    for j in range(out.size):
+        out[j] = s_p * HiG[p, j] - out[j]
     return out
 
 
@@ -231,11 +262,11 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
     """See :func:`dual_active_set`; returns (converged, z, steps)."""
     n, m_i, m_e = G.shape[1], G.shape[0], b.size
     cap = m_e + min(m_i, n) + 1
-    N = np.zeros((cap, cap))
-    Qt = np.zeros((cap, n))
+    N = np.empty((cap, cap))
+    Qt = np.empty((cap, n))
     N[:m_e, :m_e] = S_e
     Qt[:m_e] = HiA
-    L = np.zeros((cap, cap))
+    L = np.empty((cap, cap))
     in_ws = np.zeros(m_i, dtype=np.bool_)
     rows = np.empty(cap, dtype=np.int64)
     signs = np.empty(cap)
@@ -268,7 +299,7 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
                 return fail
             col = _column(p, s_p, AHG, G, HiG, rows, signs, k, m_e, n_identity)
             r = _solve(L, m_e + k, col)
-            z_dir = s_p * HiG[p] - _combine(Qt, m_e + k, r)
+            z_dir = _direction(HiG, p, s_p, Qt, m_e + k, r)
             t1, j1 = np.inf, -1
             for j in range(k):
                 rj = r[m_e + j]
@@ -289,7 +320,8 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
                 continue
             t2 = (s_p * bound_p - s_p * _row_dot(G, p, z, n_identity)) / denom
             t = min(t1, t2)
-            z = z + t * z_dir
+            for j in range(n):
+                z[j] += t * z_dir[j]
             for j in range(k):
                 u[j] -= t * r[m_e + j]
             u_p += t

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 import piqp
@@ -46,7 +47,7 @@ from fpca.arrays import read_only
 from fpca.cache import LRU
 from fpca.errors import InputError
 from fpca.motion_kernels import ClassKernels
-from fpca.planning.active_set import LIMIT_TOL, InequalityRows, dual_active_set, feasible
+from fpca.planning.active_set import LIMIT_TOL, InequalityRows, dual_active_set, meets
 from fpca.planning.constraints import PlanError, PlanRequest, PlanResult
 from fpca.planning.prior import score_prior
 from fpca.registration.warp import Warp
@@ -85,6 +86,44 @@ class _Structure:
     pinned: tuple[tuple[int, int, int], ...]  # (deriv, frame, joint) of rows on a frame
     key: tuple[object, ...]
     named: tuple[tuple[str, str, float, str], ...]  # (display name, kind, frame, joint name), as results report them
+    joints: IntArray  # (m,) joint of each row
+    position_rows: IntArray  # rows that constrain a position (checked against joint limits)
+
+
+@dataclass(frozen=True, eq=False)
+class _Frames:
+    """What every plan of one length (and warp) needs, computed once: the basis's design matrices, the
+    ``r``-th derivative per unit normalised real time at every output frame, each (n_frames, n_basis)
+    (read-only). A trajectory is ``design[r] @ coefficients`` (n_basis per posture): n_frames x n_basis x
+    n_postures multiply-adds, where the joint maps of :class:`_Grid` would cost n_frames x n_dof x n_var."""
+
+    n_frames: int
+    warp: Warp | None
+    design: tuple[FloatArray, FloatArray, FloatArray]
+
+
+@dataclass(frozen=True, eq=False)
+class _Layout:
+    """How a request's constraint values become the rows' targets, per constraint layout (kinds, instants,
+    names, free joints): ``targets = flat[take]`` with ``flat`` the constraints' values concatenated; the
+    values at ``same[0]`` and ``same[1]`` (one joint constrained twice at one instant) must be equal."""
+
+    structure: _Structure
+    take: IntArray
+    same: tuple[IntArray, IntArray]
+
+
+def _structure_bytes(s: _Structure) -> int:
+    """What a structure holds, weighed without walking its label tuples (a few dozen bytes a row)."""
+    return s.A.nbytes + s.offset.nbytes + s.joints.nbytes + s.position_rows.nbytes + 256 * (len(s.labels) + 1)
+
+
+def _layout_bytes(layout: _Layout) -> int:
+    return _structure_bytes(layout.structure) + layout.take.nbytes + layout.same[0].nbytes + layout.same[1].nbytes
+
+
+def _array_bytes(a: FloatArray) -> int:
+    return int(a.nbytes)
 
 
 class Planner:
@@ -127,31 +166,58 @@ class Planner:
         self._harmonics = read_only(np.stack([k.harmonics for k in kernels.posture_kernels]),  # (K, L, n_basis)
                                     copy=False)
         self._means = read_only(np.stack([k.mean for k in kernels.posture_kernels]), copy=False)  # (K, n_basis)
+        # the harmonics block-diagonal, (K L, K n_basis): flattened scores -> every posture's B-spline coefficients
+        self._harmonic_blocks = read_only(scipy.linalg.block_diag(*self._harmonics), copy=False)
         c = self.centroid.reshape(-1)
         #: The class's score region on the scaled weights z: (lower, upper), each shape (n_var,).
         self.score_box = (read_only((kernels.score_min.reshape(-1) - c) / self.scale, copy=False),
                           read_only((kernels.score_max.reshape(-1) - c) / self.scale, copy=False))
+        self._postures = read_only(np.ascontiguousarray(kernels.postures), np.float64)  # (K, n_dof)
         self._grids: LRU[_Grid] = LRU()
-        self._structures: LRU[_Structure] = LRU()
-        self._gains: LRU[FloatArray] = LRU()
-        self._hessians: LRU[FloatArray] = LRU()
+        self._frames: LRU[_Frames] = LRU()
+        self._layouts: LRU[_Layout] = LRU(size_of=_layout_bytes)
+        self._gains: LRU[tuple[FloatArray, float]] = LRU(size_of=lambda g: g[0].nbytes + 64)
+        self._hessians: LRU[FloatArray] = LRU(size_of=_array_bytes)
+        self._factors: LRU[FloatArray] = LRU(size_of=_array_bytes)
         self._active_sets: LRU[InequalityRows] = LRU()
 
     # ------------------------------------------------------------------ precomputation
     def grid(self, n_frames: int, warp: Warp | None = None) -> _Grid:
-        """The per-length (and per-warp) matrices, computed once and kept for the next requests."""
+        """The joint maps of every frame (for limit rows on every frame), computed once and kept."""
         key = (n_frames, None if warp is None else warp.key)
         return self._grids.get_or(key, lambda: self._build_grid(n_frames, warp))
 
     def _build_grid(self, n_frames: int, warp: Warp | None) -> _Grid:
         tau = np.linspace(0.0, 1.0, n_frames)
         J, x0 = zip(*(self._maps_at(tau, r, warp) for r in range(3)), strict=True)
-        dJ = np.diff(J[0], axis=0).reshape(-1, self.n_var)
-        H = dJ.T @ dJ
-        H /= np.trace(H) / self.n_var
         J = tuple(read_only(a, copy=False) for a in J)
         x0 = tuple(read_only(a, copy=False) for a in x0)
-        return _Grid(n_frames, warp, (J[0], J[1], J[2]), (x0[0], x0[1], x0[2]), read_only(H, copy=False))
+        H = self._velocity_hessian(self.frames(n_frames, warp))
+        return _Grid(n_frames, warp, (J[0], J[1], J[2]), (x0[0], x0[1], x0[2]), H)
+
+    def frames(self, n_frames: int, warp: Warp | None = None) -> _Frames:
+        """The design matrices of one length (and warp), computed once and kept."""
+        key = (n_frames, None if warp is None else warp.key)
+        return self._frames.get_or(key, lambda: self._build_frames(n_frames, warp))
+
+    def _build_frames(self, n_frames: int, warp: Warp | None) -> _Frames:
+        tau = np.linspace(0.0, 1.0, n_frames)
+        d0, d1, d2 = (read_only(self._design(tau, r, warp), copy=False) for r in range(3))
+        return _Frames(n_frames, warp, (d0, d1, d2))
+
+    def _velocity_hessian(self, frames: _Frames) -> FloatArray:
+        """``dJ' dJ`` of the joint maps' forward differences (unit mean diagonal), through the Gram matrix of the
+        differenced basis: ``(D h_kl)'(D h_k'l') (p_k . p_k') s_kl s_k'l'``, n_basis^2 (n_frames + n_var^2 / ...)
+        work instead of n_frames n_dof n_var^2."""
+        dB = np.diff(frames.design[0], axis=0)  # (n_frames - 1, n_basis)
+        K, L, n_basis = self._harmonics.shape
+        harm = self._harmonics.reshape(K * L, n_basis)
+        H = harm @ (dB.T @ dB) @ harm.T  # (K L, K L)
+        H *= np.repeat(np.repeat(self._postures @ self._postures.T, L, axis=0), L, axis=1)
+        H *= np.outer(self.scale, self.scale)
+        H = (H + H.T) / 2
+        H /= np.trace(H) / self.n_var
+        return read_only(H, copy=False)
 
     def _design(self, tau: FloatArray, deriv: int, warp: Warp | None) -> FloatArray:
         """The basis's ``deriv``-th derivative per unit normalised real time at ``tau``, shape (n_t, n_basis).
@@ -179,19 +245,34 @@ class Planner:
         x0 = curves @ ck.postures + (ck.mean_posture if deriv == 0 else 0.0)
         return J, x0
 
-    def hessian(self, grid: _Grid, request: PlanRequest) -> FloatArray:
+    def hessian(self, grid: _Grid | _Frames, request: PlanRequest) -> FloatArray:
         """The objective's Hessian in z (the linear term is zero: both targets are z = 0)."""
-        key = (grid.n_frames, None if grid.warp is None else grid.warp.key, request.objective, request.weights)
-        return self._hessians.get_or(key, lambda: self._build_hessian(grid, request))
+        return self._hessians.get_or(self._hessian_key(grid, request), lambda: self._build_hessian(grid, request))
 
-    def _build_hessian(self, grid: _Grid, request: PlanRequest) -> FloatArray:
+    @staticmethod
+    def _hessian_key(grid: _Grid | _Frames, request: PlanRequest) -> tuple[object, ...]:
+        if request.objective in ("map", "warp"):  # the prior's: the same for every length and warp
+            return ("prior",)
+        return (grid.n_frames, None if grid.warp is None else grid.warp.key, request.objective, request.weights)
+
+    def _build_hessian(self, grid: _Grid | _Frames, request: PlanRequest) -> FloatArray:
         if request.objective in ("map", "warp"):
             return self.precision
-        H = grid.H_velocity + self.ridge * np.eye(self.n_var)
+        frames = grid if isinstance(grid, _Frames) else self.frames(grid.n_frames, grid.warp)
+        H = self._velocity_hessian(frames) + self.ridge * np.eye(self.n_var)
         if request.objective == "velocity":
             return read_only(H, copy=False)
         wv, wp = request.weights
         return read_only(wv * H + wp * self.precision, copy=False)
+
+    def _inverse_factor(self, frames: _Frames, H: FloatArray, request: PlanRequest) -> FloatArray:
+        """``L^-1`` of the Hessian's Cholesky factor ``H = L L'`` (lower triangular, (n_var, n_var)), once per
+        Hessian: ``H^-1 = L^-T L^-1``."""
+        def build() -> FloatArray:
+            L = scipy.linalg.cholesky(H, lower=True)
+            return read_only(scipy.linalg.solve_triangular(L, np.eye(self.n_var), lower=True), copy=False)
+
+        return self._factors.get_or(self._hessian_key(frames, request), build)
 
     # ------------------------------------------------------------------ planning
     def plan(self, request: PlanRequest, warp: Warp | None = None) -> PlanResult:
@@ -204,29 +285,31 @@ class Planner:
         if request.objective == "warp" and warp is None:
             raise InputError("objective 'warp' needs kernels with a phase part (a kernel set of format 3 built "
                              "from recordings with landmarks); plan these with 'map'", field="objective")
-        grid = self.grid(request.n_frames, warp)
+        frames = self.frames(request.n_frames, warp)
         T = request.duration_s(self.kernels.duration)
         limits = self._checked_limits(request)
         vmax = self._checked_velocity_limits(request)
-        structure, values = self._structure(grid, request, T)
+        structure, values = self._structure(frames, request, T)
         b = values - structure.offset
         self._check_against_limits(structure, values, limits)
-        H = self.hessian(grid, request)
-        z = self._closed_form(H, structure, b, request)
+        H = self.hessian(frames, request)
+        z = self._closed_form(frames, H, structure, b, request)
         method, status, iterations = "closed-form", "solved", 0
         limit_frames: tuple[int, ...] = ()
         if request.score_bounds or limits is not None or vmax is not None:
-            active = self._active_set_of(grid, structure, H, request, T)
+            grid = self.grid(request.n_frames, warp) if limits is not None or vmax is not None else None
+            active = self._active_set_of(frames, grid, structure, H, request, T)
             lo, hi = self._bounds(active, grid, request, T, limits, vmax)
-            if not feasible(active.G @ z, lo, hi):
+            if not meets(active, z, lo, hi):
                 solved = dual_active_set(active, b, lo, hi, self.n_var)
                 if solved is not None:
                     z, iterations = solved
                     method = "active-set"
                 else:
-                    z, status, iterations, limit_frames = self._solve_qp(H, structure, b, grid, request, T, limits)
+                    z, status, iterations, limit_frames = self._solve_qp(
+                        H, structure, b, self.grid(request.n_frames, warp), request, T, limits)
                     method = "piqp"
-        return self._result(z, grid, structure, values, T, H, request.objective, method, status, iterations,
+        return self._result(z, frames, structure, values, T, H, request.objective, method, status, iterations,
                             limit_frames, time.perf_counter() - start)
 
     def _checked_limits(self, request: PlanRequest) -> FloatArray | None:
@@ -248,16 +331,37 @@ class Planner:
         return vmax
 
     # ------------------------------------------------------------------ equality rows
-    def _structure(self, grid: _Grid, request: PlanRequest, T: float) -> tuple[_Structure, FloatArray]:
-        """The cached rows of this request's constraint structure and its constrained values, shape (m,)."""
-        key_parts, values = [], []
-        seen: dict[tuple[int, float], tuple[str, FloatArray]] = {}
+    def _structure(self, frames: _Frames, request: PlanRequest, T: float) -> tuple[_Structure, FloatArray]:
+        """The cached rows of this request's constraint structure and its constrained values, shape (m,).
+
+        Looked up by the constraints' layout (kinds, instants, names, which joints are free), so a request whose
+        layout was seen costs one concatenation and one gather; a new layout is parsed (and checked) once."""
+        cons = request.constraints
+        flat = np.concatenate([c.values for c in cons]) if cons else np.zeros(0)
+        key = (request.n_frames, T, None if frames.warp is None else frames.warp.key,
+               tuple((c.kind, c.frame, c.time, c.name, c.values.size) for c in cons), np.isnan(flat).tobytes())
+        layout = self._layouts.get_or(key, lambda: self._build_layout(frames, request, T))
+        a, b = layout.same
+        if a.size and not np.array_equal(flat[a], flat[b]):
+            self._build_layout(frames, request, T)  # raises: which constraints contradict each other
+        return layout.structure, flat[layout.take]
+
+    def _build_layout(self, frames: _Frames, request: PlanRequest, T: float) -> _Layout:
+        """Parse the request's constraints into rows (raising on values of the wrong size, frames outside the
+        output, and one joint given two values at one instant)."""
+        key_parts = []
+        take: list[int] = []
+        same_a: list[int] = []
+        same_b: list[int] = []
+        seen: dict[tuple[int, float], tuple[str, FloatArray, FloatArray]] = {}  # -> (label, values, flat index)
+        base = 0
         for con in request.constraints:
             if con.values.shape != (self.n_dof,):
                 raise InputError(f"constraint {con.label}: {con.values.size} values for {self.n_dof} joints "
                                  f"({', '.join(self.kernels.dof_names)})", field="values")
             deriv, tau = con.deriv, round(con.tau(request.n_frames), 12)
             free = np.isnan(con.values)
+            index = np.where(free, -1, base + np.arange(self.n_dof))
             previous = seen.get((deriv, tau))
             if previous is not None:  # the same instant again: equal values need no row, others contradict
                 both = ~free & ~np.isnan(previous[1])
@@ -267,42 +371,58 @@ class Planner:
                     raise PlanError(f"constraints {previous[0]} and {con.label} contradict each other: {con.kind} "
                                     f"of {self.kernels.dof_names[d]} at frame {tau * (request.n_frames - 1):g} is "
                                     f"{previous[1][d]:.6g} and {con.values[d]:.6g}", constraint=con.display_name)
+                same_a.extend(previous[2][both].tolist())
+                same_b.extend(index[both].tolist())
                 free = free | both
-                seen[(deriv, tau)] = (previous[0], np.where(np.isnan(previous[1]), con.values, previous[1]))
+                merged = np.isnan(previous[1])
+                seen[(deriv, tau)] = (previous[0], np.where(merged, con.values, previous[1]),
+                                      np.where(merged, index, previous[2]))
             else:
-                seen[(deriv, tau)] = (con.label, con.values)
+                seen[(deriv, tau)] = (con.label, con.values, index)
             joints = tuple(np.flatnonzero(~free).tolist())
-            values.extend(con.values[list(joints)].tolist())
+            take.extend(base + j for j in joints)
             key_parts.append((deriv, tau, joints, con.label, con.kind, con.display_name))
+            base += con.values.size
         # The exact duration, not a rounded one: a structure must be a pure function of its key (a rounded key
         # would hand a request the rows built for a slightly different duration of whichever request came first).
-        key = (request.n_frames, T, None if grid.warp is None else grid.warp.key, tuple(key_parts))
-        structure = self._structures.get_or(key, lambda: self._build_structure(grid, key_parts, T, key))
-        return structure, np.array(values)
+        key = (request.n_frames, T, None if frames.warp is None else frames.warp.key, tuple(key_parts))
+        return _Layout(self._build_structure(frames, key_parts, T, key), read_only(np.array(take, dtype=np.intp)),
+                       (read_only(np.array(same_a, dtype=np.intp)), read_only(np.array(same_b, dtype=np.intp))))
 
-    def _build_structure(self, grid: _Grid, parts: list[tuple[int, float, tuple[int, ...], str, str, str]],
+    def _build_structure(self, frames: _Frames, parts: list[tuple[int, float, tuple[int, ...], str, str, str]],
                          T: float, key: tuple[object, ...]) -> _Structure:
-        A, offset, labels, pinned, named = [], [], [], [], []
+        """The rows, evaluated from the basis at the constrained instants only (one map per derivative)."""
+        maps = {}
+        for deriv in {p[0] for p in parts}:
+            taus = sorted({p[1] for p in parts if p[0] == deriv})
+            J, x0 = self._maps_at(np.array(taus), deriv, frames.warp)
+            maps.update({(deriv, t): (J[i], x0[i]) for i, t in enumerate(taus)})
+        A: list[FloatArray] = []
+        offset, labels, pinned, named, joint_of, positions = [], [], [], [], [], []
         for deriv, tau, joints, label, kind, shown in parts:
-            frame = tau * (grid.n_frames - 1)
+            frame = tau * (frames.n_frames - 1)
             on_frame = abs(frame - round(frame)) < 1e-9
-            if on_frame:
-                J_r, x0_r = grid.J[deriv][int(round(frame))], grid.x0[deriv][int(round(frame))]
-            else:
-                J, x0 = self._maps_at(np.array([tau]), deriv, grid.warp)
-                J_r, x0_r = J[0], x0[0]
+            J_r, x0_r = maps[(deriv, tau)]
             for d in joints:
+                if deriv == 0:
+                    positions.append(len(A))
                 A.append(J_r[d] * T**-deriv)
                 offset.append(x0_r[d] * T**-deriv)
                 labels.append((label, kind, frame, d))
                 named.append((shown, kind, int(round(frame)) if on_frame else frame, self.kernels.dof_names[d]))
+                joint_of.append(d)
                 if on_frame:
                     pinned.append((deriv, int(round(frame)), d))
         return _Structure(read_only(np.array(A).reshape(len(A), self.n_var), copy=False),
-                          read_only(np.array(offset), copy=False), tuple(labels), tuple(pinned), key, tuple(named))
+                          read_only(np.array(offset), copy=False), tuple(labels), tuple(pinned), key, tuple(named),
+                          read_only(np.array(joint_of, dtype=np.intp)), read_only(np.array(positions, dtype=np.intp)))
 
     def _check_against_limits(self, structure: _Structure, values: FloatArray, limits: FloatArray | None) -> None:
         if limits is None:
+            return
+        rows = structure.position_rows
+        v, at = values[rows], structure.joints[rows]
+        if not np.any((v < limits[at, 0] - LIMIT_TOL) | (v > limits[at, 1] + LIMIT_TOL)):
             return
         for (label, kind, _, d), named, value in zip(structure.labels, structure.named, values, strict=True):
             lo, hi = limits[d]
@@ -311,28 +431,43 @@ class Planner:
                                 f"its joint limits [{lo:.6g}, {hi:.6g}]", constraint=named[0])
 
     # ------------------------------------------------------------------ equality-only closed form
-    def _closed_form(self, H: FloatArray, structure: _Structure, b: FloatArray, request: PlanRequest) -> FloatArray:
+    def _closed_form(self, frames: _Frames, H: FloatArray, structure: _Structure, b: FloatArray,
+                     request: PlanRequest) -> FloatArray:
         if structure.A.shape[0] == 0:
             return np.zeros(self.n_var)
-        gain = self._gain(H, structure, request)
+        gain, miss = self._gain(frames, H, structure, request)
         z = gain @ b
-        residual = structure.A @ z - b
-        if np.max(np.abs(residual)) > EQ_TOL * max(1.0, float(np.max(np.abs(b)))):
-            self._raise_unmeetable(structure, residual)
+        if miss > 0.1 * EQ_TOL:  # the rows may not all be met: look (|A z - b| <= miss |b|_inf, to rounding)
+            residual = structure.A @ z - b
+            if np.max(np.abs(residual)) > EQ_TOL * max(1.0, float(np.max(np.abs(b)))):
+                self._raise_unmeetable(structure, residual)
         return np.asarray(z)
 
-    def _gain(self, H: FloatArray, structure: _Structure, request: PlanRequest) -> FloatArray:
+    def _gain(self, frames: _Frames, H: FloatArray, structure: _Structure, request: PlanRequest
+              ) -> tuple[FloatArray, float]:
         """The map b -> z minimising z'Hz subject to A z = b: H^-1 A' (A H^-1 A')^+ (pseudo-inverse, so that
-        consistent redundant rows are fine and inconsistent ones show up as a residual).
+        consistent redundant rows are fine and inconsistent ones show up as a residual), and how far it may
+        miss the rows: ``max_i sum_j |(A gain - I)_ij|``, the bound of ``|A z - b|_inf / |b|_inf`` (zero but
+        for rounding when the rows are independent, so a request need not compute its residual).
 
-        Computed as L^-T (A L^-T)^+ with H = L L' (the same matrix: M^+ = M' (M M')^+): the pseudo-inverse of an
-        (m, n_var) matrix costs m n_var^2, not the m^3 of the (m, m) one (1,000 constraints on 4 joints: 0.1 s
-        instead of 16 s). rcond 1e-5 on M's singular values is the 1e-10 on the eigenvalues of M M'."""
-        def build() -> FloatArray:
-            L = scipy.linalg.cholesky(H, lower=True)
-            M = scipy.linalg.solve_triangular(L, structure.A.T, lower=True).T  # A L^-T, (m, n_var)
-            gain = scipy.linalg.solve_triangular(L.T, np.linalg.pinv(M, rcond=1e-5), lower=False)
-            return read_only(gain, copy=False)
+        Solved in the constraints' space (m x m, m = rows) on the Hessian's cached inverse factor ``L^-1``
+        (:meth:`_inverse_factor`): with ``M = A L^-T`` (m, n_var), ``gain = L^-T M' (M M')^+``, the Schur
+        complement ``M M' = A H^-1 A'`` pseudo-inverted through its eigenvalues, cut at 1e-10 of the largest
+        (rcond 1e-5 on M's singular values, as ``pinv(M)`` would: ``M^+ = M' (M M')^+``). A new structure costs
+        ``2 m n_var^2`` multiply-adds and an (m, m) eigen-decomposition. With more rows than weights (m > n_var:
+        redundant by construction) M itself is pseudo-inverted, m n_var^2 rather than m^3 (1,000 constraints on 4
+        joints: 0.1 s instead of 16 s)."""
+        def build() -> tuple[FloatArray, float]:
+            Linv = self._inverse_factor(frames, H, request)
+            M = structure.A @ Linv.T  # (m, n_var)
+            if M.shape[0] > self.n_var:
+                gain = Linv.T @ np.linalg.pinv(M, rcond=1e-5)
+            else:
+                lam, V = np.linalg.eigh(M @ M.T)
+                keep = lam > 1e-10 * max(float(lam[-1]), 0.0)
+                gain = Linv.T @ (M.T @ ((V[:, keep] / lam[keep]) @ V[:, keep].T))
+            miss = np.abs(structure.A @ gain - np.eye(M.shape[0])).sum(axis=1).max()
+            return read_only(gain, copy=False), float(miss)
 
         return self._gains.get_or((structure.key, request.objective, request.weights), build)
 
@@ -354,27 +489,28 @@ class Planner:
                 "joint dimensions: keep all postures")
 
     # ------------------------------------------------------------------ inequalities: active set
-    def _active_set_of(self, grid: _Grid, structure: _Structure, H: FloatArray, request: PlanRequest,
-                       T: float) -> InequalityRows:
+    def _active_set_of(self, frames: _Frames, grid: _Grid | None, structure: _Structure, H: FloatArray,
+                       request: PlanRequest, T: float) -> InequalityRows:
+        """The inequality rows of this structure and objective (``grid``: the joint maps, when limits are asked)."""
         key = ("active", structure.key, request.objective, request.weights, request.score_bounds,
                request.joint_limits is not None, request.velocity_limits is not None)
-        return self._active_sets.get_or(key, lambda: self._build_active_set(grid, structure, H, request, T))
+        return self._active_sets.get_or(key, lambda: self._build_active_set(frames, grid, structure, H, request, T))
 
-    def _build_active_set(self, grid: _Grid, structure: _Structure, H: FloatArray, request: PlanRequest,
-                          T: float) -> InequalityRows:
-        G, offset, kinds, joints, frames, names = [], [], [], [], [], []
+    def _build_active_set(self, frames: _Frames, grid: _Grid | None, structure: _Structure, H: FloatArray,
+                          request: PlanRequest, T: float) -> InequalityRows:
+        G, offset, kinds, joints, rows_frames, names = [], [], [], [], [], []
         pinned = set(structure.pinned)
         if request.score_bounds:
             G.append(np.eye(self.n_var))
             offset.append(np.zeros(self.n_var))
             kinds.append(np.zeros(self.n_var, dtype=np.intp))
             joints.append(np.zeros(self.n_var, dtype=np.intp))
-            frames.append(np.arange(self.n_var, dtype=np.intp))
+            rows_frames.append(np.arange(self.n_var, dtype=np.intp))
             names += [f"score bound of posture {k} harmonic {h}" for k in range(self.kernels.n_postures)
                       for h in range(self.kernels.n_harmonics)]
         for kind, deriv, present in ((1, 0, request.joint_limits is not None),
                                      (2, 1, request.velocity_limits is not None)):
-            if not present:
+            if not present or grid is None:
                 continue
             # rows pinned by an equality constraint on the same frame and joint are met by it
             rows = [(f, d) for f in range(grid.n_frames) for d in range(self.n_dof) if (deriv, f, d) not in pinned]
@@ -383,26 +519,28 @@ class Planner:
             offset.append(grid.x0[deriv][f_idx, d_idx] / T**deriv)
             kinds.append(np.full(len(rows), kind, dtype=np.intp))
             joints.append(d_idx)
-            frames.append(f_idx)
+            rows_frames.append(f_idx)
             what = "joint limit" if kind == 1 else "velocity limit"
             names += [f"{what} of {self.kernels.dof_names[d]} at frame {f}" for f, d in rows]
+        Linv = self._inverse_factor(frames, H, request)
         return InequalityRows.build(H, structure.A, np.vstack(G), offset=np.concatenate(offset),
                                     kinds=np.concatenate(kinds), joints=np.concatenate(joints),
-                                    frames=np.concatenate(frames), names=tuple(names))
+                                    frames=np.concatenate(rows_frames), names=tuple(names), inverse_factor=Linv)
 
-    def _bounds(self, active: InequalityRows, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None,
-                vmax: FloatArray | None) -> tuple[FloatArray, FloatArray]:
+    def _bounds(self, active: InequalityRows, grid: _Grid | None, request: PlanRequest, T: float,
+                limits: FloatArray | None, vmax: FloatArray | None) -> tuple[FloatArray, FloatArray]:
         """Lower and upper bounds of every inequality row for this request, each shape (m_i,)."""
         lo = np.empty(active.G.shape[0])
         hi = np.empty_like(lo)
-        box = active.kinds == 0
-        if box.any():
+        box, joint_rows, velocity_rows = active.rows_of_kind
+        if box.size:
             lo[box], hi[box] = self.score_box
-        for kind, bounds in ((1, limits), (2, None if vmax is None else np.column_stack([-vmax, vmax]))):
-            rows = active.kinds == kind
-            if bounds is not None and rows.any():
-                lo[rows] = bounds[active.joints[rows], 0] - active.offset[rows]
-                hi[rows] = bounds[active.joints[rows], 1] - active.offset[rows]
+        for rows, bounds in ((joint_rows, limits), (velocity_rows, None if vmax is None else
+                                                     np.column_stack([-vmax, vmax]))):
+            if bounds is not None and rows.size:
+                at = bounds[active.joints[rows]]
+                lo[rows] = at[:, 0] - active.offset[rows]
+                hi[rows] = at[:, 1] - active.offset[rows]
         return lo, hi
 
     # ------------------------------------------------------------------ inequalities: PIQP fallback
@@ -518,28 +656,32 @@ class Planner:
                         "relax that limit or move the constraints", constraint=what)
 
     # ------------------------------------------------------------------ result
-    def _result(self, z: FloatArray, grid: _Grid, structure: _Structure, values: FloatArray, T: float,
+    def _result(self, z: FloatArray, frames: _Frames, structure: _Structure, values: FloatArray, T: float,
                 H: FloatArray, objective: str, method: str, status: str, iterations: int,
                 limit_frames: tuple[int, ...], elapsed: float) -> PlanResult:
-        shape = grid.x0[0].shape
-
-        def derivative(r: int) -> FloatArray:
-            # np.float64's power: a duration near 1e308 s gives inf (and derivatives 0), not an OverflowError
-            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                return np.asarray((grid.x0[r] + (grid.J[r].reshape(-1, self.n_var) @ z).reshape(shape))
-                                  / np.float64(T) ** r)
-
         achieved = structure.A @ z + structure.offset if structure.A.shape[0] else np.zeros(0)
         w = (self.centroid.reshape(-1) + self.scale * z).reshape(self.centroid.shape)
-        return PlanResult(trajectory=derivative(0), derivative=derivative, weights=w, objective=objective,
-                          objective_value=float(z @ H @ z), method=method, status=status, iterations=iterations,
-                          solve_time_s=elapsed, residual_labels=structure.named, residual_targets=values,
-                          residual_achieved=achieved, limit_frames=limit_frames, frame_rate=(grid.n_frames - 1) / T,
-                          dof_names=self.kernels.dof_names)
+        return PlanResult(trajectory=self._trajectory(frames, w, T, 0), derivative=partial(self._trajectory, frames,
+                          w, T), weights=w, objective=objective, objective_value=float(z @ H @ z), method=method,
+                          status=status, iterations=iterations, solve_time_s=elapsed, residual_labels=structure.named,
+                          residual_targets=values, residual_achieved=achieved, limit_frames=limit_frames,
+                          frame_rate=(frames.n_frames - 1) / T, dof_names=self.kernels.dof_names)
+
+    def _trajectory(self, frames: _Frames, weights: FloatArray, T: float, r: int) -> FloatArray:
+        """The ``r``-th time derivative (per second^r) of the trajectory of scores ``weights`` (K, L) at every
+        frame, (n_frames, n_dof): the postures' curves from their B-spline coefficients ``mean_k + H_k' w_k``,
+        ``design_r @ (coefficients' postures)``."""
+        coefficients = self._means + (weights.reshape(-1) @ self._harmonic_blocks).reshape(self._means.shape)
+        x = frames.design[r] @ (coefficients.T @ self._postures)
+        if r == 0:
+            return np.asarray(x + self.kernels.mean_posture)
+        # np.float64's power: a duration near 1e308 s gives inf (and derivatives 0), not an OverflowError
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            return np.asarray(x / np.float64(T) ** r)
 
     def mean_trajectory(self, n_frames: int, warp: Warp | None = None) -> FloatArray:
         """The class centroid's trajectory (no constraints), shape (n_frames, n_dof)."""
-        return self.grid(n_frames, warp).x0[0].copy()
+        return self._trajectory(self.frames(n_frames, warp), np.asarray(self.centroid), 1.0, 0)
 
 
 def _f(a: FloatArray | None) -> FloatArray | None:
