@@ -64,7 +64,7 @@ LIMIT_SHRINK = 0.1  # of the recorded span, at each side
 LIMIT_MARGIN = 1e-3  # rad kept between a constrained pose and its widened limit
 TARGETS_MS = {"2a": 0.3, "2b": 0.3, "3": 1.0, "1w": 0.5}
 VIA_RANGE = (0.25, 0.6)  # via fractions of cases 1v / 1vw
-STAGES = ("frames", "grid", "_checked_limits", "_structure", "_build_layout", "hessian", "_inverse_factor",
+STAGES = ("frames", "grid", "_checked_limits", "_structure", "_build_layout", "hessian", "_factor",
           "_closed_form", "_gain", "_active_set_of", "_bounds", "_solve_qp", "_piqp", "_polish", "_violated_frames",
           "_result")
 

@@ -1,8 +1,10 @@
 """Inequality rows of a plan request and the Goldfarb-Idnani dual active-set method that meets them.
 
 The planner's QP is ``min z'Hz/2`` subject to ``A z = b`` and ``lo <= G z <= hi``. Everything that depends only
-on the constraint structure (``H^-1 A'``, ``A H^-1 A'``, ``H^-1 G'``) is computed once per structure
-(:class:`InequalityRows`); a request then only supplies ``b``, ``lo`` and ``hi``. The iterations are compiled
+on the constraint structure (``H^-1 A'``, ``A H^-1 A'``, the score box's ``H^-1``) is computed once per structure
+(:class:`InequalityRows`); a request then only supplies ``b``, ``lo`` and ``hi``. A limit row's ``H^-1 g`` is
+computed from the Hessian's Cholesky factor when the row enters the working set (a plan activates a few of its
+rows per frame and joint; precomputing all of them cost ``rows x n_var^2`` per structure). The iterations are compiled
 with numba: each step is a few small dot products and one small Cholesky solve, so interpreted NumPy spent
 most of its time in call overhead (measured ~60 us a step, against a few us compiled).
 
@@ -32,48 +34,55 @@ DEPENDENT = 1e-12  # a row is taken as dependent on the working set below this s
 
 @dataclass(frozen=True, eq=False)
 class InequalityRows:
-    """Per structure, objective and inequality layout: everything the active-set loop needs (read-only)."""
+    """Per structure, objective and inequality layout: everything the active-set loop needs (read-only).
 
-    HiAt: FloatArray  # H^-1 A'
+    The products of the leading identity rows (the score box: ``H^-1`` itself, the same for every structure of a
+    Hessian) are precomputed; those of the other rows (joint and velocity limits, a row per frame and joint, of
+    which a plan activates a few) are computed by the kernel when a row enters the working set, from the
+    Hessian's Cholesky factor: ``n_var^2`` a row that enters, instead of ``rows x n_var^2`` per structure."""
+
+    factor: FloatArray  # (n, n) lower Cholesky factor of H
     S_e: FloatArray  # A H^-1 A'
     G: FloatArray  # (m_i, n_var) inequality rows
-    HiGt: FloatArray  # H^-1 G'
-    AHG: FloatArray  # A H^-1 G'
+    A: FloatArray  # (m_e, n_var) equality rows
+    AHG: FloatArray  # A H^-1 G' of the identity rows, (m_e, n_identity)
     names: tuple[str, ...]
     offset: FloatArray  # (m_i,) centroid's value of each inequality row
     kinds: IntArray  # (m_i,) 0 score box, 1 joint limit (joint index in ``joints``), 2 velocity limit
     joints: IntArray  # (m_i,)
     frames: IntArray  # (m_i,) frame of a limit row (score-box rows: their variable index)
-    row_scale: FloatArray  # (m_i,) |H^-1 g_i| |g_i|: the scale of a row's curvature, for dependency tests
-    HiG: FloatArray  # (H^-1 G')' = G H^-1, rows contiguous for the compiled kernel
-    HiA: FloatArray  # (H^-1 A')' = A H^-1, likewise
+    row_scale: FloatArray  # (n_identity,) |H^-1 g_i| |g_i| of the identity rows, for dependency tests
+    HiG: FloatArray  # G H^-1 of the identity rows (rows of H^-1), (n_identity, n_var)
+    HiA: FloatArray  # A H^-1, rows contiguous for the compiled kernel
     n_identity: int  # the first rows of G are identity rows (the score box): their products are lookups
     rows_of_kind: tuple[IntArray, IntArray, IntArray]  # indices of the rows of kinds 0, 1 and 2
 
     @classmethod
     def build(cls, H: FloatArray, A: FloatArray, G: FloatArray, *, offset: FloatArray, kinds: IntArray,
-              joints: IntArray, frames: IntArray, names: tuple[str, ...],
-              inverse_factor: FloatArray | None = None) -> InequalityRows:
+              joints: IntArray, frames: IntArray, names: tuple[str, ...], factor: FloatArray | None = None,
+              inverse: FloatArray | None = None) -> InequalityRows:
         """The cached products for objective Hessian H (n, n), equality rows A (m_e, n), inequality rows G;
-        ``inverse_factor``: ``L^-1`` of H's Cholesky factor when the caller has it (``H^-1 = L^-T L^-1``)."""
-        if inverse_factor is None:
-            chol = scipy.linalg.cho_factor(H)
-            HiGt = scipy.linalg.cho_solve(chol, G.T)
-            HiAt = scipy.linalg.cho_solve(chol, A.T) if A.shape[0] else np.zeros((H.shape[0], 0))
+        ``factor`` (H's lower Cholesky factor) and ``inverse`` (H^-1) when the caller has them cached."""
+        L = scipy.linalg.cholesky(H, lower=True) if factor is None else factor
+        n_identity = _leading_identity_rows(G)
+        HiA = scipy.linalg.cho_solve((L, True), A.T).T if A.shape[0] else np.zeros((0, H.shape[0]))
+        if n_identity:
+            Hi = scipy.linalg.cho_solve((L, True), np.eye(H.shape[0])) if inverse is None else inverse
+            HiG = Hi[:n_identity]
         else:
-            HiGt = inverse_factor.T @ (inverse_factor @ G.T)
-            HiAt = inverse_factor.T @ (inverse_factor @ A.T) if A.shape[0] else np.zeros((H.shape[0], 0))
+            HiG = np.zeros((0, H.shape[0]))
         kinds = np.asarray(kinds, dtype=np.intp)
-        scale = np.maximum(np.linalg.norm(HiGt, axis=0) * np.linalg.norm(G, axis=1), 1e-300)
         # The products are computed here and held by no one else: frozen in place (copy=False), not copied.
-        return cls(HiAt=read_only(HiAt, copy=False), S_e=read_only(A @ HiAt, copy=False),
+        return cls(factor=read_only(L, np.float64), S_e=read_only(A @ HiA.T, copy=False),
                    G=read_only(np.array(G, dtype=np.float64, order="C"), copy=False),
-                   HiGt=read_only(HiGt, copy=False), AHG=read_only(A @ HiGt, copy=False), names=names,
+                   A=read_only(np.array(A, dtype=np.float64, order="C"), copy=False),
+                   AHG=read_only(np.ascontiguousarray(A @ HiG.T), copy=False), names=names,
                    offset=read_only(offset, np.float64), kinds=read_only(kinds, np.intp),
                    joints=read_only(joints, np.intp), frames=read_only(frames, np.intp),
-                   row_scale=read_only(scale, copy=False), HiG=read_only(np.ascontiguousarray(HiGt.T), copy=False),
-                   HiA=read_only(np.ascontiguousarray(HiAt.T), copy=False),
-                   n_identity=_leading_identity_rows(G),
+                   row_scale=read_only(np.maximum(np.linalg.norm(HiG, axis=1), 1e-300), copy=False),
+                   HiG=read_only(np.ascontiguousarray(HiG), np.float64), HiA=read_only(np.ascontiguousarray(HiA),
+                                                                                      np.float64),
+                   n_identity=n_identity,
                    rows_of_kind=(read_only(np.flatnonzero(kinds == 0)), read_only(np.flatnonzero(kinds == 1)),
                                  read_only(np.flatnonzero(kinds == 2))))
 
@@ -98,7 +107,7 @@ def dual_active_set(active: InequalityRows, b: FloatArray, lo: FloatArray, hi: F
     """
     ok, z, steps = _dual_active_set(active.G, active.HiG, active.HiA, active.S_e, active.AHG, active.row_scale,
                                     np.ascontiguousarray(b), lo, hi, MAX_ACTIVE_SET_ITERATIONS, LIMIT_TOL, DEPENDENT,
-                                    active.n_identity)
+                                    active.n_identity, active.factor, active.A)
     return (z, int(steps)) if ok else None
 
 
@@ -106,12 +115,30 @@ def feasible(g: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
     return bool(np.all(g >= lo - LIMIT_TOL) and np.all(g <= hi + LIMIT_TOL))
 
 
-def meets(active: InequalityRows, z: FloatArray, lo: FloatArray, hi: FloatArray) -> bool:
-    """Whether ``z`` meets every inequality row (``feasible(active.G @ z, lo, hi)``; the leading identity rows
-    read off z)."""
-    k = active.n_identity
-    g = z[:k] if k == active.G.shape[0] else np.concatenate([z[:k], active.G[k:] @ z])
-    return feasible(g, lo, hi)
+def row_bounds(active: InequalityRows, box: tuple[FloatArray, FloatArray], limits: FloatArray | None,
+               vmax: FloatArray | None) -> tuple[FloatArray, FloatArray]:
+    """(lo, hi) of every row, each (m_i,): the score ``box`` (lower, upper) (n_var,) on its rows, joint ``limits``
+    (n_dof, 2) and velocity limits ``vmax`` (n_dof,) less each row's centroid value (absent: unbounded)."""
+    none = np.zeros(0)
+    return _row_bounds(active.kinds, active.joints, active.frames, active.offset, box[0], box[1],
+                       none.reshape(0, 2) if limits is None else np.ascontiguousarray(limits),
+                       none if vmax is None else vmax)
+
+
+@numba.njit(cache=True, nogil=True)
+def _row_bounds(kinds: IntArray, joints: IntArray, index: IntArray, offset: FloatArray, box_lo: FloatArray,
+                box_hi: FloatArray, limits: FloatArray, vmax: FloatArray
+                ) -> tuple[FloatArray, FloatArray]:  # pragma: no cover - compiled
+    m = kinds.size
+    lo, hi = np.full(m, -np.inf), np.full(m, np.inf)
+    for i in range(m):
+        if kinds[i] == 0:
+            lo[i], hi[i] = box_lo[index[i]], box_hi[index[i]]
+        elif kinds[i] == 1 and limits.shape[0]:
+            lo[i], hi[i] = limits[joints[i], 0] - offset[i], limits[joints[i], 1] - offset[i]
+        elif kinds[i] == 2 and vmax.size:
+            lo[i], hi[i] = -vmax[joints[i]] - offset[i], vmax[joints[i]] - offset[i]
+    return lo, hi
 
 
 # ----------------------------------------------------------------------------------------- compiled kernel
@@ -126,15 +153,48 @@ def _row_dot(G: FloatArray, i: int, v: FloatArray, n_identity: int) -> float:  #
     return out
 
 
+@numba.njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def _hessian_solve(factor: FloatArray, g: FloatArray) -> FloatArray:  # pragma: no cover - compiled
+    """H^-1 g from H's lower Cholesky factor: forward (dot form) then backward substitution (axpy form), both
+    on contiguous rows of the factor."""
+    n = g.size
+    y = np.empty(n)
+    for i in range(n):
+        acc = g[i]
+        for q in range(i):
+            acc -= factor[i, q] * y[q]
+        y[i] = acc / factor[i, i]
+    for i in range(n - 1, -1, -1):
+        y[i] /= factor[i, i]
+        v = y[i]
+        for q in range(i):
+            y[q] -= factor[i, q] * v
+    return y
+
+
 @numba.njit(cache=True, nogil=True)
-def _column(p: int, s_p: float, AHG: FloatArray, G: FloatArray, HiG: FloatArray, rows: NDArray[np.int64],
+def _products(p: int, G: FloatArray, HiG: FloatArray, AHG: FloatArray, row_scale: FloatArray, n_identity: int,
+              factor: FloatArray, A: FloatArray) -> tuple[FloatArray, FloatArray, float]:  # pragma: no cover
+    """(H^-1 g_p, A H^-1 g_p, |H^-1 g_p| |g_p|) of row p: looked up for an identity row, computed for others."""
+    if p < n_identity:
+        return HiG[p].copy(), AHG[:, p].copy(), row_scale[p]
+    h = _hessian_solve(factor, G[p])
+    ah = np.empty(A.shape[0])
+    for i in range(A.shape[0]):
+        ah[i] = np.dot(A[i], h)
+    scale: float = max(float(np.linalg.norm(h) * np.linalg.norm(G[p])), 1e-300)
+    return h, ah, scale
+
+
+@numba.njit(cache=True, nogil=True)
+def _column(s_p: float, ah: FloatArray, G: FloatArray, h: FloatArray, rows: NDArray[np.int64],
             signs: FloatArray, k: int, m_e: int, n_identity: int) -> FloatArray:  # pragma: no cover - compiled
-    """C H^-1 n_p for n_p = s_p g_p, shape (m_e + k,)."""
+    """C H^-1 n_p for n_p = s_p g_p (``h = H^-1 g_p``, ``ah = A h``), shape (m_e + k,)."""
     out = np.empty(m_e + k)
     for i in range(m_e):
-        out[i] = s_p * AHG[i, p]
+        out[i] = s_p * ah[i]
     for j in range(k):
-        out[m_e + j] = s_p * signs[j] * _row_dot(G, rows[j], HiG[p], n_identity)
+        out[m_e + j] = s_p * signs[j] * _row_dot(G, rows[j], h, n_identity)
     return out
 
 
@@ -151,12 +211,12 @@ def _combine(Qt: FloatArray, size: int, coef: FloatArray) -> FloatArray:  # prag
 
 
 @numba.njit(cache=True, nogil=True)
-def _direction(HiG: FloatArray, p: int, s_p: float, Qt: FloatArray, size: int, r: FloatArray
+def _direction(h: FloatArray, s_p: float, Qt: FloatArray, size: int, r: FloatArray
                ) -> FloatArray:  # pragma: no cover - compiled
-    """The primal step direction ``s_p H^-1 g_p - Qt[:size]' r``, shape (n,)."""
+    """The primal step direction ``s_p H^-1 g_p - Qt[:size]' r`` (``h = H^-1 g_p``), shape (n,)."""
     out = _combine(Qt, size, r)
     for j in range(out.size):
-        out[j] = s_p * HiG[p, j] - out[j]
+        out[j] = s_p * h[j] - out[j]
     return out
 
 
@@ -223,12 +283,12 @@ def _solve(L: FloatArray, size: int, rhs: FloatArray) -> FloatArray:  # pragma: 
 
 
 @numba.njit(cache=True, nogil=True)
-def _add(N: FloatArray, Qt: FloatArray, column: FloatArray, p: int, s_p: float, G: FloatArray, HiG: FloatArray,
+def _add(N: FloatArray, Qt: FloatArray, column: FloatArray, p: int, s_p: float, G: FloatArray, h: FloatArray,
          size: int, n_identity: int) -> None:  # pragma: no cover - compiled
     N[:size, size] = column
     N[size, :size] = column
-    N[size, size] = _row_dot(G, p, HiG[p], n_identity)
-    Qt[size] = s_p * HiG[p]
+    N[size, size] = _row_dot(G, p, h, n_identity)
+    Qt[size] = s_p * h
 
 
 @numba.njit(cache=True, nogil=True)
@@ -258,7 +318,8 @@ def _bounds_of(rows: NDArray[np.int64], signs: FloatArray, k: int, lo: FloatArra
 @numba.njit(cache=True, nogil=True)
 def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: FloatArray, AHG: FloatArray,
                      row_scale: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray, max_steps: int, tol: float,
-                     dependent: float, n_identity: int) -> tuple[bool, FloatArray, int]:  # pragma: no cover - compiled
+                     dependent: float, n_identity: int, factor: FloatArray, A: FloatArray
+                     ) -> tuple[bool, FloatArray, int]:  # pragma: no cover - compiled
     """See :func:`dual_active_set`; returns (converged, z, steps)."""
     n, m_i, m_e = G.shape[1], G.shape[0], b.size
     cap = m_e + min(m_i, n) + 1
@@ -292,21 +353,22 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
             return True, _combine(Qt, m_e + k, lam), steps
         s_p = 1.0 if g[p] < lo[p] else -1.0
         bound_p = lo[p] if s_p > 0 else hi[p]
+        h_p, ah_p, scale_p = _products(p, G, HiG, AHG, row_scale, n_identity, factor, A)
         u_p = 0.0
         while True:
             steps += 1
             if steps > max_steps or m_e + k + 1 >= cap:
                 return fail
-            col = _column(p, s_p, AHG, G, HiG, rows, signs, k, m_e, n_identity)
+            col = _column(s_p, ah_p, G, h_p, rows, signs, k, m_e, n_identity)
             r = _solve(L, m_e + k, col)
-            z_dir = _direction(HiG, p, s_p, Qt, m_e + k, r)
+            z_dir = _direction(h_p, s_p, Qt, m_e + k, r)
             t1, j1 = np.inf, -1
             for j in range(k):
                 rj = r[m_e + j]
                 if rj > 1e-12 and u[j] / rj < t1:
                     t1, j1 = u[j] / rj, j
             denom = s_p * _row_dot(G, p, z_dir, n_identity)
-            if abs(denom) <= dependent * row_scale[p]:  # n_p depends on the working set: a dual-only step
+            if abs(denom) <= dependent * scale_p:  # n_p depends on the working set: a dual-only step
                 if j1 < 0:
                     return fail  # infeasible: left to PIQP and its diagnosis
                 for j in range(k):
@@ -326,7 +388,7 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
                 u[j] -= t * r[m_e + j]
             u_p += t
             if t2 <= t1:
-                _add(N, Qt, col, p, s_p, G, HiG, m_e + k, n_identity)
+                _add(N, Qt, col, p, s_p, G, h_p, m_e + k, n_identity)
                 if not _extend(L, m_e + k, col, N[m_e + k, m_e + k]):
                     return fail
                 rows[k], signs[k], u[k] = p, s_p, u_p

@@ -47,7 +47,7 @@ from fpca.arrays import read_only
 from fpca.cache import LRU
 from fpca.errors import InputError
 from fpca.motion_kernels import ClassKernels
-from fpca.planning.active_set import LIMIT_TOL, InequalityRows, dual_active_set, meets
+from fpca.planning.active_set import LIMIT_TOL, InequalityRows, dual_active_set, feasible, row_bounds
 from fpca.planning.constraints import PlanError, PlanRequest, PlanResult
 from fpca.planning.prior import score_prior
 from fpca.registration.warp import Warp
@@ -92,14 +92,14 @@ class _Structure:
 
 @dataclass(frozen=True, eq=False)
 class _Frames:
-    """What every plan of one length (and warp) needs, computed once: the basis's design matrices, the
-    ``r``-th derivative per unit normalised real time at every output frame, each (n_frames, n_basis)
-    (read-only). A trajectory is ``design[r] @ coefficients`` (n_basis per posture): n_frames x n_basis x
-    n_postures multiply-adds, where the joint maps of :class:`_Grid` would cost n_frames x n_dof x n_var."""
+    """What every plan of one length (and warp) needs, computed once: the basis at every output frame,
+    (n_frames, n_basis) (read-only; its derivatives: :meth:`Planner._design_of`, on first use). A trajectory is
+    ``design @ coefficients`` (n_basis per posture): n_frames x n_basis x n_postures multiply-adds, where the
+    joint maps of :class:`_Grid` would cost n_frames x n_dof x n_var."""
 
     n_frames: int
     warp: Warp | None
-    design: tuple[FloatArray, FloatArray, FloatArray]
+    design: FloatArray
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,12 +162,16 @@ class Planner:
         precision = np.linalg.inv(correlation)
         precision = (precision + precision.T) / (2 * np.mean(np.diag(precision)))
         self.precision = read_only(precision, copy=False)  # R^-1, unit mean diagonal
+        self._prior_factor = read_only(scipy.linalg.cholesky(precision, lower=True), copy=False)
         self.ridge = ridge
         self._harmonics = read_only(np.stack([k.harmonics for k in kernels.posture_kernels]),  # (K, L, n_basis)
                                     copy=False)
         self._means = read_only(np.stack([k.mean for k in kernels.posture_kernels]), copy=False)  # (K, n_basis)
-        # the harmonics block-diagonal, (K L, K n_basis): flattened scores -> every posture's B-spline coefficients
-        self._harmonic_blocks = read_only(scipy.linalg.block_diag(*self._harmonics), copy=False)
+        # joint-space B-spline coefficients of the mean curves, (n_basis, n_dof), and of each score: (K L, n_basis
+        # n_dof), score (k, l) -> harmonics[k, l] (outer) postures[k]
+        self._mean_curves = read_only(self._means.T @ kernels.postures, np.float64)
+        self._score_curves = read_only(np.einsum("klb,kd->klbd", self._harmonics, kernels.postures).reshape(
+            self.n_var, -1), np.float64)
         c = self.centroid.reshape(-1)
         #: The class's score region on the scaled weights z: (lower, upper), each shape (n_var,).
         self.score_box = (read_only((kernels.score_min.reshape(-1) - c) / self.scale, copy=False),
@@ -175,6 +179,7 @@ class Planner:
         self._postures = read_only(np.ascontiguousarray(kernels.postures), np.float64)  # (K, n_dof)
         self._grids: LRU[_Grid] = LRU()
         self._frames: LRU[_Frames] = LRU()
+        self._frames_derivatives: LRU[FloatArray] = LRU(size_of=_array_bytes)
         self._layouts: LRU[_Layout] = LRU(size_of=_layout_bytes)
         self._gains: LRU[tuple[FloatArray, float]] = LRU(size_of=lambda g: g[0].nbytes + 64)
         self._hessians: LRU[FloatArray] = LRU(size_of=_array_bytes)
@@ -201,15 +206,21 @@ class Planner:
         return self._frames.get_or(key, lambda: self._build_frames(n_frames, warp))
 
     def _build_frames(self, n_frames: int, warp: Warp | None) -> _Frames:
-        tau = np.linspace(0.0, 1.0, n_frames)
-        d0, d1, d2 = (read_only(self._design(tau, r, warp), copy=False) for r in range(3))
-        return _Frames(n_frames, warp, (d0, d1, d2))
+        return _Frames(n_frames, warp, read_only(self._design(np.linspace(0.0, 1.0, n_frames), 0, warp), copy=False))
+
+    def _design_of(self, frames: _Frames, r: int) -> FloatArray:
+        """The basis's ``r``-th derivative per unit normalised real time at every frame, (n_frames, n_basis)."""
+        if r == 0:
+            return frames.design
+        key = (frames.n_frames, None if frames.warp is None else frames.warp.key, r)
+        return self._frames_derivatives.get_or(key, lambda: read_only(
+            self._design(np.linspace(0.0, 1.0, frames.n_frames), r, frames.warp), copy=False))
 
     def _velocity_hessian(self, frames: _Frames) -> FloatArray:
-        """``dJ' dJ`` of the joint maps' forward differences (unit mean diagonal), through the Gram matrix of the
-        differenced basis: ``(D h_kl)'(D h_k'l') (p_k . p_k') s_kl s_k'l'``, n_basis^2 (n_frames + n_var^2 / ...)
-        work instead of n_frames n_dof n_var^2."""
-        dB = np.diff(frames.design[0], axis=0)  # (n_frames - 1, n_basis)
+        """``dJ' dJ`` of the joint maps' forward differences (unit mean diagonal), through the Gram matrix ``Q``
+        of the differenced basis: entry ``(kl, k'l')`` is ``(h_kl' Q h_k'l') (p_k . p_k') s_kl s_k'l'``;
+        ``n_frames n_basis^2 + n_var^2 n_basis`` multiply-adds instead of ``n_frames n_dof n_var^2``."""
+        dB = np.diff(frames.design, axis=0)  # (n_frames - 1, n_basis)
         K, L, n_basis = self._harmonics.shape
         harm = self._harmonics.reshape(K * L, n_basis)
         H = harm @ (dB.T @ dB) @ harm.T  # (K L, K L)
@@ -265,14 +276,20 @@ class Planner:
         wv, wp = request.weights
         return read_only(wv * H + wp * self.precision, copy=False)
 
-    def _inverse_factor(self, frames: _Frames, H: FloatArray, request: PlanRequest) -> FloatArray:
-        """``L^-1`` of the Hessian's Cholesky factor ``H = L L'`` (lower triangular, (n_var, n_var)), once per
-        Hessian: ``H^-1 = L^-T L^-1``."""
-        def build() -> FloatArray:
-            L = scipy.linalg.cholesky(H, lower=True)
-            return read_only(scipy.linalg.solve_triangular(L, np.eye(self.n_var), lower=True), copy=False)
+    def _factor(self, frames: _Frames, H: FloatArray, request: PlanRequest) -> FloatArray:
+        """The lower Cholesky factor ``L`` of the Hessian, ``H = L L'`` (n_var, n_var), once per Hessian (the
+        prior's: once per planner)."""
+        if self._hessian_key(frames, request) == ("prior",):
+            return self._prior_factor
+        return self._factors.get_or(self._hessian_key(frames, request),
+                                    lambda: read_only(scipy.linalg.cholesky(H, lower=True), copy=False))
 
-        return self._factors.get_or(self._hessian_key(frames, request), build)
+    def _inverse(self, frames: _Frames, H: FloatArray, request: PlanRequest) -> FloatArray:
+        """``H^-1`` (n_var, n_var), once per Hessian: the score box's products for every structure."""
+        L = self._factor(frames, H, request)
+        return self._factors.get_or(("inverse", self._hessian_key(frames, request)),
+                                    lambda: read_only(scipy.linalg.cho_solve((L, True), np.eye(self.n_var)),
+                                                      copy=False))
 
     # ------------------------------------------------------------------ planning
     def plan(self, request: PlanRequest, warp: Warp | None = None) -> PlanResult:
@@ -296,27 +313,41 @@ class Planner:
         z = self._closed_form(frames, H, structure, b, request)
         method, status, iterations = "closed-form", "solved", 0
         limit_frames: tuple[int, ...] = ()
-        if request.score_bounds or limits is not None or vmax is not None:
+        trajectory = None if limits is None else self._trajectory(frames, self._weights(z), T, 0)
+        if (request.score_bounds or limits is not None or vmax is not None) and \
+                not self._within(z, frames, T, trajectory, request, limits, vmax):
             grid = self.grid(request.n_frames, warp) if limits is not None or vmax is not None else None
             active = self._active_set_of(frames, grid, structure, H, request, T)
             lo, hi = self._bounds(active, grid, request, T, limits, vmax)
-            if not meets(active, z, lo, hi):
-                solved = dual_active_set(active, b, lo, hi, self.n_var)
-                if solved is not None:
-                    z, iterations = solved
-                    method = "active-set"
-                else:
-                    z, status, iterations, limit_frames = self._solve_qp(
-                        H, structure, b, self.grid(request.n_frames, warp), request, T, limits)
-                    method = "piqp"
+            solved = dual_active_set(active, b, lo, hi, self.n_var)
+            if solved is None:
+                z, status, iterations, limit_frames = self._solve_qp(
+                    H, structure, b, self.grid(request.n_frames, warp), request, T, limits)
+                method, trajectory = "piqp", None
+            elif solved[1]:  # (no step: the closed form met every row after all, to the rounding of the check)
+                (z, iterations), method, trajectory = solved, "active-set", None
         return self._result(z, frames, structure, values, T, H, request.objective, method, status, iterations,
-                            limit_frames, time.perf_counter() - start)
+                            limit_frames, time.perf_counter() - start, trajectory)
+
+    def _weights(self, z: FloatArray) -> FloatArray:
+        """The harmonic scores of scaled weights z, (n_postures, n_harmonics)."""
+        return np.asarray((self.centroid.reshape(-1) + self.scale * z).reshape(self.centroid.shape))
+
+    def _within(self, z: FloatArray, frames: _Frames, T: float, trajectory: FloatArray | None, request: PlanRequest,
+                limits: FloatArray | None, vmax: FloatArray | None) -> bool:
+        """Whether z meets the score box and the limits on every frame (to LIMIT_TOL): read off the trajectory
+        (n_frames x n_basis per posture), not off the limit rows (n_frames x n_dof x n_var)."""
+        if request.score_bounds and not feasible(z, *self.score_box):
+            return False
+        if limits is not None and trajectory is not None and not feasible(trajectory, limits[:, 0], limits[:, 1]):
+            return False
+        return vmax is None or feasible(self._trajectory(frames, self._weights(z), T, 1), -vmax, vmax)
 
     def _checked_limits(self, request: PlanRequest) -> FloatArray | None:
         if request.joint_limits is None:
             return None
         lim = np.asarray(request.joint_limits, dtype=np.float64)
-        if lim.shape != (self.n_dof, 2) or np.isnan(lim).any() or np.any(lim[:, 0] > lim[:, 1]):
+        if lim.shape != (self.n_dof, 2) or not np.all(lim[:, 0] <= lim[:, 1]):  # (False for a NaN too)
             raise InputError(f"joint_limits must be ({self.n_dof}, 2) [lower, upper] with lower <= upper",
                              field="joint_limits")
         return lim
@@ -450,22 +481,23 @@ class Planner:
         miss the rows: ``max_i sum_j |(A gain - I)_ij|``, the bound of ``|A z - b|_inf / |b|_inf`` (zero but
         for rounding when the rows are independent, so a request need not compute its residual).
 
-        Solved in the constraints' space (m x m, m = rows) on the Hessian's cached inverse factor ``L^-1``
-        (:meth:`_inverse_factor`): with ``M = A L^-T`` (m, n_var), ``gain = L^-T M' (M M')^+``, the Schur
+        Solved in the constraints' space (m x m, m = rows) on the Hessian's cached Cholesky factor ``L``
+        (:meth:`_factor`): with ``M = A L^-T`` (m, n_var), ``gain = L^-T M' (M M')^+``, the Schur
         complement ``M M' = A H^-1 A'`` pseudo-inverted through its eigenvalues, cut at 1e-10 of the largest
         (rcond 1e-5 on M's singular values, as ``pinv(M)`` would: ``M^+ = M' (M M')^+``). A new structure costs
         ``2 m n_var^2`` multiply-adds and an (m, m) eigen-decomposition. With more rows than weights (m > n_var:
         redundant by construction) M itself is pseudo-inverted, m n_var^2 rather than m^3 (1,000 constraints on 4
         joints: 0.1 s instead of 16 s)."""
         def build() -> tuple[FloatArray, float]:
-            Linv = self._inverse_factor(frames, H, request)
-            M = structure.A @ Linv.T  # (m, n_var)
+            L = self._factor(frames, H, request)
+            M = scipy.linalg.solve_triangular(L, structure.A.T, lower=True, check_finite=False).T  # (m, n_var)
             if M.shape[0] > self.n_var:
-                gain = Linv.T @ np.linalg.pinv(M, rcond=1e-5)
+                right = np.linalg.pinv(M, rcond=1e-5)
             else:
                 lam, V = np.linalg.eigh(M @ M.T)
                 keep = lam > 1e-10 * max(float(lam[-1]), 0.0)
-                gain = Linv.T @ (M.T @ ((V[:, keep] / lam[keep]) @ V[:, keep].T))
+                right = M.T @ ((V[:, keep] / lam[keep]) @ V[:, keep].T)
+            gain = scipy.linalg.solve_triangular(L.T, right, lower=False, check_finite=False)
             miss = np.abs(structure.A @ gain - np.eye(M.shape[0])).sum(axis=1).max()
             return read_only(gain, copy=False), float(miss)
 
@@ -522,26 +554,16 @@ class Planner:
             rows_frames.append(f_idx)
             what = "joint limit" if kind == 1 else "velocity limit"
             names += [f"{what} of {self.kernels.dof_names[d]} at frame {f}" for f, d in rows]
-        Linv = self._inverse_factor(frames, H, request)
         return InequalityRows.build(H, structure.A, np.vstack(G), offset=np.concatenate(offset),
                                     kinds=np.concatenate(kinds), joints=np.concatenate(joints),
-                                    frames=np.concatenate(rows_frames), names=tuple(names), inverse_factor=Linv)
+                                    frames=np.concatenate(rows_frames), names=tuple(names),
+                                    factor=self._factor(frames, H, request),
+                                    inverse=self._inverse(frames, H, request) if request.score_bounds else None)
 
     def _bounds(self, active: InequalityRows, grid: _Grid | None, request: PlanRequest, T: float,
                 limits: FloatArray | None, vmax: FloatArray | None) -> tuple[FloatArray, FloatArray]:
         """Lower and upper bounds of every inequality row for this request, each shape (m_i,)."""
-        lo = np.empty(active.G.shape[0])
-        hi = np.empty_like(lo)
-        box, joint_rows, velocity_rows = active.rows_of_kind
-        if box.size:
-            lo[box], hi[box] = self.score_box
-        for rows, bounds in ((joint_rows, limits), (velocity_rows, None if vmax is None else
-                                                     np.column_stack([-vmax, vmax]))):
-            if bounds is not None and rows.size:
-                at = bounds[active.joints[rows]]
-                lo[rows] = at[:, 0] - active.offset[rows]
-                hi[rows] = at[:, 1] - active.offset[rows]
-        return lo, hi
+        return row_bounds(active, self.score_box, limits, vmax)
 
     # ------------------------------------------------------------------ inequalities: PIQP fallback
     def _ineq_rows_at(self, grid: _Grid, request: PlanRequest, T: float, limits: FloatArray | None,
@@ -658,10 +680,12 @@ class Planner:
     # ------------------------------------------------------------------ result
     def _result(self, z: FloatArray, frames: _Frames, structure: _Structure, values: FloatArray, T: float,
                 H: FloatArray, objective: str, method: str, status: str, iterations: int,
-                limit_frames: tuple[int, ...], elapsed: float) -> PlanResult:
+                limit_frames: tuple[int, ...], elapsed: float, trajectory: FloatArray | None = None) -> PlanResult:
+        """``trajectory``: z's, when the caller has it."""
         achieved = structure.A @ z + structure.offset if structure.A.shape[0] else np.zeros(0)
-        w = (self.centroid.reshape(-1) + self.scale * z).reshape(self.centroid.shape)
-        return PlanResult(trajectory=self._trajectory(frames, w, T, 0), derivative=partial(self._trajectory, frames,
+        w = self._weights(z)
+        trajectory = self._trajectory(frames, w, T, 0) if trajectory is None else trajectory
+        return PlanResult(trajectory=trajectory, derivative=partial(self._trajectory, frames,
                           w, T), weights=w, objective=objective, objective_value=float(z @ H @ z), method=method,
                           status=status, iterations=iterations, solve_time_s=elapsed, residual_labels=structure.named,
                           residual_targets=values, residual_achieved=achieved, limit_frames=limit_frames,
@@ -670,9 +694,9 @@ class Planner:
     def _trajectory(self, frames: _Frames, weights: FloatArray, T: float, r: int) -> FloatArray:
         """The ``r``-th time derivative (per second^r) of the trajectory of scores ``weights`` (K, L) at every
         frame, (n_frames, n_dof): the postures' curves from their B-spline coefficients ``mean_k + H_k' w_k``,
-        ``design_r @ (coefficients' postures)``."""
-        coefficients = self._means + (weights.reshape(-1) @ self._harmonic_blocks).reshape(self._means.shape)
-        x = frames.design[r] @ (coefficients.T @ self._postures)
+        ``design_r @ (coefficients' postures)``, the coefficients' part of the scores one product."""
+        x = self._design_of(frames, r) @ (self._mean_curves + (weights.reshape(-1) @ self._score_curves)
+                                          .reshape(self._mean_curves.shape))
         if r == 0:
             return np.asarray(x + self.kernels.mean_posture)
         # np.float64's power: a duration near 1e308 s gives inf (and derivatives 0), not an OverflowError
