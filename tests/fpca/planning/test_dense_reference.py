@@ -132,7 +132,7 @@ def _hessian(ck: ClassKernels, J0: np.ndarray, objective: str, scale: np.ndarray
         return np.linalg.inv(sigma / np.outer(scale, scale))
     dJ = np.diff(J0, axis=0).reshape(-1, n_var)
     H = dJ.T @ dJ
-    return H / (np.trace(H) / n_var) + RIDGE * np.eye(n_var)
+    return np.asarray(H / (np.trace(H) / n_var) + RIDGE * np.eye(n_var))
 
 
 def _kkt(H: np.ndarray, C: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
