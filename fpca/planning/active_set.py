@@ -316,6 +316,23 @@ def _bounds_of(rows: NDArray[np.int64], signs: FloatArray, k: int, lo: FloatArra
 
 
 @numba.njit(cache=True, nogil=True)
+def _meets_all(G: FloatArray, A: FloatArray, z: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray,
+               tol: float, n_identity: int) -> bool:  # pragma: no cover - compiled
+    """Whether z meets every row: equalities to ``tol`` relative to max(1, |b|), inequalities to ``tol``."""
+    scale = 1.0
+    for i in range(b.size):
+        scale = max(scale, abs(b[i]))
+    for i in range(b.size):
+        if abs(np.dot(A[i], z) - b[i]) > tol * scale:
+            return False
+    for i in range(G.shape[0]):
+        g = _row_dot(G, i, z, n_identity)
+        if g < lo[i] - tol or g > hi[i] + tol:
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
 def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: FloatArray, AHG: FloatArray,
                      row_scale: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray, max_steps: int, tol: float,
                      dependent: float, n_identity: int, factor: FloatArray, A: FloatArray
@@ -350,7 +367,10 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
                 p, worst = i, e
         if p < 0:
             lam = _solve(L, m_e + k, _bounds_of(rows, signs, k, lo, hi, b))
-            return True, _combine(Qt, m_e + k, lam), steps
+            z = _combine(Qt, m_e + k, lam)
+            if not _meets_all(G, A, z, b, lo, hi, tol, n_identity):  # an ill-conditioned working set's solve
+                return fail
+            return True, z, steps
         s_p = 1.0 if g[p] < lo[p] else -1.0
         bound_p = lo[p] if s_p > 0 else hi[p]
         h_p, ah_p, scale_p = _products(p, G, HiG, AHG, row_scale, n_identity, factor, A)

@@ -42,6 +42,7 @@ import numpy as np
 import piqp
 import scipy.linalg
 from numpy.typing import NDArray
+from scipy.interpolate import BSpline
 
 from fpca.arrays import read_only
 from fpca.cache import LRU
@@ -172,10 +173,18 @@ class Planner:
         self._mean_curves = read_only(self._means.T @ kernels.postures, np.float64)
         self._score_curves = read_only(np.einsum("klb,kd->klbd", self._harmonics, kernels.postures).reshape(
             self.n_var, -1), np.float64)
+        # the same per scaled weight z (n_basis, n_dof n_var), and the centroid's (n_basis, n_dof)
+        n_basis = self._means.shape[1]
+        self._z_curves = read_only((self._score_curves * self.scale[:, None]).reshape(
+            self.n_var, n_basis, self.n_dof).transpose(1, 2, 0).reshape(n_basis, -1), np.float64)
+        self._centroid_curves = read_only(self._mean_curves + (self.centroid.reshape(-1) @ self._score_curves)
+                                          .reshape(self._mean_curves.shape), np.float64)
         c = self.centroid.reshape(-1)
         #: The class's score region on the scaled weights z: (lower, upper), each shape (n_var,).
         self.score_box = (read_only((kernels.score_min.reshape(-1) - c) / self.scale, copy=False),
                           read_only((kernels.score_max.reshape(-1) - c) / self.scale, copy=False))
+        basis = kernels.basis
+        self._basis_functions = BSpline(basis.knots, np.eye(basis.n_basis), basis.degree, extrapolate=False)
         self._postures = read_only(np.ascontiguousarray(kernels.postures), np.float64)  # (K, n_dof)
         self._grids: LRU[_Grid] = LRU()
         self._frames: LRU[_Frames] = LRU()
@@ -235,25 +244,23 @@ class Planner:
 
         Through a warp ``s = h(t)`` by the chain rule: ``B(h)``, ``B'(h) h'``, ``B''(h) h'^2 + B'(h) h''``.
         """
-        basis = self.kernels.basis
+        basis = self._basis_functions  # every basis function at once, straight from the knots (no sparse matrix)
         if warp is None:
-            return np.asarray(basis.design(tau, deriv))
+            return np.asarray(basis(tau, nu=deriv))
         s = warp(tau)
         if deriv == 0:
-            return np.asarray(basis.design(s, 0))
+            return np.asarray(basis(s, nu=0))
         h1 = warp(tau, 1)[:, None]
         if deriv == 1:
-            return np.asarray(basis.design(s, 1) * h1)
-        return np.asarray(basis.design(s, 2) * h1**2 + basis.design(s, 1) * warp(tau, 2)[:, None])
+            return np.asarray(basis(s, nu=1) * h1)
+        return np.asarray(basis(s, nu=2) * h1**2 + basis(s, nu=1) * warp(tau, 2)[:, None])
 
     def _maps_at(self, tau: FloatArray, deriv: int, warp: Warp | None = None) -> tuple[FloatArray, FloatArray]:
-        """(J (n_t, n_dof, n_var), x0 (n_t, n_dof)) of the ``deriv``-th derivative at normalised times."""
-        ck = self.kernels
+        """(J (n_t, n_dof, n_var), x0 (n_t, n_dof)) of the ``deriv``-th derivative at normalised times: the
+        basis there times the joint-space coefficients of each scaled weight and of the centroid."""
         design = self._design(tau, deriv, warp)  # (n_t, n_basis)
-        phi = np.einsum("tb,klb->tkl", design, self._harmonics)  # (n_t, K, L)
-        J = np.einsum("tkl,kd->tdkl", phi, ck.postures).reshape(len(tau), self.n_dof, self.n_var) * self.scale
-        curves = design @ self._means.T + np.einsum("tkl,kl->tk", phi, self.centroid)  # (n_t, K)
-        x0 = curves @ ck.postures + (ck.mean_posture if deriv == 0 else 0.0)
+        J = (design @ self._z_curves).reshape(len(tau), self.n_dof, self.n_var)
+        x0 = design @ self._centroid_curves + (self.kernels.mean_posture if deriv == 0 else 0.0)
         return J, x0
 
     def hessian(self, grid: _Grid | _Frames, request: PlanRequest) -> FloatArray:
@@ -428,25 +435,31 @@ class Planner:
             taus = sorted({p[1] for p in parts if p[0] == deriv})
             J, x0 = self._maps_at(np.array(taus), deriv, frames.warp)
             maps.update({(deriv, t): (J[i], x0[i]) for i, t in enumerate(taus)})
-        A: list[FloatArray] = []
-        offset, labels, pinned, named, joint_of, positions = [], [], [], [], [], []
+        A: list[FloatArray] = [np.zeros((0, self.n_var))]
+        offset: list[FloatArray] = [np.zeros(0)]
+        labels: list[tuple[str, str, float, int]] = []
+        pinned: list[tuple[int, int, int]] = []
+        named: list[tuple[str, str, float, str]] = []
+        joint_of: list[int] = []
+        positions: list[int] = []
         for deriv, tau, joints, label, kind, shown in parts:
             frame = tau * (frames.n_frames - 1)
             on_frame = abs(frame - round(frame)) < 1e-9
             J_r, x0_r = maps[(deriv, tau)]
-            for d in joints:
-                if deriv == 0:
-                    positions.append(len(A))
-                A.append(J_r[d] * T**-deriv)
-                offset.append(x0_r[d] * T**-deriv)
-                labels.append((label, kind, frame, d))
-                named.append((shown, kind, int(round(frame)) if on_frame else frame, self.kernels.dof_names[d]))
-                joint_of.append(d)
-                if on_frame:
-                    pinned.append((deriv, int(round(frame)), d))
-        return _Structure(read_only(np.array(A).reshape(len(A), self.n_var), copy=False),
-                          read_only(np.array(offset), copy=False), tuple(labels), tuple(pinned), key, tuple(named),
-                          read_only(np.array(joint_of, dtype=np.intp)), read_only(np.array(positions, dtype=np.intp)))
+            rows = list(joints)
+            if deriv == 0:
+                positions.extend(range(len(joint_of), len(joint_of) + len(rows)))
+            A.append(J_r[rows] * T**-deriv)
+            offset.append(x0_r[rows] * T**-deriv)
+            at = int(round(frame)) if on_frame else frame
+            labels.extend((label, kind, frame, d) for d in rows)
+            named.extend((shown, kind, at, self.kernels.dof_names[d]) for d in rows)
+            joint_of.extend(rows)
+            if on_frame:
+                pinned.extend((deriv, int(round(frame)), d) for d in rows)
+        return _Structure(read_only(np.concatenate(A), copy=False), read_only(np.concatenate(offset), copy=False),
+                          tuple(labels), tuple(pinned), key, tuple(named), read_only(np.array(joint_of, dtype=np.intp)),
+                          read_only(np.array(positions, dtype=np.intp)))
 
     def _check_against_limits(self, structure: _Structure, values: FloatArray, limits: FloatArray | None) -> None:
         if limits is None:

@@ -176,14 +176,14 @@ def _problem(rig: Rig, req: PlanRequest, warp: Warp | None) -> Problem:
                    np.concatenate(hi), J[0], x0[0])
 
 
-def _piqp(p: Problem) -> piqp.DenseSolver | None:
-    """PIQP on the dense problem; None when it finds the problem infeasible."""
+def _piqp(p: Problem, slack: float = 0.0) -> piqp.DenseSolver | None:
+    """PIQP on the dense problem, its inequality rows widened by ``slack``; None when it finds it infeasible."""
     solver = piqp.DenseSolver()
     solver.settings.verbose = False
     solver.settings.eps_abs = solver.settings.eps_rel = 1e-11
     solver.settings.max_iter = 500
     solver.setup(P=np.asfortranarray(p.H), c=np.zeros(p.H.shape[0]), A=np.asfortranarray(p.A), b=p.b,
-                 G=np.asfortranarray(p.G), h_l=p.lo, h_u=p.hi)
+                 G=np.asfortranarray(p.G), h_l=p.lo - slack, h_u=p.hi + slack)
     status = solver.solve()
     if status in (piqp.PIQP_PRIMAL_INFEASIBLE, piqp.PIQP_DUAL_INFEASIBLE):
         return None
@@ -195,8 +195,8 @@ def _reference(p: Problem) -> np.ndarray:
     """The exact optimum's z: the KKT system, with the rows PIQP finds active held at their bounds."""
     if p.G.shape[0] == 0:
         return _kkt(p.H, p.A, p.b)[0]
-    solver = _piqp(p)
-    assert solver is not None
+    solver = _piqp(p, slack=TOL)  # (a request feasible only to rounding stays solvable; rows found active are
+    assert solver is not None  # then held at their exact bounds)
     g = p.G @ solver.result.x
     at_lo, at_hi = np.flatnonzero(g - p.lo < 1e-7), np.flatnonzero(p.hi - g < 1e-7)
     z, lam = _kkt(p.H, np.vstack([p.A, p.G[at_lo], p.G[at_hi]]), np.concatenate([p.b, p.lo[at_lo], p.hi[at_hi]]))
