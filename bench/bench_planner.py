@@ -1,6 +1,8 @@
 """Benchmark: plan latency of the optimal humanlike planner, next to the ProMP peer, on the Bandai raises.
 
-Run ``python bench/bench_planner.py [--requests N] [--n-frames 60 75 90] [--profile]``. Kernels of the
+Run ``PYTHONPATH=. python bench/bench_planner.py [--requests N] [--n-frames 60 75 90] [--n-harmonics 29]
+[--profile]`` from the tree's root (a script's own folder comes first on sys.path: without PYTHONPATH the venv's
+installed ``fpca`` is timed, which may be another tree's). Kernels of the
 "normal" raise-up-right-hand style (``--n-harmonics``, default 29; 30 B-splines, 75 frames); one Planner,
 warm (one untimed request per number of frames first), then ``--requests`` requests drawn at random
 (trial x n_frames) and timed one by one around ``Planner.plan``. Each request is the thesis task: positions

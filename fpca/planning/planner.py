@@ -21,6 +21,16 @@ optimum of this strictly convex QP. Should it not converge, PIQP solves the QP w
 frame set. Infeasible requests are diagnosed
 (which constraint cannot be met, by how much), not just reported as a solver status.
 
+What is computed when (so a request pays only for what it changes): per planner, the prior's precision and its
+Cholesky factor and the joint-space B-spline coefficients of every weight; per length (and warp), the basis at
+every frame (its derivatives on first use) and, for the velocity objective, its Hessian (from the Gram matrix of
+the differenced basis) and factor; per constraint layout (kinds, instants, names, free joints), the rows, from
+the basis at the constrained instants only, and the gain, solved in the constraints' space (the m x m Schur
+complement ``A H^-1 A'`` on the cached factor); per request, a gather of its values, one gain product and the
+trajectory from the weights' coefficients (n_frames x n_basis x n_postures). Limits are checked on that
+trajectory; only a request that leaves them builds the limit rows (per structure: the rows themselves, their
+``H^-1 g`` computed as each enters the active set; the score box's ``H^-1`` once per Hessian).
+
 Thread safety: one Planner serves concurrent :meth:`Planner.plan` calls from many threads, and each result is
 bit-identical to the same request planned alone. Everything cached (grids, structures, Hessians, gains,
 active-set rows) is a pure function of its key, read-only once stored, and held in a locked cache bounded in
