@@ -364,7 +364,7 @@ class Planner:
         if request.joint_limits is None:
             return None
         lim = np.asarray(request.joint_limits, dtype=np.float64)
-        if lim.shape != (self.n_dof, 2) or not np.all(lim[:, 0] <= lim[:, 1]):  # (False for a NaN too)
+        if lim.shape != (self.n_dof, 2) or not all(lo <= hi for lo, hi in lim.tolist()):  # (False for a NaN too)
             raise InputError(f"joint_limits must be ({self.n_dof}, 2) [lower, upper] with lower <= upper",
                              field="joint_limits")
         return lim
@@ -474,9 +474,9 @@ class Planner:
     def _check_against_limits(self, structure: _Structure, values: FloatArray, limits: FloatArray | None) -> None:
         if limits is None:
             return
-        rows = structure.position_rows
-        v, at = values[rows], structure.joints[rows]
-        if not np.any((v < limits[at, 0] - LIMIT_TOL) | (v > limits[at, 1] + LIMIT_TOL)):
+        bounds, targets, joints = limits.tolist(), values.tolist(), structure.joints.tolist()
+        if all(bounds[joints[r]][0] - LIMIT_TOL <= targets[r] <= bounds[joints[r]][1] + LIMIT_TOL
+               for r in structure.position_rows.tolist()):
             return
         for (label, kind, _, d), named, value in zip(structure.labels, structure.named, values, strict=True):
             lo, hi = limits[d]
