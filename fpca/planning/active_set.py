@@ -56,13 +56,19 @@ class InequalityRows:
     HiA: FloatArray  # A H^-1, rows contiguous for the compiled kernel
     n_identity: int  # the first rows of G are identity rows (the score box): their products are lookups
     rows_of_kind: tuple[IntArray, IntArray, IntArray]  # indices of the rows of kinds 0, 1 and 2
+    # The rows after the identity ones as products, when the caller has them: row i's value is
+    # design[design_row[i]] . (curves @ z)[joint i :: n_dof] (basis (n_designs, n_basis), curves (n_basis n_dof,
+    # n)): n_basis per row and n_basis n_dof n per scan instead of n per row (G itself: tens of MB at 10^4 frames)
+    factored: tuple[FloatArray, IntArray, FloatArray]
 
     @classmethod
     def build(cls, H: FloatArray, A: FloatArray, G: FloatArray, *, offset: FloatArray, kinds: IntArray,
               joints: IntArray, frames: IntArray, names: tuple[str, ...], factor: FloatArray | None = None,
-              inverse: FloatArray | None = None) -> InequalityRows:
+              inverse: FloatArray | None = None,
+              factored: tuple[FloatArray, IntArray, FloatArray] | None = None) -> InequalityRows:
         """The cached products for objective Hessian H (n, n), equality rows A (m_e, n), inequality rows G;
-        ``factor`` (H's lower Cholesky factor) and ``inverse`` (H^-1) when the caller has them cached."""
+        ``factor`` (H's lower Cholesky factor) and ``inverse`` (H^-1) when the caller has them cached;
+        ``factored``: (design, design_row, curves) giving the non-identity rows as products (see the field)."""
         L = scipy.linalg.cholesky(H, lower=True) if factor is None else factor
         n_identity = _leading_identity_rows(G)
         HiA = scipy.linalg.cho_solve((L, True), A.T).T if A.shape[0] else np.zeros((0, H.shape[0]))
@@ -84,7 +90,11 @@ class InequalityRows:
                                                                                       np.float64),
                    n_identity=n_identity,
                    rows_of_kind=(read_only(np.flatnonzero(kinds == 0)), read_only(np.flatnonzero(kinds == 1)),
-                                 read_only(np.flatnonzero(kinds == 2))))
+                                 read_only(np.flatnonzero(kinds == 2))),
+                   factored=(read_only(np.zeros((0, 0))), read_only(np.zeros(0, dtype=np.intp)),
+                             read_only(np.zeros((0, 0)))) if factored is None else
+                   (read_only(np.ascontiguousarray(factored[0]), np.float64), read_only(factored[1], np.intp),
+                    read_only(np.ascontiguousarray(factored[2]), np.float64)))
 
 
 def _leading_identity_rows(G: FloatArray) -> int:
@@ -107,7 +117,7 @@ def dual_active_set(active: InequalityRows, b: FloatArray, lo: FloatArray, hi: F
     """
     ok, z, steps = _dual_active_set(active.G, active.HiG, active.HiA, active.S_e, active.AHG, active.row_scale,
                                     np.ascontiguousarray(b), lo, hi, MAX_ACTIVE_SET_ITERATIONS, LIMIT_TOL, DEPENDENT,
-                                    active.n_identity, active.factor, active.A)
+                                    active.n_identity, active.factor, active.A, *active.factored, active.joints)
     return (z, int(steps)) if ok else None
 
 
@@ -316,26 +326,47 @@ def _bounds_of(rows: NDArray[np.int64], signs: FloatArray, k: int, lo: FloatArra
 
 
 @numba.njit(cache=True, nogil=True)
-def _meets_all(G: FloatArray, A: FloatArray, z: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray,
-               tol: float, n_identity: int) -> bool:  # pragma: no cover - compiled
-    """Whether z meets every row: equalities to ``tol`` relative to max(1, |b|), inequalities to ``tol``."""
+def _meets_all(A: FloatArray, z: FloatArray, b: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray,
+               tol: float) -> bool:  # pragma: no cover - compiled
+    """Whether z meets every row (``g``: the inequality rows' values): equalities to ``tol`` relative to
+    max(1, |b|), inequalities to ``tol``."""
     scale = 1.0
     for i in range(b.size):
         scale = max(scale, abs(b[i]))
     for i in range(b.size):
         if abs(np.dot(A[i], z) - b[i]) > tol * scale:
             return False
-    for i in range(G.shape[0]):
-        g = _row_dot(G, i, z, n_identity)
-        if g < lo[i] - tol or g > hi[i] + tol:
-            return False
-    return True
+    return bool(np.all(g >= lo - tol) and np.all(g <= hi + tol))
+
+
+@numba.njit(cache=True, nogil=True)
+def _row_values(G: FloatArray, z: FloatArray, n_identity: int, design: FloatArray, design_row: IntArray,
+                curves: FloatArray, joints: IntArray) -> FloatArray:  # pragma: no cover - compiled
+    """G z, shape (m_i,): the identity rows read off z, the others as products when ``design`` has rows."""
+    m_i = G.shape[0]
+    g = np.empty(m_i)
+    g[:n_identity] = z[:n_identity]
+    if n_identity == m_i:
+        return g
+    if design.shape[0] == 0:
+        g[n_identity:] = G[n_identity:] @ z
+        return g
+    c = curves @ z  # (n_basis n_dof,)
+    n_dof = c.size // design.shape[1]
+    for i in range(n_identity, m_i):
+        row, d = design[design_row[i]], joints[i]
+        acc = 0.0
+        for q in range(row.size):
+            acc += row[q] * c[q * n_dof + d]
+        g[i] = acc
+    return g
 
 
 @numba.njit(cache=True, nogil=True)
 def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: FloatArray, AHG: FloatArray,
                      row_scale: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray, max_steps: int, tol: float,
-                     dependent: float, n_identity: int, factor: FloatArray, A: FloatArray
+                     dependent: float, n_identity: int, factor: FloatArray, A: FloatArray, design: FloatArray,
+                     design_row: IntArray, curves: FloatArray, joints: IntArray
                      ) -> tuple[bool, FloatArray, int]:  # pragma: no cover - compiled
     """See :func:`dual_active_set`; returns (converged, z, steps)."""
     n, m_i, m_e = G.shape[1], G.shape[0], b.size
@@ -356,10 +387,7 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
     z = _combine(Qt, m_e, _solve(L, m_e, b))
     steps = 0
     while steps < max_steps:
-        g = np.empty(m_i)
-        g[:n_identity] = z[:n_identity]
-        if n_identity < m_i:
-            g[n_identity:] = G[n_identity:] @ z
+        g = _row_values(G, z, n_identity, design, design_row, curves, joints)
         p, worst = -1, tol
         for i in range(m_i):
             e = max(lo[i] - g[i], g[i] - hi[i])
@@ -368,7 +396,8 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
         if p < 0:
             lam = _solve(L, m_e + k, _bounds_of(rows, signs, k, lo, hi, b))
             z = _combine(Qt, m_e + k, lam)
-            if not _meets_all(G, A, z, b, lo, hi, tol, n_identity):  # an ill-conditioned working set's solve
+            g = _row_values(G, z, n_identity, design, design_row, curves, joints)
+            if not _meets_all(A, z, b, g, lo, hi, tol):  # an ill-conditioned working set's solve
                 return fail
             return True, z, steps
         s_p = 1.0 if g[p] < lo[p] else -1.0

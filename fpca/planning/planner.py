@@ -554,6 +554,8 @@ class Planner:
     def _build_active_set(self, frames: _Frames, grid: _Grid | None, structure: _Structure, H: FloatArray,
                           request: PlanRequest, T: float) -> InequalityRows:
         G, offset, kinds, joints, rows_frames, names = [], [], [], [], [], []
+        designs: list[FloatArray] = []
+        design_rows: list[IntArray] = [np.zeros(self.n_var if request.score_bounds else 0, dtype=np.intp)]
         pinned = set(structure.pinned)
         if request.score_bounds:
             G.append(np.eye(self.n_var))
@@ -571,6 +573,8 @@ class Planner:
             rows = [(f, d) for f in range(grid.n_frames) for d in range(self.n_dof) if (deriv, f, d) not in pinned]
             f_idx, d_idx = (np.array(x, dtype=np.intp) for x in zip(*rows, strict=True))
             G.append(grid.J[deriv][f_idx, d_idx] / T**deriv)
+            designs.append(self._design_of(frames, deriv) / T**deriv)
+            design_rows.append(f_idx + sum(len(d) for d in designs[:-1]))
             offset.append(grid.x0[deriv][f_idx, d_idx] / T**deriv)
             kinds.append(np.full(len(rows), kind, dtype=np.intp))
             joints.append(d_idx)
@@ -581,7 +585,9 @@ class Planner:
                                     kinds=np.concatenate(kinds), joints=np.concatenate(joints),
                                     frames=np.concatenate(rows_frames), names=tuple(names),
                                     factor=self._factor(frames, H, request),
-                                    inverse=self._inverse(frames, H, request) if request.score_bounds else None)
+                                    inverse=self._inverse(frames, H, request) if request.score_bounds else None,
+                                    factored=None if not designs else (np.vstack(designs), np.concatenate(design_rows),
+                                                                       self._z_curves.reshape(-1, self.n_var)))
 
     def _bounds(self, active: InequalityRows, grid: _Grid | None, request: PlanRequest, T: float,
                 limits: FloatArray | None, vmax: FloatArray | None) -> tuple[FloatArray, FloatArray]:
