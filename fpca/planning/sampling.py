@@ -144,15 +144,16 @@ class PlanSampler:
         """The request's equality and inequality rows, built by the planner's own builders (the same rows the
         plan met)."""
         p = self.planner
-        grid = p.grid(request.n_frames, warp)
+        frames = p.frames(request.n_frames, warp)
         T = request.duration_s(p.kernels.duration)
         limits, vmax = p._checked_limits(request), p._checked_velocity_limits(request)
-        structure, values = p._structure(grid, request, T)
+        structure, values = p._structure(frames, request, T)
         b = values - structure.offset
         if not (request.score_bounds or limits is not None or vmax is not None):
             empty = np.zeros(0)
             return _Rows(structure.A, b, structure.key, np.zeros((0, p.n_var)), empty, empty)
-        active = p._active_set_of(grid, structure, p.hessian(grid, request), request, T)
+        grid = p.grid(request.n_frames, warp) if limits is not None or vmax is not None else None
+        active = p._active_set_of(frames, grid, structure, p.hessian(frames, request), request, T)
         lo, hi = p._bounds(active, grid, request, T, limits, vmax)
         return _Rows(structure.A, b, structure.key, active.G, lo, hi)
 

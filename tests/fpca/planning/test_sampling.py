@@ -100,7 +100,7 @@ def test_samples_follow_the_conditional_covariance(planner, sampler, kernels, tr
     more = np.concatenate([sampler.sample(request, plan, 100, seed=s).trajectories for s in range(12, 40)])
     X = np.concatenate([drawn.trajectories, more])  # 2,900 samples
     grid, T = planner.grid(75), request.duration_s(kernels.duration)
-    structure, _ = planner._structure(grid, request, T)
+    structure, _ = planner._structure(planner.frames(75), request, T)
     A = structure.A / planner.scale  # rows on the raw weights w: A z = A D^-1 (w - c)
     Sigma = score_prior(kernels)
     cond = Sigma - Sigma @ A.T @ np.linalg.pinv(A @ Sigma @ A.T) @ A @ Sigma
