@@ -183,6 +183,9 @@ class KernelSet:
                 # (numpy also says allow_pickle of any non-.npz bytes: those are simply not a kernel set)
                 raise InputError("refused: the file holds object arrays (Python pickles), which are never loaded; "
                                  "a kernel set holds numeric arrays only", source=source) from None
+            if data[:4] != b"PK\x03\x04":  # not a zip archive at all (numpy's own advice would mislead)
+                raise InputError("not a kernel set file: a kernel set is an .npz (zip) archive, and this file is "
+                                 "not one", source=source) from None
             raise InputError(f"not a kernel set file, or a truncated one ({type(exc).__name__}: {exc})",
                              source=source) from None
         if not isinstance(header, dict) or header.get("format") not in READABLE_FORMATS:

@@ -93,12 +93,16 @@ def data_root(path: str | Path | None = None, *, dataset: str | None = None) -> 
     for candidate in candidates:
         if any((candidate / name).is_dir() for name in wanted):
             return candidate
-    looked = "\n  ".join(str(c) for c in candidates)
     what = f"dataset {dataset!r}" if dataset else "the data (" + ", ".join(DATASETS) + ")"
+    fetch_cmd = f"fpca data fetch {dataset or '<dataset>'}"
+    if path is not None:  # the caller named the folder (--data): say what is wrong with it, not what else to set
+        raise DataNotFoundError(f"{path} holds no {' or '.join(wanted)} folder: name the folder that holds the "
+                                f"dataset folders, or download into it with `{fetch_cmd} --data {path}`")
+    looked = "\n  ".join(str(c) for c in candidates)
     raise DataNotFoundError(
         f"could not find {what}; looked in:\n  {looked}\n"
-        "Set FPCA_DATA to the folder holding the dataset folders, or download into the cache with "
-        f"`fpca data fetch <dataset>` (fpca.datasets.location.fetch), which writes to {cache_dir()}."
+        "Set FPCA_DATA (or pass --data) to the folder holding the dataset folders, or download into the cache "
+        f"with `{fetch_cmd}`, which writes to {cache_dir()}."
     )
 
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from fpca.arrays import FloatArray
 from fpca.io.arm import (
+    TAIT_BRYAN_ORDERS,
     ArmLocation,
     ArmSelection,
     arm_dof,
@@ -52,6 +53,8 @@ class RecordingInspection:
     best_order: str
     best_margin: float
     warnings: tuple[str, ...]
+    recorded_order: str = ""  # the upper arm's own rotation-channel order in the file (ZXY in Bandai)
+    recorded_margin: float = float("nan")  # rad from gimbal lock in that order
 
     @property
     def dof_names(self) -> tuple[str, ...]:
@@ -71,6 +74,8 @@ class RecordingInspection:
             "dof_min": [float(v) for v in self.dof.min(axis=0)], "dof_max": [float(v) for v in self.dof.max(axis=0)],
             "shoulder_order": self.shoulder_order, "gimbal_margin_deg": float(np.degrees(self.gimbal_margin)),
             "best_shoulder_order": self.best_order, "best_gimbal_margin_deg": float(np.degrees(self.best_margin)),
+            "recorded_shoulder_order": self.recorded_order,
+            "recorded_gimbal_margin_deg": float(np.degrees(self.recorded_margin)),
             "warnings": list(self.warnings),
         }
 
@@ -90,6 +95,7 @@ def inspect_recording(motion: BvhMotion, selection: ArmSelection | None = None) 
     rot = shoulder_rotations(motion, chain)
     margin = gimbal_margin(rot, chain.shoulder_order)
     best = choose_shoulder_order([rot])
+    recorded = sk.joints[sk.index(chain.upper_arm)].rotation_order.upper()
     warnings = list(location.warnings)
     warnings += _jumps(dof, chain.dof_names, motion.frame_rate)
     warnings += _clipped(motion, chain.joints)
@@ -98,7 +104,23 @@ def inspect_recording(motion: BvhMotion, selection: ArmSelection | None = None) 
                         f"lock; {best} keeps {np.degrees(gimbal_margin(rot, best)):.1f} deg")
     return RecordingInspection(motion.source, location, up, unit, sel.unit is None, motion.frame_rate,
                                motion.n_frames, dof, (segments[0], segments[1]), chain.shoulder_order, margin, best,
-                               gimbal_margin(rot, best), tuple(warnings))
+                               gimbal_margin(rot, best), tuple(warnings), recorded,
+                               gimbal_margin(rot, recorded) if recorded in TAIT_BRYAN_ORDERS else float("nan"))
+
+
+def _order_line(inspection: RecordingInspection) -> str:
+    """Which Euler order the shoulder DOF use and why: the project's fixed order (so DOF of every recording mean
+    the same), its distance from gimbal lock here, the file's own order's, and the order that would be farthest
+    on this recording alone (a per-recording choice would change what the DOF mean between recordings)."""
+    used = (f"shoulder DOF in {inspection.shoulder_order} order (the same for every recording): "
+            f"{np.degrees(inspection.gimbal_margin):.1f} deg from gimbal lock")
+    if inspection.recorded_order and np.isfinite(inspection.recorded_margin):
+        used += (f"; the file's own {inspection.recorded_order} order: "
+                 f"{np.degrees(inspection.recorded_margin):.1f} deg")
+    if inspection.best_order != inspection.shoulder_order:
+        used += (f"; {inspection.best_order} would keep {np.degrees(inspection.best_margin):.1f} deg on this "
+                 "recording alone, but one order serves a whole data set (docs: the arm's 4 DOF)")
+    return used
 
 
 def _jumps(dof: FloatArray, names: tuple[str, ...], frame_rate: float) -> list[str]:
@@ -151,7 +173,6 @@ def dof_csv(inspection: RecordingInspection) -> str:
 
 def inspection_text(inspection: RecordingInspection) -> str:
     """The human-readable summary."""
-    d = inspection.to_dict()
     arm = inspection.location.joints
     lines = [f"{inspection.source}: {inspection.n_frames} frames at {inspection.frame_rate:.4g} fps "
              f"({inspection.n_frames / inspection.frame_rate:.2f} s)",
@@ -161,8 +182,7 @@ def inspection_text(inspection: RecordingInspection) -> str:
     lines += [f"up axis {inspection.up_axis}; length unit {inspection.unit} "
               f"({'detected from the arm size' if inspection.unit_detected else 'given'}): upper arm "
               f"{inspection.segment_cm[0]:.1f} cm, forearm {inspection.segment_cm[1]:.1f} cm",
-              f"shoulder order {inspection.shoulder_order}: {d['gimbal_margin_deg']:.1f} deg from gimbal lock "
-              f"(best order for this recording: {inspection.best_order}, {d['best_gimbal_margin_deg']:.1f} deg)",
+              _order_line(inspection),
               "DOF (deg):"]
     for name, lo, hi in zip(inspection.dof_names, inspection.dof.min(axis=0), inspection.dof.max(axis=0), strict=True):
         lines.append(f"  {name:22s} {np.degrees(lo):8.1f} .. {np.degrees(hi):7.1f}")

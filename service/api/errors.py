@@ -11,7 +11,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.requests import ClientDisconnect
 from starlette.routing import Match
 
-from service.core.errors import ServiceError, field_path, from_store_error
+from service.core.errors import ServiceError, field_path, from_store_error, pydantic_message
 from service.schemas import ErrorBody
 from service.store import StoreError
 
@@ -70,7 +70,7 @@ def install(app: FastAPI) -> None:
         if first.get("type") == "json_invalid":
             return error_response(400, "malformed_json", f"the body is not valid JSON: {first.get('msg')}")
         path = field_path(tuple(first.get("loc", ())))
-        return error_response(422, "invalid_request", f"{path}: {first.get('msg')}", field=path)
+        return error_response(422, "invalid_request", f"{path}: {pydantic_message(first)}", field=path)
 
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException) -> Response:

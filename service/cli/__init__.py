@@ -31,9 +31,10 @@ COMMANDS: tuple[ModuleType, ...] = (analyze, fda, demo, evaluate, plan, serve, r
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="fpca", description="Humanlike motion kernels from motion capture.")
+    p = argparse.ArgumentParser(prog="fpca", description="Humanlike motion kernels from motion capture. The main job "
+                                "is `fpca serve` (the service); `fpca demo` is the offline tour.")
     p.add_argument("--debug", action="store_true", help="show tracebacks of unexpected errors")
-    sub = p.add_subparsers(dest="command", required=True)
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND", help="one of:")
     for command in COMMANDS:
         command.register(sub)
     for subparser in sub.choices.values():

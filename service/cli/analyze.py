@@ -74,7 +74,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     a.add_argument("--n-harmonics", type=int, default=20, help="harmonics per posture (planning needs many)")
     a.add_argument("--n-postures", type=int, help="principal postures to keep (default: up to 99.9%% of the "
                    "variance; planning with constraints on every joint needs all of them)")
-    a.add_argument("--n-basis", type=int, default=30)
+    a.add_argument("--n-basis", type=int, default=30, help="B-spline basis functions per curve (default 30)")
     a.add_argument("--lam", type=float, help="roughness penalty (default: GCV per posture)")
     a.add_argument("--n-frames", type=int, help="common length (default: median trial length)")
     a.add_argument("--no-segment", action="store_true", help="skip automatic movement segmentation")
@@ -82,7 +82,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     a.add_argument("--remove-outliers", action="store_true", help="drop flagged trials before learning")
     a.add_argument("--no-recognition", action="store_true", help="skip the recognition protocols")
     a.add_argument("--repetitions", type=int, default=20, help="seen-class random splits")
-    a.add_argument("--seed", type=int, default=0)
+    a.add_argument("--seed", type=int, default=0, help="random seed of the splits and k-means (default 0)")
     add_recording_options(a, "every step")
     a.add_argument("--json", action="store_true", help="machine-readable output")
     add_arm_options(a)

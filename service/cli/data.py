@@ -39,7 +39,9 @@ def dataset_name(given: str) -> str:
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     g = sub.add_parser("data", help="locate, verify or fetch the public datasets")
-    g.add_argument("action", choices=["where", "verify", "fetch"])
+    g.add_argument("action", choices=["where", "verify", "fetch"],
+                   help="where: print the data root; verify: check every file against its SHA-256; "
+                        "fetch DATASET: download it into the cache (or --data)")
     g.add_argument("dataset", nargs="?", help="bandai-namco-2 (bandai), west-cyberglove (west) or fda; "
                                               "verify: only this one (default: every dataset present)")
     g.add_argument("--data", help="data root to look in (default: $FPCA_DATA, ../shared/data, the cache); "

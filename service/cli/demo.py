@@ -28,8 +28,9 @@ class DemoOptions:
 
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    d = sub.add_parser("demo", help="the main job on the embedded defaults (real Bandai data)")
-    d.add_argument("--data", help="data root")
+    d = sub.add_parser("demo", help="the offline tour: analysis, held-out evaluation, BVH and NAO exports "
+                                    "into out/demo/")
+    d.add_argument("--data", help="data root (default: $FPCA_DATA, ../shared/data, the cache)")
     d.add_argument("--out", default=str(DEMO_OUT), help=f"output folder (default {DEMO_OUT})")
     add_recording_options(d, "the analysis", "OUT/analysis.rrd; the plans go to OUT/*.rrd")
     d.set_defaults(run=lambda ns: run(DemoOptions.from_args(ns)))

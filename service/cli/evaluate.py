@@ -71,18 +71,19 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     e.add_argument("--test", help="test recordings (default: hold out --holdout of --train per class)")
     e.add_argument("--holdout", type=float,
                    help=f"fraction of each class held out when --test is not given ({DEFAULT_HOLDOUT})")
-    e.add_argument("--seed", type=int, default=0)
-    e.add_argument("--motion", default="raise-up-right-hand")
-    e.add_argument("--styles", nargs="+")
+    e.add_argument("--seed", type=int, default=0, help="random seed of the held-out split (default 0)")
+    e.add_argument("--motion", default="raise-up-right-hand", help="Bandai motion (default raise-up-right-hand)")
+    e.add_argument("--styles", nargs="+", help="only these Bandai styles (default: all 7)")
     e.add_argument("--data", help="data root")
-    e.add_argument("--n-harmonics", type=int, default=29)
+    e.add_argument("--n-harmonics", type=int, default=29,
+                   help="harmonics per posture, capped by the class's trial count (default 29)")
     e.add_argument("--local-variance", type=float, default=0.1, help="local share of the score prior")
     e.add_argument("--score-bounds", action="store_true", help="keep plans inside the class's score region")
     e.add_argument("--out", help="write evaluation.json and side-by-side BVH files here")
     add_recording_options(e, "one test trial per class (every method, the skeleton and NAO's arm)")
-    e.add_argument("--json", action="store_true")
+    e.add_argument("--json", action="store_true", help="machine-readable output")
     add_arm_options(e)
-    e.add_argument("--progress", action="store_true")
+    e.add_argument("--progress", action="store_true", help="show progress even when not on a terminal")
     e.set_defaults(run=lambda ns: run(EvaluateOptions.from_args(ns)))
 
 

@@ -51,15 +51,16 @@ def resolve_csv(given: str, data: str | None) -> Path:
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     f = sub.add_parser("fda", help="FPCA of curves in a CSV (first column time, one column per curve)")
     f.add_argument("csv", help="curves CSV; a path relative to the data root works too (fda/pinch_N.csv)")
-    f.add_argument("--domain", nargs=2, type=float, required=True, metavar=("A", "B"))
-    f.add_argument("--n-basis", type=int, required=True)
-    f.add_argument("--order", type=int, default=4)
-    f.add_argument("--lam", type=float)
+    f.add_argument("--domain", nargs=2, type=float, required=True, metavar=("A", "B"),
+                   help="the curves' time domain: first and last time (units of the CSV's time column)")
+    f.add_argument("--n-basis", type=int, required=True, help="B-spline basis functions")
+    f.add_argument("--order", type=int, default=4, help="B-spline order (default 4: cubic)")
+    f.add_argument("--lam", type=float, help="roughness penalty lambda (default: chosen by GCV)")
     f.add_argument("--gcv", action="store_true", help="choose lambda by GCV (the default without --lam)")
-    f.add_argument("--components", type=int, required=True)
+    f.add_argument("--components", type=int, required=True, help="functional principal components to keep")
     f.add_argument("--grid", type=int, default=101, help="points of the output grid, ends included")
     f.add_argument("--data", help="data root to resolve a relative CSV path in (default: $FPCA_DATA, ...)")
-    f.add_argument("--json", action="store_true")
+    f.add_argument("--json", action="store_true", help="machine-readable output (harmonics, scores, eigenvalues)")
     f.set_defaults(run=lambda ns: run(FdaOptions.from_args(ns)))
 
 

@@ -27,7 +27,9 @@ def flag_error(flag: str, message: str) -> InputError:
 
 def positive(value: _N, flag: str) -> _N:
     """``value`` if it is a finite number > 0, else an error naming ``flag``."""
-    if not (math.isfinite(value) and value > 0):
+    if not math.isfinite(value):
+        raise InputError(f"{flag} must be a finite number > 0, got {value:g}")
+    if not value > 0:
         raise InputError(f"{flag} must be > 0, got {value:g}")
     return value
 
@@ -38,7 +40,7 @@ def positive_or_none(value: _N | None, flag: str) -> _N | None:
 
 def non_negative(value: _N, flag: str) -> _N:
     if not (math.isfinite(value) and value >= 0):
-        raise InputError(f"{flag} must be >= 0, got {value:g}")
+        raise InputError(f"{flag} must be a finite number >= 0, got {value:g}")
     return value
 
 

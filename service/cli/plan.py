@@ -161,7 +161,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     pl.add_argument("--class", dest="label", metavar="CLASS",
                     help="motion class (default: the request's, or the only one)")
     pl.add_argument("--request", help="plan request JSON (the format: service/schemas.py, PlanRequestIn)")
-    pl.add_argument("--n-frames", type=int, help="frames of the plan (with --start and --end)")
+    pl.add_argument("--n-frames", type=int, help="number of frames of the plan (with --start and --end)")
     pl.add_argument("--frame-rate", type=float, help="Hz (default: the class's median duration)")
     pl.add_argument("--start", help="start pose v1,v2,... (rad; 'nan' leaves a joint free)")
     pl.add_argument("--via", action="append", help="FRAME:v1,v2,... (repeatable)")
@@ -177,7 +177,7 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     pl.add_argument("--out", help="output .json, .csv or .bvh (with --reference)")
     pl.add_argument("--reference", help="BVH whose skeleton a .bvh output uses")
     add_arm_options(pl)
-    pl.add_argument("--json", action="store_true")
+    pl.add_argument("--json", action="store_true", help="print the whole plan document (JSON) instead of a summary")
     add_recording_options(pl, "the plan (with --reference: the skeleton and NAO's arm moving with it)")
     pl.add_argument("--remote", metavar="URL", help="plan on a running service (e.g. http://127.0.0.1:8000; "
                     "$FPCA_URL) instead of a local kernel set")
@@ -196,12 +196,28 @@ def run(opts: PlanOptions) -> int:
         write_result(result, document, opts.out, opts.reference, opts.arm)
     if opts.rerun is not None:
         _record(result, label, opts.rerun, opts.reference)
-    if opts.json or opts.out is None:
+    if opts.json:
         print(document.decode())
     else:
-        print(f"planned {result.n_frames} frames for {label!r} ({result.method}, {result.solve_time_s * 1e3:.2f} ms, "
-              f"max residual {result.max_residual:.2e}) -> {opts.out}")
+        print(plan_summary(PlanResultOut.model_validate_json(document), opts.out))
     return 0
+
+
+def plan_summary(result: PlanResultOut, out: Path | None) -> str:
+    """What ``fpca plan`` prints without ``--json``: the plan in a few lines (class, kernel set, frames, objective
+    and method, the largest miss of each constraint) and where the trajectory went."""
+    k = result.kernel_set
+    where = f"{k.name}@{k.version}" if k.version is not None else k.name
+    lines = [f"planned {len(result.trajectory)} frames for {result.label!r} on {where} at {result.frame_rate:g} Hz "
+             f"({result.objective} objective, {result.method}, {result.solve_time_s * 1e3:.2f} ms, "
+             f"max residual {result.max_residual:.2e})"]
+    worst: dict[str, float] = {}
+    for r in result.residuals:
+        worst[r.constraint] = max(worst.get(r.constraint, 0.0), abs(r.achieved - r.target))
+    lines += [f"  {name or '(unnamed)'}: largest miss {miss:.2e}" for name, miss in worst.items()]
+    lines.append(f"-> {out}" if out is not None else
+                 "(trajectory not shown: --out plan.json|plan.csv|plan.bvh writes it, --json prints it)")
+    return "\n".join(lines)
 
 
 def plan_locally(opts: PlanOptions, ks: KernelSet) -> tuple[str, PlanResult, bytes]:
@@ -258,12 +274,7 @@ def run_remote(opts: PlanOptions) -> int:
         if opts.out.suffix not in {".json", ".csv"}:
             raise flag_error("--out", "with --remote, write .json or .csv")
         atomic_write_text(opts.out, text if opts.out.suffix == ".json" else _csv(result))
-    if opts.json or opts.out is None:
-        print(text)
-    else:
-        k = result.kernel_set
-        print(f"planned {len(result.trajectory)} frames for {result.label!r} on {k.name}@{k.version} "
-              f"({result.method}, max residual {result.max_residual:.2e}) -> {opts.out}")
+    print(text if opts.json else plan_summary(result, opts.out))
     return 0
 
 

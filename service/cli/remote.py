@@ -153,11 +153,13 @@ def run_store_check(home: str | None) -> int:
 
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     k = sub.add_parser("kernels", help="list, show or pull the kernel sets of a running service")
-    k.add_argument("action", choices=["list", "show", "pull"])
+    k.add_argument("action", choices=["list", "show", "pull"],
+                   help="list: every kernel set; show NAME[@V]: one version's classes, DOF and provenance; "
+                        "pull NAME[@V]: download its kernel_set.npz")
     k.add_argument("ref", nargs="?", help="NAME or NAME@VERSION (show, pull)")
     k.add_argument("--remote", metavar="URL", help=f"the service (default $FPCA_URL or {DEFAULT_URL})")
     k.add_argument("--out", help="pull: the folder to write kernel_set.npz into (default NAME-VERSION)")
-    k.add_argument("--json", action="store_true")
+    k.add_argument("--json", action="store_true", help="print the service's JSON")
     k.set_defaults(run=lambda ns: run_kernels(KernelsOptions(ns.action, ns.ref, ns.remote,
                                                              Path(ns.out) if ns.out else None, ns.json)))
 
@@ -172,7 +174,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
                                                          ns.remote, not ns.no_report, not ns.no_wait)))
 
     s = sub.add_parser("store", help="check the embedded store (SQLite integrity, blobs, digests)")
-    s.add_argument("action", choices=["check"])
+    s.add_argument("action", choices=["check"],
+                   help="check: SQLite integrity, every blob's SHA-256 and every version's digest")
     s.add_argument("--data-dir", help="the store's directory (default $FPCA_HOME)")
     s.set_defaults(run=lambda ns: run_store_check(ns.data_dir))
 

@@ -16,6 +16,8 @@ class ServeOptions:
     host: str | None = None
     port: int | None = None
     data_dir: str | None = None
+    data: str | None = None  # the recordings root (FPCA_DATA)
+    role: str | None = None
     zenoh_mode: str | None = None
     zenoh_listen: str | None = None
     zenoh_connect: str | None = None
@@ -25,16 +27,27 @@ class ServeOptions:
 
     @classmethod
     def from_args(cls, ns: argparse.Namespace) -> ServeOptions:
-        return cls(host=ns.host, port=ns.port, data_dir=ns.data_dir, zenoh_mode=ns.zenoh_mode,
-                   zenoh_listen=ns.zenoh_listen, zenoh_connect=ns.zenoh_connect, cache_bytes=ns.cache_bytes,
+        return cls(host=ns.host, port=ns.port, data_dir=ns.data_dir, data=ns.data, role=ns.role,
+                   zenoh_mode=ns.zenoh_mode, zenoh_listen=ns.zenoh_listen, zenoh_connect=ns.zenoh_connect,
+                   cache_bytes=ns.cache_bytes,
                    plan_deadline_s=ns.plan_deadline, max_plan_cost=ns.max_plan_cost)
 
 
+TOKEN_NOTE = ("The bearer token is read from FPCA_TOKEN only (a flag would show it in every process list); every "
+              "other setting is an FPCA_* variable, the common ones also flags.")
+
+
 def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    sv = sub.add_parser("serve", help="run the service: HTTP API + Zenoh node over the embedded store")
+    sv = sub.add_parser("serve", help="the main job: run the service (HTTP API + Zenoh node over the embedded store)",
+                        epilog=TOKEN_NOTE)
     sv.add_argument("--host", help="bind address (default 127.0.0.1; FPCA_HOST)")
     sv.add_argument("--port", type=int, help="HTTP port (default 8000; FPCA_PORT)")
-    sv.add_argument("--data-dir", help="the store's directory (FPCA_HOME)")
+    sv.add_argument("--data-dir", "--home", dest="data_dir", metavar="DIR",
+                    help="the store's directory (default ~/.local/share/fpca; FPCA_HOME)")
+    sv.add_argument("--data", metavar="DIR",
+                    help="the recordings root for server-side datasets (default: ../shared/data, the cache; FPCA_DATA)")
+    sv.add_argument("--role", choices=["primary", "mirror"],
+                    help="primary (builds, the default) or mirror (needs FPCA_REPLICATION_KEY; FPCA_ROLE)")
     sv.add_argument("--zenoh-mode", choices=["peer", "client", "router"], help="FPCA_ZENOH_MODE")
     sv.add_argument("--zenoh-listen", metavar="ENDPOINT", help="e.g. tcp/127.0.0.1:7447, or none (FPCA_ZENOH_LISTEN)")
     sv.add_argument("--zenoh-connect", metavar="ENDPOINT", help="e.g. tcp/router:7447 (FPCA_ZENOH_CONNECT)")
@@ -50,10 +63,12 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
 def run(opts: ServeOptions) -> int:
     from pydantic import ValidationError
 
+    from service.core.errors import pydantic_message
     from service.serve import serve
     from service.settings import Settings
 
     overrides: dict[str, Any] = {k: v for k, v in {"host": opts.host, "port": opts.port, "home": opts.data_dir,
+                                    "data": opts.data, "role": opts.role,
                                     "zenoh_listen": opts.zenoh_listen, "zenoh_connect": opts.zenoh_connect,
                                     "zenoh_mode": opts.zenoh_mode, "cache_bytes": opts.cache_bytes,
                                     "plan_deadline_s": opts.plan_deadline_s,
@@ -62,6 +77,6 @@ def run(opts: ServeOptions) -> int:
         settings = Settings(**overrides)
     except ValidationError as exc:
         first = exc.errors()[0]
-        raise InputError(str(first["msg"]).removeprefix("Value error, "),
+        raise InputError(pydantic_message(first),
                          field=".".join(str(x) for x in first["loc"]) or "settings") from None
     return serve(settings)

@@ -5,7 +5,8 @@ the store's and pydantic's failures into it."""
 from __future__ import annotations
 
 import json
-from typing import TypeVar
+from collections.abc import Mapping
+from typing import Any, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ValidationError
@@ -74,6 +75,18 @@ def field_path(loc: tuple[int | str, ...]) -> str:
     return out or "body"
 
 
+#: What pydantic puts before a validator's own message (``Value error, give exactly one of ...``): not ours to show.
+PYDANTIC_PREFIXES = ("Value error, ", "Assertion failed, ")
+
+
+def pydantic_message(error: Mapping[str, Any]) -> str:
+    """One pydantic error's message without pydantic's wording around a validator's message."""
+    message = str(error.get("msg", ""))
+    for prefix in PYDANTIC_PREFIXES:
+        message = message.removeprefix(prefix)
+    return message
+
+
 def validation_error(exc: ValidationError) -> ServiceError:
     """The first problem of a pydantic validation, as our error (400 for JSON that does not parse)."""
     errors = exc.errors(include_url=False)
@@ -81,7 +94,7 @@ def validation_error(exc: ValidationError) -> ServiceError:
     if first["type"] == "json_invalid":
         return ServiceError(400, "malformed_json", f"the body is not valid JSON: {first['msg']}")
     path = field_path(tuple(first["loc"]))
-    message = f"{path}: {first['msg']}"
+    message = f"{path}: {pydantic_message(first)}"
     if first["type"] not in {"missing", "extra_forbidden"} and "input" in first:
         message += f", got {json.dumps(first['input'], default=str)[:80]}"
     more = len(errors) - 1

@@ -86,14 +86,14 @@ def with_constraint(i: int, **change: object) -> dict[str, object]:
     (with_constraint(0, kind="snap"), "constraints[0].kind: Input should be 'position', 'velocity' or 'acceleration'"),
     (with_constraint(0, frame=1.5), "constraints[0].frame: Input should be a valid integer, got 1.5"),
     (with_constraint(2, values=[1, "x", 3, 4]), "constraints[2].values[1]: Input should be a valid number"),
-    (with_constraint(1, frame=3), "constraints[1]: Value error, give exactly one of frame or time"),
+    (with_constraint(1, frame=3), "constraints[1]: give exactly one of frame or time"),
     ({"joint_limits": [[0, 1]]}, "joint_limits: 1 pairs for 4 joints"),
     ({"joint_limits": [[1, 0]] * 4}, "joint_limits[0]: lower 1.0 > upper 0.0"),
     ({"joint_limits": "nao"}, "joint_limits: joint_limits 'nao' needs kernels in NAO joints"),
     ({"velocity_limits": [1, 1, 0, 1]}, "velocity_limits[2]: Input should be greater than 0"),
     ({"objective": "fast"}, "objective: Input should be 'map', 'velocity', 'mix' or 'warp'"),
     ({"frame_rate": True}, "frame_rate: Input should be a valid number, got true"),
-    ({"duration": 2.0}, "Value error, give frame_rate or duration, not both"),
+    ({"duration": 2.0}, "body: give frame_rate or duration, not both"),
 ])
 def test_each_malformed_field_is_named(kernel_set: KernelSet, tmp_path: Path, change: dict[str, object],
                                        message: str) -> None:
@@ -102,6 +102,7 @@ def test_each_malformed_field_is_named(kernel_set: KernelSet, tmp_path: Path, ch
         request_from_file(path, kernel_set)
     text = str(info.value)
     assert text.startswith(f"{path}: ") and message in text, text
+    assert "Value error" not in text  # pydantic's wording around our validators' messages is not shown
 
 
 def test_invalid_json_names_the_line(kernel_set: KernelSet, tmp_path: Path) -> None:

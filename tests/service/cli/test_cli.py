@@ -109,6 +109,19 @@ def test_plan_accepts_poses_starting_with_a_minus(kernels_dir: Path, tmp_path: P
     assert "planned 60 frames for 'normal'" in capsys.readouterr().out
 
 
+def test_plan_prints_a_summary_unless_asked_for_json(kernels_dir: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Without --out or --json a plan is a few lines (not the 20-30 KB document): the objective and method, each
+    constraint's largest miss, and how to get the trajectory; --json prints the plan document."""
+    assert main(plan_argv(kernels_dir, "--zero-velocity")) == 0
+    out = capsys.readouterr().out
+    lines = out.splitlines()
+    assert lines[0].startswith("planned 60 frames for 'normal' on ") and "map objective" in lines[0]
+    assert [x.split(":")[0].strip() for x in lines[1:-1]] == ["start", "end", "start velocity", "end velocity"]
+    assert "--out" in lines[-1] and "--json" in lines[-1] and len(out) < 1000
+    assert main(plan_argv(kernels_dir, "--json")) == 0
+    assert len(json.loads(capsys.readouterr().out)["trajectory"]) == 60
+
+
 def test_plan_residuals_name_constraints_without_quotes(kernels_dir: Path, tmp_path: Path) -> None:
     out = tmp_path / "plan.json"
     assert main(plan_argv(kernels_dir, "--zero-velocity", "--out", str(out))) == 0
@@ -156,6 +169,7 @@ def test_a_truncated_kernel_set_is_an_input_error(kernels_dir: Path, tmp_path: P
     (["--via", "x:0,0,0,0"], "error: --via: 'x:0,0,0,0': expected FRAME:v1,v2"),
     (["--joint-limits", "nao"], "error: --joint-limits: joint_limits 'nao' needs kernels in NAO joints"),
     (["--frame-rate", "0"], "error: --frame-rate must be > 0, got 0"),
+    (["--frame-rate", "inf"], "error: --frame-rate must be a finite number > 0, got inf"),
     (["--n-frames", "-3"], "error: --n-frames must be > 0, got -3"),
     (["--request", "r.json"], "error: give --request FILE or the task as flags, not both"),
 ])
@@ -165,6 +179,17 @@ def test_plan_flag_errors_name_the_flag(kernels_dir: Path, extra: list[str], mes
     err = capsys.readouterr().err
     assert code == 2 and err.startswith(message), err
     assert "field '" not in err and err.count("\n") == 1
+
+
+def test_a_text_file_named_npz_is_not_a_kernel_set(kernels_dir: Path, tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    """numpy's advice to load it "unsafely using allow_pickle=" is never shown for bytes that are not an archive."""
+    fake = tmp_path / "kernels.npz"
+    fake.write_text("these are my notes, not kernels\n")
+    assert main(plan_argv(fake)) == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {fake}: not a kernel set file: a kernel set is an .npz (zip) archive, and this file is " \
+                  "not one\n"
 
 
 def test_plan_request_file_errors_name_the_file_and_field(kernels_dir: Path, tmp_path: Path,

@@ -36,8 +36,8 @@ def test_plan_remote_is_the_plan_of_the_pulled_kernels(served_kernel_set: Servic
     assert pulled.returncode == 0, pulled.stderr
     task = ["--class", "normal", "--n-frames", "75", "--frame-rate", "30", "--start", "0.07,-0.66,-1.19,0.37",
             "--via", "37:-1.28,-0.21,-1.17,1.99", "--end", "0.08,-0.62,-1.2,0.3", "--zero-velocity"]
-    remote = fpca("plan", "default@1", "--remote", served_kernel_set.base_url, *task)
-    local = fpca("plan", str(tmp_path / "k"), *task)
+    remote = fpca("plan", "default@1", "--remote", served_kernel_set.base_url, *task, "--json")
+    local = fpca("plan", str(tmp_path / "k"), *task, "--json")
     assert remote.returncode == 0 and local.returncode == 0, remote.stderr + local.stderr
     assert json.loads(remote.stdout)["trajectory"] == json.loads(local.stdout)["trajectory"]
     bad = fpca("plan", "default", "--remote", served_kernel_set.base_url, "--class", "clumsy", *task[2:])

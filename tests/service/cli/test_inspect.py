@@ -111,3 +111,17 @@ def test_jumps_beyond_those_listed_are_counted() -> None:
     warnings = _jumps(dof, ("a", "b", "c", "elbow"), 30.0)
     assert len(warnings) == MAX_LISTED + 1 and all("elbow changes by 57.3 deg" in w for w in warnings[:-1])
     assert warnings[-1] == f"jump: {19 - MAX_LISTED} more"
+
+
+def test_the_shoulder_order_line_says_which_order_the_dof_use(data_root: Path,
+                                                              capsys: pytest.CaptureFixture[str]) -> None:
+    """On a Bandai raise whose own ZXY order happens to stay clear of gimbal lock, the text does not call ZXY the
+    best order as if the project should use it: it says the DOF use XYZ for every recording, and gives the file's
+    own order's margin beside it."""
+    path = list_bandai(data_root, "raise-up-right-hand", styles=["normal"])[0].path
+    assert main(["inspect", str(path)]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if "gimbal lock" in x)
+    assert line.startswith("shoulder DOF in XYZ order (the same for every recording)")
+    assert "the file's own ZXY order" in line and "best order" not in line
+    report = inspect_recording(read_bvh(path)).to_dict()
+    assert report["recorded_shoulder_order"] == "ZXY" and report["shoulder_order"] == "XYZ"
