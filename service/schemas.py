@@ -461,3 +461,96 @@ def decode_frames(payload: bytes) -> tuple[int, npt.NDArray[np.float64]]:
                          f"(expected {expected})")
     frames = np.frombuffer(payload, dtype="<f8", offset=FRAMES_HEADER.size).reshape(n_frames, n_dof)
     return int(seq), frames.astype(np.float64)
+
+
+# ------------------------------------------------------------------------------------------ examples
+# One example per wire model, shown in the OpenAPI document (/docs, /redoc) and checked by a test: each validates
+# against its model, so an example cannot drift from the wire. Values are those of the `default` kernel set (the
+# Bandai raises, 4 arm DOF in rad); a plan example is cut to 3 frames to stay readable.
+
+_DIGEST = "3f0c9a52d1e84b7f9a6c2e1d0b5a4f3e2d1c0b9a8f7e6d5c4b3a29180f7e6d5c"
+_DOF = ["shoulder_x_right", "shoulder_y_right", "shoulder_z_right", "elbow_flexion_right"]
+_REF = {"name": "default", "version": 1, "digest": _DIGEST}
+_START = {"kind": "position", "frame": 0, "values": [0.07, -0.66, -1.19, 0.37], "name": "start"}
+_WHEN = "2026-12-22T03:50:12Z"
+_ERROR = {"code": "invalid_request", "message": "constraints[2].values: 3 values for 4 joints",
+          "field": "constraints[2].values"}
+_JOB = {"id": "j-5d41402abc4b", "kind": "build", "state": "running", "stage": "kernels", "progress": 0.6,
+        "created_at": _WHEN, "updated_at": "2026-12-22T03:50:14Z", "name": "mine", "stages": {"reading": 2.7}}
+_SCORES = [[0.41, -0.12, 0.05], [-0.2, 0.33, -0.01]]
+_CLASSIFIED = {"class": "normal", "distances": {"normal": 0.8, "elderly": 2.3}, "scores": _SCORES,
+               "outlier": False, "kernel_set": _REF}
+_START_MESSAGE = {"dof_names": _DOF, "units": ["rad"] * 4, "frame_rate": 30, "label": "normal",
+                  "classify_with": "default@1"}
+_TRIAL = {"dataset": "lab-2026-12-15", "trial": "raise-001", "state": "complete", "n_frames": 75,
+          "dof_names": _DOF, "units": ["rad"] * 4, "frame_rate": 30.0, "label": "normal", "has_skeleton": False,
+          "started_at": _WHEN, "ended_at": "2026-12-22T03:50:15Z", "classification": _CLASSIFIED}
+_VERSION_SUMMARY = {"name": "default", "latest": _REF, "n_versions": 1, "created_at": _WHEN}
+_FILES: list[dict[str, Any]] = [
+    {"name": "dataset-2_raise-up-right-hand_normal_001.bvh.gz", "size": 41234, "sha256": _DIGEST},
+    {"name": "dataset-2_raise-up-right-hand_elderly_001.bvh.gz", "size": 43876, "sha256": _DIGEST}]
+_DATASET = {"id": "up-7b1c2d3e4f5a", "created_at": _WHEN, "n_files": 2, "digest": _DIGEST, "files": _FILES}
+
+EXAMPLES: dict[type[WireModel], dict[str, Any]] = {
+    ErrorBody: _ERROR,
+    ConstraintIn: _START,
+    PlanRequestIn: {"class": "normal", "n_frames": 90, "frame_rate": 30, "constraints": [
+        _START,
+        {"kind": "position", "frame": 40, "values": [-1.28, -0.21, -1.17, 1.99], "name": "top"},
+        {"kind": "position", "frame": 89, "values": [0.08, -0.62, -1.2, 0.3], "name": "end"},
+        {"kind": "velocity", "frame": 0, "values": [0, 0, 0, 0], "name": "start velocity"},
+        {"kind": "velocity", "frame": 89, "values": [0, 0, 0, 0], "name": "end velocity"}]},
+    KernelSetRef: _REF,
+    ResidualOut: {"constraint": "start", "kind": "position", "frame": 0, "joint": "shoulder_x_right",
+                  "target": 0.07, "achieved": 0.07},
+    PlanResultOut: {
+        "trajectory": [[0.07, -0.66, -1.19, 0.37], [-1.3455, -0.2644, -1.1799, 1.8408], [0.08, -0.62, -1.2, 0.3]],
+        "velocities": [[-4.7557, 15.9531, 4.4868, 25.6735], [-0.305, -2.61, 2.5501, -1.5719],
+                       [1.5602, 1.3419, -6.6611, -7.5412]],
+        "accelerations": [[-465.9, 20663.8, 4002.6, 22692.7], [1446.8, -768.3, 886.1, 479.1],
+                          [1408.0, -8672.7, 2714.9, 7090.1]],
+        "times": [0.0, 0.0333, 0.0667], "dof_names": _DOF,
+        "residuals": [{"constraint": "start", "kind": "position", "frame": 0, "joint": "shoulder_x_right",
+                       "target": 0.07, "achieved": 0.07}],
+        "max_residual": 1.1e-16, "objective": "map", "objective_value": 2.2198, "method": "closed-form",
+        "status": "solved", "solve_time_s": 0.0004, "frame_rate": 30.0, "class": "normal", "kernel_set": _REF,
+        "recording": None},
+    ClassifyRequestIn: {"frames": [[0.07, -0.66, -1.19, 0.37], [-0.4, -0.5, -1.18, 0.9], [-1.28, -0.21, -1.17, 1.99],
+                                   [0.08, -0.62, -1.2, 0.3]], "units": "rad"},
+    ClassifyResultOut: _CLASSIFIED,
+    ClassSummary: {"class": "normal", "n_trials": 67, "n_postures": 4, "n_harmonics": 29, "duration_s": 2.47},
+    KernelSetVersionOut: {"name": "default", "version": 1, "digest": _DIGEST, "created_at": _WHEN,
+                          "classes": [{"class": "normal", "n_trials": 67, "n_postures": 4, "n_harmonics": 29,
+                                       "duration_s": 2.47}],
+                          "dof_names": _DOF, "units": ["rad"] * 4,
+                          "provenance": {"dataset": "bandai-namco-2/raise-up-right-hand", "package": "0.2.0"},
+                          "report": None, "artifacts": ["analysis.rrd"]},
+    KernelSetSummary: _VERSION_SUMMARY,
+    KernelSetList: {"kernel_sets": [_VERSION_SUMMARY]},
+    VersionList: {"name": "default", "versions": [_REF]},
+    BuildOptions: {"n_harmonics": 29, "styles": ["normal", "elderly"], "report": False},
+    BuildRequestIn: {"dataset": "bandai-namco-2/raise-up-right-hand", "options": {"styles": ["normal", "elderly"],
+                                                                                  "report": False}},
+    JobRef: {"id": _JOB["id"], "url": f"/v1/jobs/{_JOB['id']}"},
+    JobAccepted: {"job": {"id": _JOB["id"], "url": f"/v1/jobs/{_JOB['id']}"}},
+    JobOut: _JOB,
+    JobList: {"jobs": [_JOB]},
+    DatasetFile: _FILES[0],
+    DatasetOut: _DATASET,
+    DatasetList: {"datasets": [_DATASET]},
+    Health: {"status": "ok", "version": "0.2.0", "node": "a1b2c3d4e5f6"},
+    Ready: {"ready": False, "store": True, "zenoh": True, "role": "primary",
+            "detail": "building kernel set 'default' (job j-5d41402abc4b: running, kernels, 60%)"},
+    IngestStartIn: _START_MESSAGE,
+    IngestTrialIn: {"trial": "raise-001", "start": _START_MESSAGE,
+                    "frames": [[0.07, -0.66, -1.19, 0.37], [-1.28, -0.21, -1.17, 1.99], [0.08, -0.62, -1.2, 0.3]]},
+    TrialClassification: _CLASSIFIED,
+    TrialOut: _TRIAL,
+    TrialFramesOut: {**_TRIAL, "n_frames": 2, "frames": [[0.07, -0.66, -1.19, 0.37], [0.08, -0.62, -1.2, 0.3]]},
+    IngestDatasetOut: {"name": "lab-2026-12-15", "kind": "ingest", "created_at": _WHEN, "sealed": False,
+                       "n_trials": 1, "n_complete": 1, "n_frames": 75, "trials": [_TRIAL]},
+    TrialEventOut: {"dataset": "lab-2026-12-15", "trial": "raise-001", "state": "complete", "n_frames": 75,
+                    "classification": _CLASSIFIED},
+}
+for _model, _example in EXAMPLES.items():
+    _model.model_config["json_schema_extra"] = {"examples": [_example]}

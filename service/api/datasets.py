@@ -77,7 +77,7 @@ def _write(folder: UploadFolder, items: list[UploadFile]) -> None:
         raise service_error(exc) from None
 
 
-@router.get("/v1/datasets", response_model=DatasetList)
+@router.get("/v1/datasets", response_model=DatasetList, summary="uploaded datasets and their files")
 def list_datasets(svc: ServiceDep) -> DatasetList:
     return svc.datasets.list_all()
 

@@ -20,6 +20,8 @@ from service.metrics import MEDIA_TYPE
 from service.schemas import Health, Ready
 
 router = APIRouter(tags=["health"])
+METRICS_EXAMPLE = ("# TYPE fpca_plan_solve_seconds histogram\nfpca_plan_solve_seconds_bucket{le=\"0.001\"} 40.0\n"
+                   "fpca_plan_solve_seconds_count 42.0\n")
 
 
 @dataclass
@@ -57,8 +59,7 @@ async def health(svc: ServiceDep) -> Health:  # async: no thread-pool hop for th
 
 
 @router.get("/v1/ready", response_model=Ready,
-            summary="readiness: the store is open, Zenoh is up, and the default kernel set exists (when this "
-                    "process builds it)",
+            summary="readiness: the store is open, Zenoh is up, and the default kernel set can be planned",
             responses={503: {"model": Ready, "description": "not ready"}})
 def ready(request: Request, svc: ServiceDep) -> Response:
     problems = []
@@ -81,7 +82,8 @@ def ready(request: Request, svc: ServiceDep) -> Response:
     return Response(body.model_dump_json(), status_code=200 if body.ready else 503, media_type="application/json")
 
 
-@router.get("/metrics", summary="Prometheus metrics", response_class=Response,
-            responses={200: {"content": {"text/plain": {}}, "description": "Prometheus text format"}})
+@router.get("/metrics", summary="counters and histograms in the Prometheus text format", response_class=Response,
+            responses={200: {"content": {"text/plain": {"example": METRICS_EXAMPLE}},
+                             "description": "Prometheus text format"}})
 def metrics(request: Request) -> Response:
     return Response(request.app.state.metrics.render(service(request).store), media_type=MEDIA_TYPE)

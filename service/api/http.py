@@ -12,6 +12,7 @@ from fastapi.openapi.utils import get_openapi
 
 import fpca
 from service.api import datasets, errors, health, ingest, jobs, kernel_sets
+from service.api.docs import add_examples, install_docs
 from service.api.limits import BodyLimit
 from service.api.links import add_links
 from service.api.metrics import MetricsMiddleware
@@ -24,10 +25,12 @@ BODY_MODELS = (PlanRequestIn, ClassifyRequestIn, BuildRequestIn, IngestTrialIn)
 
 def http_app(lifespan: Lifespan, metrics: Metrics) -> FastAPI:
     """The HTTP API as an ASGI app; ``lifespan`` sets ``app.state.service`` while the app runs."""
-    app = FastAPI(title="fpca motion kernels", version=fpca.__version__, lifespan=lifespan,
+    app = FastAPI(title="fpca motion kernels", version=fpca.__version__, lifespan=lifespan, docs_url=None,
+                  redoc_url=None,
                   description="Humanlike motion kernels as a service: versioned kernel sets, build jobs, plans and "
                               "classification. The same operations are on Zenoh (`fpca/v1/...`).")
     errors.install(app)
+    install_docs(app)  # /docs and /redoc from local assets: they work without internet
     app.router.routes.append(kernel_sets.PLAN_ROUTE)  # the hot path first (its documented twin follows)
     for module in (health, kernel_sets, jobs, datasets, ingest):
         app.include_router(module.router)
@@ -50,6 +53,7 @@ def _openapi(app: FastAPI) -> dict[str, Any]:
             components.setdefault(name, definition)
         components[model.__name__] = body
     add_links(schema)
+    add_examples(schema)
     app.openapi_schema = schema
     return schema
 

@@ -25,7 +25,8 @@ def list_jobs(svc: ServiceDep, limit: Annotated[int, Query(ge=1, le=1000)] = 100
     return svc.builds.list_jobs(limit)
 
 
-@router.get("/{job_id}", response_model=JobOut, responses={404: ERROR_RESPONSES[404]})
+@router.get("/{job_id}", response_model=JobOut, responses={404: ERROR_RESPONSES[404]},
+            summary="a job's state, stage and progress; its result (a version) or why it failed")
 def job(job_id: JobArg, svc: ServiceDep) -> JobOut:
     return svc.builds.job(job_id)
 

@@ -49,7 +49,8 @@ def list_kernel_sets(svc: ServiceDep) -> KernelSetList:
     return svc.kernel_sets.list_all()
 
 
-@router.get("/{name}/versions", response_model=VersionList, responses={404: ERROR_RESPONSES[404]})
+@router.get("/{name}/versions", response_model=VersionList, responses={404: ERROR_RESPONSES[404]},
+            summary="every version of a kernel set, oldest first, with its digest")
 def versions(name: NameArg, svc: ServiceDep) -> VersionList:
     return svc.kernel_sets.versions(name)
 

@@ -1,0 +1,76 @@
+"""The API documents itself, offline: ``/docs`` and ``/redoc`` load only the service's own assets (no CDN), every
+operation has a hand-written summary and an example on its request body, every response and every path
+parameter, and every wire model's example is valid for that model."""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import pytest
+from fastapi.testclient import TestClient
+
+import service.schemas as schemas
+from service.app import create_app
+from service.settings import Settings
+
+
+@pytest.fixture(scope="module")
+def client(tmp_path_factory: pytest.TempPathFactory) -> TestClient:
+    settings = Settings(home=tmp_path_factory.mktemp("home"), rerun_live="none", zenoh_listen="none")
+    return TestClient(create_app(settings))  # no lifespan: the documentation needs no store
+
+
+@pytest.fixture(scope="module")
+def openapi(client: TestClient) -> dict[str, Any]:
+    return dict(client.get("/openapi.json").json())
+
+
+def operations(openapi: dict[str, Any]) -> list[tuple[str, str, dict[str, Any]]]:
+    return [(path, method, op) for path, item in openapi["paths"].items() for method, op in item.items()]
+
+
+def test_every_wire_model_has_a_valid_example() -> None:
+    models = [v for v in vars(schemas).values()
+              if isinstance(v, type) and issubclass(v, schemas.WireModel) and v is not schemas.WireModel]
+    assert set(models) == set(schemas.EXAMPLES)
+    for model, example in schemas.EXAMPLES.items():
+        model.model_validate(example)  # raises when an example drifted from its model
+        assert model.model_json_schema(by_alias=True)["examples"] == [example]
+
+
+def test_every_operation_has_a_summary_and_examples(openapi: dict[str, Any]) -> None:
+    ops = operations(openapi)
+    assert len(ops) >= 22
+    missing = []
+    for path, method, op in ops:
+        where = f"{method.upper()} {path}"
+        generated = op["operationId"].split("_v1")[0].split("_metrics")[0].replace("_", " ").title()
+        if not op.get("summary") or op["summary"] == generated or op["summary"][0].isupper():
+            missing.append(f"{where}: summary {op.get('summary')!r}")
+        missing += [f"{where} {p['name']}" for p in op.get("parameters", []) if "example" not in p]
+        contents = [("request", mt, c) for mt, c in op.get("requestBody", {}).get("content", {}).items()]
+        contents += [(status, mt, c) for status, r in op["responses"].items() for mt, c in r.get("content", {}).items()]
+        missing += [f"{where} {status} {mt}" for status, mt, c in contents if "example" not in c]
+        for status, mt, c in contents:
+            if status.startswith(("4", "5")) and mt == "application/json" and c["schema"].get("$ref", "").endswith(
+                    "ErrorBody"):
+                schemas.ErrorBody.model_validate(c["example"])
+    assert not missing, missing
+    assert "HTTPValidationError" not in str(openapi)  # every error is an ErrorBody, 422s too
+
+
+@pytest.mark.parametrize("page, asset", [("/docs", "swagger-ui-bundle.js"), ("/redoc", "redoc.standalone.js")])
+def test_the_documentation_pages_load_only_local_assets(client: TestClient, page: str, asset: str) -> None:
+    html = client.get(page)
+    assert html.status_code == 200
+    urls = re.findall(r"""(?:src|href)\s*=\s*["']([^"']+)""", html.text) + re.findall(r"https?://[^\s'\"]+", html.text)
+    assert urls and all(u.startswith("/") for u in urls), urls  # no CDN, no fonts from the internet
+    served = client.get(f"/static/docs/{asset}")
+    assert served.status_code == 200 and len(served.content) > 100_000
+    assert f"/static/docs/{asset}" in html.text
+
+
+def test_the_swagger_page_names_the_openapi_document(client: TestClient) -> None:
+    html = client.get("/docs").text
+    assert "/openapi.json" in html and '"validatorUrl": null' in html.replace("'", '"')
