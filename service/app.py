@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import logging
 import uuid
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Callable
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
 
-from service.api.health import DefaultBuild
+from service.api.health import DefaultBuild, log_plannable
 from service.api.http import http_app
 from service.core.service import Service, build_service
 from service.metrics import Metrics
@@ -24,8 +24,10 @@ log = logging.getLogger("fpca.service")
 
 
 def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, zenoh_enabled: bool | None = None,
-               build_default: bool | None = None) -> FastAPI:
-    """The whole service as an ASGI app. ``zenoh_enabled`` / ``build_default`` default to the settings."""
+               build_default: bool | None = None, on_started: Callable[[Service], None] | None = None) -> FastAPI:
+    """The whole service as an ASGI app. ``zenoh_enabled`` / ``build_default`` default to the settings;
+    ``on_started(service)`` runs once the service is up (``fpca serve`` prints its banner then, with the ports
+    really in use)."""
     settings = settings or Settings()
     if not settings.node_id:
         settings = settings.model_copy(update={"node_id": uuid.uuid4().hex[:12]})
@@ -44,6 +46,8 @@ def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, z
             if (settings.build_default if build_default is None else build_default) and svc.jobs is not None \
                     and settings.role == "primary":
                 app.state.default_build = _build_default(svc)
+            if on_started is not None:
+                on_started(svc)
             yield
         finally:
             if node is not None:
@@ -57,9 +61,12 @@ def _build_default(svc: Service) -> DefaultBuild:
     """On first start (no ``default`` kernel set yet), build it from the default server-side dataset."""
     settings = svc.settings
     pending = DefaultBuild(settings.default_kernel_set)
-    if svc.store.version(settings.default_kernel_set) is not None:
+    existing = svc.store.version(settings.default_kernel_set)
+    if existing is not None:
         pending.done = True
+        log_plannable(existing.name, existing.version, existing.digest)
         return pending  # (a build a previous run left unfinished reads interrupted by now: build again)
+    svc.kernel_sets.events.subscribe(pending.on_event)  # the build's version: logged as plannable
     try:
         job = svc.builds.submit(settings.default_kernel_set, {"dataset": settings.default_dataset})
     except Exception as exc:  # noqa: BLE001 - a missing data root must not stop the service (readiness says why)

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import itertools
 import logging
+import socket
 import threading
 from collections.abc import Callable
 
@@ -59,13 +60,30 @@ class LiveRecording:
 
 
 def open_live(address: str) -> LiveRecording | None:
-    """The live recording for ``FPCA_RERUN_LIVE`` (``HOST:PORT``; ``none`` disables it), or None when disabled or
-    the port cannot be bound (the service runs on without a live view and says why)."""
+    """The live recording for ``FPCA_RERUN_LIVE`` (``HOST:PORT``; ``none`` disables it), or None when disabled.
+
+    When the port is taken (another service's live stream, say) the stream goes to a free port of the same host
+    instead, logged with both ports: the start banner then shows the port really in use (``LiveRecording.url``),
+    never one whose stream belongs to someone else. None, with the reason logged, only when no port can be bound.
+    """
     if address.strip().lower() == "none":
         return None
     host, _, port = address.rpartition(":")
     try:
         return LiveRecording(host, int(port))
     except RuntimeError as exc:
-        log.warning("no live Rerun recording on %s: %s", address, exc)
+        taken = exc
+    try:
+        live = LiveRecording(host, free_port(host))
+    except (RuntimeError, OSError) as exc:
+        log.warning("no live Rerun recording: %s is taken (%s) and no free port was found (%s)", address, taken, exc)
         return None
+    log.warning("live Rerun port %s is taken; the live stream is on %s:%d instead", port, host, live.port)
+    return live
+
+
+def free_port(host: str) -> int:
+    """A TCP port of ``host`` that nothing listens on now (the OS's choice)."""
+    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as probe:
+        probe.bind((host, 0))
+        return int(probe.getsockname()[1])

@@ -21,6 +21,7 @@ import uvicorn
 from uvicorn.protocols.http.httptools_impl import HttpToolsProtocol
 
 from service.app import create_app
+from service.live import LiveRecording
 from service.settings import Settings
 from service.zenoh.trust import require_key
 
@@ -125,18 +126,24 @@ def max_connections() -> int:
     return MAX_CONNECTIONS if soft == resource.RLIM_INFINITY else max(16, min(MAX_CONNECTIONS, soft - 128))
 
 
-def banner(settings: Settings) -> str:
+def banner(settings: Settings, live: LiveRecording | None) -> str:
+    """Where everything is, printed once the service is up: ``live`` is the live Rerun stream really opened (on
+    another port when the configured one was taken; None when off or none could be bound)."""
     base = f"http://{settings.host}:{settings.port}"
+    recording = f"{base}/v1/kernel-sets/{settings.default_kernel_set}/versions/latest/analysis.rrd"
+    if live is not None:
+        live_line = f"{live.url} (watch with `rerun {live.url}` or `fpca view {live.url}`)"
+    elif settings.rerun_live.strip().lower() == "none":
+        live_line = "off (FPCA_RERUN_LIVE=none)"
+    else:
+        live_line = f"off: no port could be bound for {settings.rerun_live} (the log says why)"
     lines = [f"fpca service (role {settings.role}, node {settings.node_id})",
              f"  store        {settings.home}",
              f"  HTTP API     {base}/v1   docs {base}/docs   metrics {base}/metrics",
              f"  Zenoh        {settings.zenoh_mode}, listening {settings.zenoh_listen or '-'}"
              + (f", connecting {settings.zenoh_connect}" if settings.zenoh_connect else ""),
-             f"  recordings   {base}/v1/kernel-sets/{settings.default_kernel_set}/versions/latest/analysis.rrd "
-             f"(open with `rerun <file>`)",
-             "  live Rerun   "
-             + (f"rerun+http://{settings.rerun_live}/proxy (open with `rerun rerun+http://{settings.rerun_live}/proxy`)"
-                if settings.rerun_live != "none" else "off"),
+             f"  recordings   a URL per build: {recording} (`curl -o analysis.rrd URL`, then `rerun analysis.rrd`)",
+             f"  live Rerun   {live_line}",
              "  stop with Ctrl-C"]
     return "\n".join(lines)
 
@@ -146,8 +153,7 @@ def serve(settings: Settings) -> int:
     require_key(settings)  # a mirror without FPCA_REPLICATION_KEY: one line (InputError), before anything starts
     if not settings.node_id:
         settings = settings.model_copy(update={"node_id": uuid.uuid4().hex[:12]})
-    app = create_app(settings)
-    print(banner(settings), file=sys.stderr, flush=True)
+    app = create_app(settings, on_started=lambda svc: print(banner(settings, svc.live), file=sys.stderr, flush=True))
     config = uvicorn.Config(app, host=settings.host, port=settings.port, log_level="warning", access_log=False,
                             loop="uvloop", http=timed_protocol(settings.header_timeout_s), lifespan="on",
                             limit_concurrency=max_connections())

@@ -7,7 +7,9 @@ cannot be planned: 503, the detail naming the build's job and stage, or why it f
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
+from typing import Any
 
 from fastapi import APIRouter, Request
 from fastapi.responses import Response
@@ -19,6 +21,7 @@ from service.core.service import Service
 from service.metrics import MEDIA_TYPE
 from service.schemas import Health, Ready
 
+log = logging.getLogger("fpca.service")
 router = APIRouter(tags=["health"])
 METRICS_EXAMPLE = ("# TYPE fpca_plan_solve_seconds histogram\nfpca_plan_solve_seconds_bucket{le=\"0.001\"} 40.0\n"
                    "fpca_plan_solve_seconds_count 42.0\n")
@@ -33,6 +36,13 @@ class DefaultBuild:
     job: str | None = None
     error: str | None = None
     done: bool = False
+
+    def on_event(self, kind: str, payload: dict[str, Any]) -> None:
+        """An event listener (``Events.subscribe``): the version of ``name`` arriving makes it plannable, which
+        is logged once (``kernel set 'default' is plannable: version 1, digest 3f0c9a52d1e8``)."""
+        if kind == "version" and payload.get("name") == self.name and not self.done:
+            self.done = True
+            log_plannable(self.name, payload.get("version"), str(payload.get("digest", "")))
 
     def problem(self, svc: Service) -> str | None:
         """Why ``default`` cannot be planned yet, or None once its version exists."""
@@ -51,6 +61,12 @@ class DefaultBuild:
             return f"building kernel set {self.name!r} (job {job.id}: {job.state}, {job.stage}, {job.progress:.0%})"
         error = f": {job.error.message}" if job.error is not None else ""
         return f"kernel set {self.name!r} was not built: job {job.id} {job.state}{error}"
+
+
+def log_plannable(name: str, version: object, digest: str) -> None:
+    """The line an operator waits for: from now on plans of ``name`` are answered (and ``/v1/ready`` no longer
+    waits for it)."""
+    log.info("kernel set %r is plannable: version %s, digest %s", name, version, digest[:12])
 
 
 @router.get("/v1/health", response_model=Health, summary="liveness")
