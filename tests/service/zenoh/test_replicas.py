@@ -6,7 +6,9 @@ join the router as Zenoh clients, each with its own store and the deployment's `
   ``PROPAGATION_BOUND_S``; the measured time is printed. Builds and uploads on a mirror are 409s naming A. The
   replicas' own signed messages are never counted as rejected (``fpca_replication_rejected_total`` stays 0).
 - A is SIGKILLed while clients send plans (Zenoh through the router, and HTTP with the three base URLs): the
-  clients' retry policy loses no request out of N; N, failures, retries and the latency spike are printed.
+  clients' retry policy loses no request out of N; N, failures, retries and the latency spike are printed. The
+  kill comes at request counts, not at a time: each sender stops at its count until A is dead, so requests
+  come before and after the kill on both transports however fast or slow the machine is.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ PROPAGATION_BOUND_S = 60.0  # stated bound; the measured time is printed (a few 
 N_ZENOH = 600
 N_HTTP = 300
 KILL_AFTER = 150  # Zenoh requests sent before A is killed
+HTTP_KILL_AFTER = 100  # HTTP requests sent before A is killed (by count, never by time: the machine may be slow)
 
 
 @dataclass
@@ -146,23 +149,30 @@ def test_killing_the_primary_mid_traffic_loses_no_request(cluster: Cluster) -> N
         for svc in cluster.replicas:
             assert plan_on(svc, 1, cluster.request) is not None
 
-        go = threading.Event()
+        counted = {"zenoh": threading.Event(), "http": threading.Event()}
 
-        def kill_a() -> None:  # from its own thread, so requests are in flight on both transports
-            go.wait(600)
-            time.sleep(0.002)
+        def at_count(transport: str, count: int, traffic: Traffic) -> Any:
+            def on_request(i: int) -> None:  # before request i: at the count, wait for A's death
+                if i == count:
+                    counted[transport].set()
+                    assert killed.wait(600), "A was not killed"
+                    traffic.kill_at = i
+            return on_request
+
+        def kill_a() -> None:  # once both transports reached their counts
+            for reached in counted.values():
+                reached.wait(600)
             cluster.a.kill()  # SIGKILL to A's process group
-            zenoh_traffic.kill_at = len(zenoh_traffic.latencies)
-            http_traffic.kill_at = len(http_traffic.latencies)
             killed.set()
 
         killer = threading.Thread(target=kill_a, daemon=True)
         killer.start()
         http = threading.Thread(target=_send, args=(N_HTTP, lambda: api.plan("default@1", cluster.request),
-                                                    http_traffic), daemon=True)
+                                                    http_traffic, at_count("http", HTTP_KILL_AFTER, http_traffic)),
+                                daemon=True)
         http.start()
         _send(N_ZENOH, lambda: robot.plan("default@1", cluster.request), zenoh_traffic,
-              lambda i: go.set() if i == KILL_AFTER else None)
+              at_count("zenoh", KILL_AFTER, zenoh_traffic))
         http.join(timeout=600)
         killer.join(timeout=60)
         zenoh_traffic.retried, http_traffic.retried = robot.retried, api.retried
@@ -172,5 +182,5 @@ def test_killing_the_primary_mid_traffic_loses_no_request(cluster: Cluster) -> N
     print(_summary("http over [A, B, C]", http_traffic, N_HTTP))
     assert zenoh_traffic.failures == [] and len(zenoh_traffic.latencies) == N_ZENOH
     assert http_traffic.failures == [] and len(http_traffic.latencies) == N_HTTP
-    assert http_traffic.kill_at is not None and http_traffic.kill_at < N_HTTP  # A died mid-traffic on HTTP too
+    assert (zenoh_traffic.kill_at, http_traffic.kill_at) == (KILL_AFTER, HTTP_KILL_AFTER)  # A died mid-traffic
     assert http_traffic.retried >= 1  # the HTTP client started on A: it must have moved to a mirror
