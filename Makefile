@@ -1,4 +1,5 @@
 # Quick start: `make serve` (the main job: the service on the embedded defaults) and `make test`.
+# `make docs` builds the documentation site (MkDocs, docs/ -> site/) with warnings as errors; `make test` runs it too.
 # `make demo` is the offline tour (analysis, held-out evaluation, BVH and NAO exports into out/demo/).
 # Both create .venv on first use and install the project with its dev extras into it, pinned by requirements-dev.lock.
 PYTHON ?= python3
@@ -6,7 +7,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: serve demo test lint bench lock clean
+.PHONY: serve demo test lint docs bench lock clean
 
 $(STAMP): pyproject.toml requirements-dev.lock
 	$(PYTHON) -m venv $(VENV)
@@ -25,7 +26,11 @@ lint: $(STAMP)
 	$(BIN)/mypy fpca service clients bench tools tests
 	$(BIN)/lint-imports
 
-test: lint
+# --strict: a broken link, a missing page in the nav or a docstring the API reference cannot read fails the build.
+docs: $(STAMP)
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict --quiet
+
+test: lint docs
 	$(BIN)/pytest
 
 bench: $(STAMP)
@@ -36,7 +41,7 @@ lock:
 	PYTHON=$(PYTHON) tools/lock.sh
 
 clean:
-	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache site
 
 # Mutation testing of the core (not CI): a seeded sample of cosmic-ray's mutants per module, each running its module's
 # tests, in a scratch copy of the tree; prints the score per module and the survivors, writes docs/MUTATION.md.

@@ -4,7 +4,7 @@ kernels for classification, and each class's classification centroid and outlier
 Planning kernels (one per class, :func:`class_planning_kernels`) are fitted on that class's trials alone, with
 every principal posture (constraints are in joint space, so the postures must span it), ``n_harmonics``
 harmonics (29 by default, capped by the class's trial count) on the class's median length: the configuration
-that won the held-out evaluation (README, "Held-out evaluation"). So a plan from a built kernel set is the plan
+that won the held-out evaluation (docs/results.md, "Held-out evaluation"). So a plan from a built kernel set is the plan
 ``fpca evaluate`` computes for the same kernels and request.
 
 The classifier (:func:`fpca.classify.trial.fit_classifier`) is fitted on the pooled kernels' scores (one score

@@ -109,7 +109,7 @@ class KernelSet:
 
     @property
     def default_objective(self) -> str:
-        """The objective a request without one plans with: ``map``, the held-out winner (README, "Timing:
+        """The objective a request without one plans with: ``map``, the held-out winner (docs/results.md, "Timing:
         amplitude-phase kernels": the warp did not beat it, so sets with a phase part keep it too)."""
         return DEFAULT_OBJECTIVE
 

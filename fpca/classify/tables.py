@@ -1,6 +1,6 @@
 """Recognition results as plain text: the accuracy table and the confusion matrices.
 
-``recognition_table`` is what ``fpca analyze`` prints and the README quotes; ``confusion_text`` renders a
+``recognition_table`` is what ``fpca analyze`` prints and docs/results.md quotes; ``confusion_text`` renders a
 protocol's summed confusion matrix (``fpca analyze`` prints the seen-class one of the fPC scores).
 """
 

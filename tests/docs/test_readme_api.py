@@ -1,4 +1,5 @@
-"""The README's Python example runs as written, and the main docstrings' examples hold (doctests)."""
+"""The Python example of the README and of docs/python.md runs as written, and the main docstrings' examples hold
+(doctests)."""
 
 from __future__ import annotations
 
@@ -10,30 +11,27 @@ from pathlib import Path
 import pytest
 
 from fpca.io.bvh import read_bvh
-from tests.support.paths import README
+from tests.docs.blocks import block_ids, marked_blocks
 
 DOCTEST_MODULES = ("fpca.arrays", "fpca.params", "fpca.motion_kernels", "fpca.planning", "fpca.planning.constraints")
 
 
-def python_blocks(text: str, section: str = "## Python API") -> list[str]:
-    """The python code blocks of one README section."""
-    body = text.split(section, 1)[1].split("\n## ", 1)[0]
-    return re.findall(r"```python\n(.*?)```", body, flags=re.S)
+PYTHON_API = marked_blocks("python-api", "python")
 
 
-def test_readme_api_example_runs_as_written(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                            capsys: pytest.CaptureFixture[str]) -> None:
-    blocks = python_blocks(README.read_text())
-    assert blocks, "the README has no python example"
+@pytest.mark.parametrize("page, code", PYTHON_API, ids=block_ids(PYTHON_API))
+def test_the_python_api_example_runs_as_written(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                capsys: pytest.CaptureFixture[str], page: str, code: str) -> None:
     monkeypatch.chdir(tmp_path)
     namespace: dict[str, object] = {}
-    exec(compile(blocks[0], "README.md", "exec"), namespace)  # noqa: S102 - the README is ours
+    exec(compile(code, page, "exec"), namespace)  # noqa: S102 - the README and docs are ours
     out = capsys.readouterr().out
     assert re.match(r"(closed-form|active-set|piqp) \(90, 4\) max residual \d\.\de-\d\d", out), out
     plan = namespace["plan"]
     assert plan.max_residual < 1e-8  # type: ignore[attr-defined]
-    written = read_bvh(tmp_path / "novel_raise.bvh")
+    written = read_bvh(tmp_path / "out" / "novel_raise.bvh")
     assert written.frames.shape[0] == 90
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # nothing written beside out/
 
 
 @pytest.mark.parametrize("module", DOCTEST_MODULES)
