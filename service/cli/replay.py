@@ -72,19 +72,36 @@ def run(opts: ReplayOptions) -> int:
             rig.replay_all(trials, opts.dataset, parallel=opts.parallel, rate=opts.rate, binary=opts.binary,
                            frames_per_message=opts.frames_per_message, token=os.environ.get("FPCA_TOKEN") or None,
                            classify_with=opts.classify_with)
-            seen = 0
-            while seen < len(trials):
-                try:
-                    event = events.get(timeout=opts.wait)
-                except queue.Empty:
-                    print(f"no word from the service about {len(trials) - seen} trial(s) within {opts.wait:g} s")
-                    return 1
-                print(_line(event))
-                seen += "state" in event
+            return follow(events, [t.name for t in trials], opts.wait)
         finally:
             sub.undeclare()
             errors.undeclare()
-    return 0
+
+
+#: Errors after which the service keeps nothing of the trial, so no trial event will come: a start on a key used
+#: before, a refused token, frames without a start.
+REFUSALS = frozenset({"conflict", "unauthorized", "forbidden", "no_start"})
+
+
+def follow(events: queue.Queue[dict[str, Any]], names: list[str], wait: float) -> int:
+    """Print what the service says about each trial until every one has ended or was refused: each error once
+    (a refused trial's later messages repeat it), no waiting for a trial the service refused. Exit status 1
+    when a trial was refused or the service said nothing for ``wait`` seconds."""
+    pending, printed, refused = set(names), set(), False
+    while pending:
+        try:
+            event = events.get(timeout=wait)
+        except queue.Empty:
+            print(f"no word from the service about {len(pending)} trial(s) within {wait:g} s")
+            return 1
+        key = (event.get("trial"), event.get("code"), event.get("message"), event.get("state"))
+        if key not in printed:
+            printed.add(key)
+            print(_line(event))
+        if "state" in event or event.get("code") in REFUSALS:
+            pending.discard(str(event.get("trial")))
+            refused |= "state" not in event
+    return 1 if refused else 0
 
 
 def _line(event: dict[str, Any]) -> str:

@@ -140,7 +140,13 @@ class KernelSets:
         row = self.resolve(name, version)
         found = self.store.artifacts(row.name, row.version).get(kind)
         if found is None or found["blob"] is None:
-            raise not_found(f"{row.name}@{row.version} has no {kind} (yet)", field="artifact")
+            options = row.provenance.get("options") if isinstance(row.provenance, dict) else None
+            if isinstance(options, dict) and options.get("report") is False:  # never coming: say why
+                raise not_found(f"{row.name}@{row.version} has no {kind}: it was built with \"report\": false "
+                                "(build again without it for the analysis report and its recording)",
+                                field="artifact")
+            raise not_found(f"{row.name}@{row.version} has no {kind} yet: the analysis report and its recording "
+                            "attach after the version (GET /v1/jobs shows the report job)", field="artifact")
         return self.store.get_blob(found["blob"])
 
     # ------------------------------------------------------------------ new versions

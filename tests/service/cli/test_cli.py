@@ -259,3 +259,23 @@ def test_data_fetch_leaves_a_complete_dataset_alone(fda_only_root: Path, monkeyp
     assert main(["data", "fetch", "fda"]) == 0
     captured = capsys.readouterr()
     assert "fda is already complete" in captured.err and captured.out.strip() == str(fda_only_root)
+
+
+def test_replay_prints_a_refused_trial_once_and_does_not_wait_for_it(capsys: pytest.CaptureFixture[str]) -> None:
+    """A replay onto a used trial key: the service says `conflict` for the start and again for the frames that
+    follow; the command prints it once and ends at once (exit 1), instead of twice and a 10 s wait."""
+    import queue
+    import typing
+
+    from service.cli.replay import follow
+
+    conflict = {"dataset": "lab", "trial": "t1", "code": "conflict", "message": "trial 't1' exists in 'lab'"}
+    done = {"dataset": "lab", "trial": "t2", "state": "complete", "n_frames": 75,
+            "classification": {"class": "normal"}}
+    events: queue.Queue[dict[str, typing.Any]] = queue.Queue()
+    for event in (conflict, dict(conflict), done):
+        events.put(event)
+    # a follow that still waited for t1 would find the queue empty and say "no word from the service"
+    assert follow(events, ["t1", "t2"], wait=0.01) == 1
+    assert capsys.readouterr().out.splitlines() == [
+        "error lab/t1: conflict: trial 't1' exists in 'lab'", "lab/t2: complete, 75 frames, class normal"]
