@@ -69,8 +69,23 @@ def load_recordings(path: str | Path, progress: Callable[[Iterable[Path]], Itera
 def load_files(files: Sequence[Path], root: Path,
                progress: Callable[[Iterable[Path]], Iterable[Path]] | None = None,
                arm: ArmSelection | None = None) -> MotionSet:
+    labels = {f: label_for(f, root) for f in files}
+    _check_labelled(labels, root)
     iterator: Iterable[Path] = progress(files) if progress else files
     trials: list[Trial] = []
     for f in iterator:
-        trials.extend(read_recording(f, label_for(f, root), arm))
+        trials.extend(read_recording(f, labels[f], arm))
     return MotionSet(trials)
+
+
+def _check_labelled(labels: dict[Path, str], root: Path) -> None:
+    """Refuse a folder where some files carry a class (by name or subfolder) and others none: the unlabelled ones
+    would form a class ``all`` of their own, and the analysis would fail later without naming them."""
+    unlabelled = [f for f, label in labels.items() if label == "all" and f.suffix.lower() != ".mat"]
+    if not unlabelled or len(unlabelled) == len(labels):
+        return
+    named = ", ".join(str(f.relative_to(root)) if f.is_relative_to(root) else str(f) for f in unlabelled[:3])
+    more = f" and {len(unlabelled) - 3} more" if len(unlabelled) > 3 else ""
+    raise InputError(f"{named}{more}: no class in the file name (dataset-..._<class>_NNN.bvh) or folder, while the "
+                     f"other {len(labels) - len(unlabelled)} file(s) have one; rename it or move it into a folder "
+                     "named after its class", source=root)

@@ -279,3 +279,16 @@ def test_replay_prints_a_refused_trial_once_and_does_not_wait_for_it(capsys: pyt
     assert follow(events, ["t1", "t2"], wait=0.01) == 1
     assert capsys.readouterr().out.splitlines() == [
         "error lab/t1: conflict: trial 't1' exists in 'lab'", "lab/t2: complete, 75 frames, class normal"]
+
+
+def test_a_folder_with_an_unlabelled_file_names_the_file(data_root: Path, tmp_path: Path,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    """Four labelled Bandai raises and one file whose name carries no style: the error names that file (it used
+    to be "class 'all' has 1 trial(s)", naming nothing)."""
+    source = data_root / "bandai-namco-2" / "raise-up-right-hand"
+    for f in sorted(source.glob("*_normal_0*.bvh.gz"))[:4]:
+        shutil.copy(f, tmp_path / f.name)
+    shutil.copy(sorted(source.glob("*_elderly_0*.bvh.gz"))[0], tmp_path / "my-take.bvh.gz")
+    assert main(["analyze", str(tmp_path), "--no-recognition"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {tmp_path}: my-take.bvh.gz: no class in the file name") and "other 4" in err
