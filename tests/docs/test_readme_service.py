@@ -23,15 +23,18 @@ from tests.support.service_process import ServiceProcess
 FIRST_PLAN = marked_blocks("first-plan", "sh")
 RERUN = marked_blocks("rerun", "sh")
 ZENOH = marked_blocks("zenoh", "python")
-TESTED_KINDS = {"first-plan", "http-tour", "rerun", "zenoh", "python-api"}  # this module's and test_readme_api's
+TESTED_KINDS = {"first-plan", "cli-plan", "http-tour", "rerun", "replay", "zenoh", "python-api"}  # + test_readme_api
+FPCA = ".venv/bin/fpca"  # how a block runs the CLI in a clone; here: this interpreter's ``-m service.cli``
 
 
 def run_sh(script: str, svc: ServiceProcess, cwd: Path, data_root: Path) -> subprocess.CompletedProcess[str]:
     """A shell block as written, with the service's base URL; the venv's ``bin`` (``rerun``) on the PATH."""
-    script = script.replace("BASE=http://127.0.0.1:8000", f"BASE={svc.base_url}")
+    script = script.replace("http://127.0.0.1:8000", svc.base_url).replace(FPCA, f"{sys.executable} -m service.cli")
     path = f"{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}"
+    env = {**os.environ, "FPCA_DATA": str(data_root), "PATH": path, "FPCA_ZENOH_CONNECT": svc.zenoh_endpoint,
+           "PYTHONPATH": str(PROJECT_ROOT)}
     run = subprocess.run(["bash", "-euo", "pipefail", "-c", script], cwd=cwd, capture_output=True, text=True,
-                         timeout=600, env={**os.environ, "FPCA_DATA": str(data_root), "PATH": path})
+                         timeout=600, env=env)
     assert run.returncode == 0, run.stdout[-3000:] + run.stderr[-3000:]
     return run
 
@@ -47,6 +50,23 @@ def test_the_first_plan_runs_as_written(served_kernel_set: ServiceProcess, data_
     method, frames, residual = run.stdout.split()
     assert method == "closed-form" and frames == "90" and float(residual) < 1e-8
     assert json.loads((tmp_path / "out" / "plan.json").read_text())["kernel_set"]["name"] == "default"
+
+
+def test_the_cli_plan_runs_as_written(served_kernel_set: ServiceProcess, data_root: Path, tmp_path: Path) -> None:
+    ((page, script),) = marked_blocks("cli-plan", "sh")
+    lines = run_sh(script, served_kernel_set, tmp_path, data_root).stdout.splitlines()
+    assert lines[0].startswith("planned 90 frames for 'normal' on default@1 at 30 Hz (map objective")
+    assert [line.split(":")[0].strip() for line in lines[1:3]] == ["start", "end"] and len(lines) == 4
+
+
+def test_the_replay_example_runs_as_written(served_kernel_set: ServiceProcess, data_root: Path,
+                                            tmp_path: Path) -> None:
+    ((page, script),) = marked_blocks("replay", "sh")
+    out = run_sh(script, served_kernel_set, tmp_path, data_root).stdout.splitlines()
+    ended = [line for line in out if line.startswith("lab-2026-12-15/")]
+    assert len(ended) == 3 and all(": complete, " in line and "class normal" in line for line in ended), out
+    dataset = json.loads(out[-1])
+    assert dataset["name"] == "lab-2026-12-15" and dataset["n_complete"] == 3
 
 
 def test_the_http_tour_runs_as_written(served_kernel_set: ServiceProcess, data_root: Path, tmp_path: Path) -> None:
