@@ -59,9 +59,16 @@ def _die_with_parent() -> None:
         pass
 
 
+def ignore_interrupts() -> None:
+    """Ctrl-C in the terminal of ``fpca serve`` reaches its whole process group: a worker leaves it to the server,
+    which stops its workers itself (and they die with it), instead of printing a KeyboardInterrupt traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def worker_main(conn: Connection) -> None:
     """The worker's loop: one build at a time, until the pipe closes."""
     _die_with_parent()
+    ignore_interrupts()
     os.nice(10)  # on 2 cores, plans (the server) get the CPU first
     # the module's imports warm the worker (the first build does not pay them) and come first: a limit set
     # before numpy and scipy load their BLAS limits nothing (measured: builds 5.9-15.5 s with 2 OpenBLAS +

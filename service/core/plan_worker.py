@@ -30,6 +30,7 @@ from threadpoolctl import threadpool_limits
 from fpca.cache import set_process_budget
 from fpca.kernel_set import KernelSet
 from fpca.planning import PlanRequest, PlanResult
+from service.build_worker import ignore_interrupts
 from service.core.errors import PLAN_FAILURES, ServiceError, plan_refusal
 from service.core.models import Models
 
@@ -148,6 +149,7 @@ def _result_of(reply: tuple[Any, ...]) -> PlanResult:
 # ------------------------------------------------------------------------------------------ the worker process
 def serve(conn: Connection, cache_bytes: int) -> None:
     """The worker's loop: plan each request it is sent, reply with the arrays or the error body."""
+    ignore_interrupts()  # Ctrl-C is the server's to handle (service.build_worker.ignore_interrupts)
     threadpool_limits(1)  # one BLAS thread: the service's process computes on the other core
     set_process_budget(cache_bytes)
     models = Models()
