@@ -32,13 +32,14 @@ ERROR_EXAMPLES: dict[str, dict[str, str]] = {
             "field": "constraints[2].values"},
     "503": {"code": "unavailable", "message": "the plan did not finish within FPCA_PLAN_DEADLINE_S (2 s)"},
 }
-TEXT_EXAMPLES: dict[str, str] = {
+TEXT_EXAMPLES: dict[str, object] = {
     "text/plain": "HIERARCHY\nROOT Hips\n{\n  OFFSET 0 0 0\n  CHANNELS 6 Xposition Yposition Zposition Zrotation ...",
     "text/event-stream": 'event: job\ndata: {"id": "j-5d41402abc4b", "state": "running", "stage": "kernels", '
                          '"progress": 0.6}\n\n',
     "text/csv": "t,shoulder_x_right,shoulder_y_right,shoulder_z_right,elbow_flexion_right\n0,0.07,-0.66,-1.19,0.37\n",
     "application/octet-stream": "(binary: the file itself; save it with curl -o)",
-    "multipart/form-data": "files=@dataset-2_raise-up-right-hand_normal_001.bvh.gz",
+    "multipart/form-data": {"files": ["(the bytes of dataset-2_raise-up-right-hand_normal_001.bvh.gz: "
+                                      "curl -F files=@FILE per file)"]},
 }
 PARAMETER_EXAMPLES = {"name": "default", "version": "latest", "job_id": "j-5d41402abc4b", "dataset": "lab-2026-12-15",
                       "dataset_id": "up-7b1c2d3e4f5a", "trial": "raise-001", "format": "json", "limit": 20,
