@@ -515,6 +515,7 @@ _DATASET = {"id": "up-7b1c2d3e4f5a", "created_at": _WHEN, "n_files": 2, "digest"
 EXAMPLES: dict[type[WireModel], dict[str, Any]] = {
     ErrorBody: _ERROR,
     ConstraintIn: _START,
+    SamplesIn: {"n": 20, "seed": 0},
     PlanRequestIn: {"class": "normal", "n_frames": 90, "frame_rate": 30, "constraints": [
         _START,
         {"kind": "position", "frame": 40, "values": [-1.28, -0.21, -1.17, 1.99], "name": "top"},

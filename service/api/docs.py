@@ -43,6 +43,7 @@ TEXT_EXAMPLES: dict[str, object] = {
 }
 PARAMETER_EXAMPLES = {"name": "default", "version": "latest", "job_id": "j-5d41402abc4b", "dataset": "lab-2026-12-15",
                       "dataset_id": "up-7b1c2d3e4f5a", "trial": "raise-001", "format": "json", "limit": 20,
+                      "joint_names": "shoulder_pitch,shoulder_roll,shoulder_yaw,elbow",
                       "sha": "3f0c9a52d1e84b7f9a6c2e1d0b5a4f3e2d1c0b9a8f7e6d5c4b3a29180f7e6d5c"}
 
 

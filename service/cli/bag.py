@@ -46,8 +46,8 @@ def register(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
     plan.add_argument("--joint-names", metavar="A,B,...", help="the robot's joint names for the plan's DOF, in "
                                                                "order (default: the DOF names)")
     trial = kinds.add_parser("trial", help="a trial a running service stored (ingest, ROS 2 recordings)")
-    trial.add_argument("dataset")
-    trial.add_argument("trial")
+    trial.add_argument("dataset", help="the ingest dataset's name (or its id)")
+    trial.add_argument("trial", help="the trial's name in that dataset")
     trial.add_argument("--url", help=f"the service (default {DEFAULT_URL}); FPCA_TOKEN is sent when set")
     for p in (rec, plan, trial):
         p.add_argument("-o", "--out", required=True, help="the .mcap file to write")

@@ -23,7 +23,8 @@ from tests.support.service_process import ServiceProcess
 FIRST_PLAN = marked_blocks("first-plan", "sh")
 RERUN = marked_blocks("rerun", "sh")
 ZENOH = marked_blocks("zenoh", "python")
-TESTED_KINDS = {"first-plan", "cli-plan", "http-tour", "rerun", "replay", "zenoh", "python-api"}  # + test_readme_api
+# run here and in test_readme_api.py; "ros2" in tests/ros2/test_docs.py
+TESTED_KINDS = {"first-plan", "cli-plan", "http-tour", "rerun", "replay", "zenoh", "python-api", "ros2"}
 FPCA = ".venv/bin/fpca"  # how a block runs the CLI in a clone; here: this interpreter's ``-m service.cli``
 
 

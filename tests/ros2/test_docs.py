@@ -17,11 +17,11 @@ import pytest
 
 from fpca.kernel_set import KernelSet
 from tests.ros2.conftest import Graph
-from tests.support.paths import PROJECT_ROOT
+from tests.support.paths import PROJECT_ROOT, README
 from tests.support.service_process import http_json, wait_until
 
 DOC = PROJECT_ROOT / "docs" / "ros2.md"
-MARKER = "<!-- tested: tests/ros2/test_docs.py"
+MARKER = "<!-- tested: ros2 "
 
 
 def blocks_of(path: Path, language: str) -> list[str]:
@@ -68,6 +68,12 @@ def test_the_bags_block_runs_as_written(graph: Graph, tmp_path: Path, data_root:
     assert set(analysed.labels) == {"normal", "elderly"}
     assert (tmp_path / "plan.mcap").stat().st_size > 1000
     json.loads((tmp_path / "bags-analysis" / "analysis.json").read_text())
+
+
+def test_the_readme_from_ros2_block_runs_as_written(graph: Graph) -> None:
+    (block,) = blocks_of(README, "python")
+    assert block == blocks_of(DOC, "python")[0]  # the README shows the page's first example
+    assert _python(graph, block).split()[:3] == ["True", "solved", "60"]
 
 
 @pytest.mark.parametrize("language", ["python", "sh"])
