@@ -29,7 +29,7 @@ from service.core.classifications import Classifications
 from service.core.errors import Document, ServiceError, conflict, invalid, not_found, parse
 from service.core.kernel_sets import KernelSets
 from service.ingest import live_view
-from service.ingest.storage import Batch, IngestStore, TrialConflict, TrialRow
+from service.ingest.storage import Batch, IngestStore, SealConflict, TrialConflict, TrialRow
 from service.ingest.trials import channel_names, motion_trial, parse_skeleton, trial_bvh, trial_csv
 from service.live import LiveRecording
 from service.schemas import (
@@ -270,7 +270,10 @@ class Recorder:
         busy = [r.trial for r in self.storage.trials(dataset) if r.state == "receiving"]
         if busy:
             raise conflict(f"trial(s) {', '.join(busy)} still streaming: seal when they end", field="dataset")
-        self.storage.seal(dataset)
+        try:
+            self.storage.seal(dataset)
+        except SealConflict as exc:
+            raise conflict(str(exc), field="dataset") from None
         out = self.dataset_out(dataset)
         assert out is not None
         return out

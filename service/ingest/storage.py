@@ -42,6 +42,10 @@ class TrialConflict(Exception):
     """A start on a trial key already used, or on a sealed dataset."""
 
 
+class SealConflict(Exception):
+    """A seal that cannot be made: the same complete trials (hence the same id) as another sealed dataset."""
+
+
 @dataclass(frozen=True)
 class Batch:
     """Frames of one trial to append: ``frames`` (n, n_dof) float64, the first at ``first_seq``."""
@@ -145,6 +149,11 @@ class IngestStore:
                 raise KeyError(dataset)
             if row["sealed_at"] is None:
                 digest = self._digest(db, dataset)
+                twin = db.execute("SELECT name FROM ingest_datasets WHERE id = ? AND name != ?",
+                                  (f"ds-{digest[:16]}", dataset)).fetchone()
+                if twin is not None:
+                    raise SealConflict(f"ingest dataset {dataset!r} has the same complete trials as the sealed "
+                                       f"dataset {twin['name']!r} (id ds-{digest[:16]}): build that one")
                 db.execute("UPDATE ingest_datasets SET sealed_at = ?, id = ?, digest = ? WHERE name = ?",
                            (now(), f"ds-{digest[:16]}", digest, dataset))
         found = self.dataset(dataset)

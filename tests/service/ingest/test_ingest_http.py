@@ -110,6 +110,23 @@ def test_sealing_freezes_the_dataset_under_the_digest_of_its_complete_trials(cli
     assert np.array_equal(motion_set[0].data, raise_trial.data)
 
 
+def test_a_twin_of_a_sealed_dataset_is_refused_with_a_conflict(client: TestClient, raise_trial: Any) -> None:
+    """The same complete trials give the same id: the second seal names the first (it was a 500 IntegrityError),
+    and two empty datasets are twins too."""
+    for dataset in ("twin-a", "twin-b"):
+        assert client.post(f"/v1/datasets/{dataset}/trials", json=whole_trial(raise_trial, "only"),
+                           headers=AUTH).status_code == 201
+    first = client.post("/v1/datasets/twin-a/seal", headers=AUTH)
+    assert first.status_code == 200
+    second = client.post("/v1/datasets/twin-b/seal", headers=AUTH)
+    assert second.status_code == 409, second.text
+    body = second.json()
+    assert body["code"] == "conflict" and body["field"] == "dataset"
+    assert "'twin-a'" in body["message"] and first.json()["id"] in body["message"]
+    assert client.get("/v1/datasets/twin-b").json()["sealed"] is False  # nothing half-written
+    assert client.post("/v1/datasets/twin-a/seal", headers=AUTH).status_code == 200  # sealing again: a no-op
+
+
 def test_a_stream_start_must_carry_the_token(client: TestClient) -> None:
     recorder = client.app.state.service.ingest  # type: ignore[attr-defined]
     events: list[tuple[str, dict[str, Any]]] = []
