@@ -28,6 +28,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from service.faults import crash_point
+
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS blobs (
     sha256 TEXT PRIMARY KEY, size INTEGER NOT NULL, kind TEXT NOT NULL, created_at TEXT NOT NULL);
@@ -204,8 +206,10 @@ class Store:
                     f.write(data)
                     f.flush()
                     os.fsync(f.fileno())
+                crash_point("blob.written")
                 os.chmod(tmp, 0o644)
                 os.replace(tmp, path)
+                crash_point("blob.renamed")
             except OSError as exc:
                 tmp.unlink(missing_ok=True)
                 if exc.errno in _FULL_ERRNOS:
@@ -253,6 +257,8 @@ class Store:
                 result = {"name": name, "version": version, "digest": digest}
                 if not _update_job(db, job.job_id, job.expect, {**job.fields, "result": result}):
                     raise StoreError(f"job {job.job_id} is no longer {job.expect}: its version was not stored")
+            crash_point("version.in_transaction")
+        crash_point("version.committed")
         return VersionRow(name, version, digest, blob, created, provenance, summary)
 
     def version(self, name: str, version: int | None = None) -> VersionRow | None:
@@ -313,6 +319,7 @@ class Store:
         with self.transaction() as db:
             db.execute("INSERT OR IGNORE INTO datasets(id, created_at, files, digest) VALUES (?, ?, ?, ?)",
                        (dataset_id, created, json.dumps(files), digest))
+            crash_point("dataset.in_transaction")
         found = self.dataset(dataset_id)
         assert found is not None
         return found
@@ -430,6 +437,7 @@ class Store:
             db.execute("INSERT INTO versions(name, version, digest, blob, created_at, provenance, summary) "
                        "VALUES (?, ?, ?, ?, ?, ?, ?)",
                        (name, version, digest, blob, created_at, json.dumps(provenance), json.dumps(summary)))
+            crash_point("mirror.in_transaction")
         return True
 
     def version_refs(self) -> list[tuple[str, int, str]]:

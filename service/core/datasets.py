@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from service.core.errors import ServiceError, not_found, require_primary
 from service.dataset_files import DatasetError, UploadFolder, check_isolated
+from service.faults import crash_point
 from service.schemas import DatasetList, DatasetOut
 from service.settings import Settings
 from service.store import Store
@@ -49,5 +50,6 @@ class Datasets:
         for name, path in folder.files():
             data = path.read_bytes()
             stored.append({"name": name, "size": len(data), "sha256": self.store.put_blob(data, "recording")})
+            crash_point("dataset.file_stored")
         found = self.store.create_dataset(stored)
         return DatasetOut(**found, n_files=len(found["files"]))

@@ -35,6 +35,7 @@ from service.core.errors import ServiceError, conflict, not_found
 from service.core.events import Events
 from service.core.kernel_sets import KernelSets, check_kernel_set_name
 from service.core.wire import job_out
+from service.faults import crash_point
 from service.schemas import BuildRequestIn, JobOut
 from service.store import JobLink, Store
 
@@ -225,6 +226,7 @@ class JobManager:
     def _submit(self, kind: str, name: str, request: dict[str, Any], spec: dict[str, Any],
                 result: dict[str, Any] | None = None) -> JobOut:
         job = self.store.create_job(kind, name, request)
+        crash_point(f"job.{kind}.queued")
         if result is not None:
             job = self.store.update_job(job["id"], result=result) or job
         with self._lock:
@@ -280,6 +282,7 @@ class JobManager:
                     self._specs.pop(job_id, None)
                     continue
                 assert lane.conn is not None
+                crash_point(f"job.{kind}.running")
                 lane.running = job_id
                 try:
                     lane.conn.send((kind, job_id, self._specs[job_id]))

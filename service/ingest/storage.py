@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from service.faults import crash_point
 from service.store import Store, files_digest, now
 
 SCHEMA = """
@@ -104,6 +105,7 @@ class IngestStore:
             return
         with self.store.transaction() as db:
             self._append(db, batches)
+            crash_point("ingest.batch")
 
     @staticmethod
     def _append(db: sqlite3.Connection, batches: list[Batch]) -> None:
@@ -123,6 +125,7 @@ class IngestStore:
             self._append(db, list(last))
             db.execute("UPDATE ingest_trials SET state = ?, reason = ?, ended_at = ? WHERE dataset = ? AND trial = ? "
                        "AND state = 'receiving'", (state, reason, now(), dataset, trial))
+            crash_point("ingest.end")
 
     def set_classification(self, dataset: str, trial: str, classification: dict[str, Any]) -> None:
         with self.store.transaction() as db:
@@ -147,6 +150,7 @@ class IngestStore:
                 digest = self._digest(db, dataset)
                 db.execute("UPDATE ingest_datasets SET sealed_at = ?, id = ?, digest = ? WHERE name = ?",
                            (now(), f"ds-{digest[:16]}", digest, dataset))
+                crash_point("ingest.seal")
         found = self.dataset(dataset)
         assert found is not None
         return found

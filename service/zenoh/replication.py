@@ -37,6 +37,7 @@ import zenoh
 from fpca.errors import FpcaError
 from fpca.kernel_set import KernelSet
 from service.core.kernel_sets import KernelSets
+from service.faults import crash_point
 from service.schemas import KernelSetList, KernelSetRef, KernelSetVersionOut, VersionList
 from service.store import StoreError
 from service.zenoh.trust import Signatures, Signer, Untrusted
@@ -226,6 +227,7 @@ class Replicator:
         meta = self._metadata(wanted)
         kernel_set, data = self._fetch_kernel_set(meta.digest)
         blob = self.store.put_blob(data, "kernel-set")
+        crash_point("mirror.blob_stored")
         try:
             inserted = self.store.insert_version(name, version, meta.digest, blob, meta.provenance,
                                                  kernel_set.summary(), meta.created_at)
