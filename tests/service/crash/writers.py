@@ -4,8 +4,9 @@ sets ``FPCA_CRASH_AT`` so that the child SIGKILLs itself at one named step (``se
 
     version <home> <kernel file>...   each file stored as the next version of ``default`` (KernelSets)
     dataset <home> <recording>...     one upload of these recordings (Datasets.add: checked, blobs, the row)
-    ingest  <home> <frames file>      trial t1 in three batches, ended complete; trial t2 in one, ended
-                                      incomplete; then the dataset sealed (IngestStore, as the recorder does)
+    ingest  <home> <frames file>      trial t1 in two batches and a third with its end (complete); trial t2
+                                      in one, ended incomplete; then the dataset sealed (IngestStore, as the
+                                      recorder writes them)
     mirror  <home> <kernel file> <n>  the kernel set copied as ``default@<n>``, as a mirror copies the primary's
                                       version (Replicator.copy, with the primary's replies given, not fetched)
 
@@ -29,7 +30,7 @@ from service.store import Store
 
 INGEST_DATASET = "lab"
 #: how ``ingest`` cuts the frames of t1 into its batches (the rest of the frames are t2's one batch)
-T1_BATCHES = (0, 20, 45, 70)
+T1_BATCHES = (0, 12, 25, 40)
 
 
 def kernel_sets(home: str) -> KernelSets:
@@ -57,7 +58,9 @@ def write_dataset(home: str, files: list[str]) -> None:
 
 
 def ingest_start(n_dof: int) -> dict[str, Any]:
-    return {"dof_names": [f"j{i}" for i in range(n_dof)], "frame_rate": 30.0}
+    """The start document of the ingest trials (as the recorder stores it)."""
+    return {"dof_names": [f"j{i}" for i in range(n_dof)], "units": ["rad"] * n_dof, "frame_rate": 30.0,
+            "label": "normal"}
 
 
 def write_ingest(home: str, frames_file: str) -> None:
@@ -67,9 +70,10 @@ def write_ingest(home: str, frames_file: str) -> None:
     storage = IngestStore(Store(home))
     start = ingest_start(frames.shape[1])
     storage.begin_trial(INGEST_DATASET, "t1", start)
-    for a, b in zip(T1_BATCHES[:-1], T1_BATCHES[1:], strict=True):
+    for a, b in zip(T1_BATCHES[:-2], T1_BATCHES[1:-1], strict=True):
         storage.append([Batch(INGEST_DATASET, "t1", a, frames[a:b])])
-    storage.end_trial(INGEST_DATASET, "t1", "complete")
+    a, b = T1_BATCHES[-2:]  # the last batch comes with the end message
+    storage.end_trial(INGEST_DATASET, "t1", "complete", last=[Batch(INGEST_DATASET, "t1", a, frames[a:b])])
     storage.begin_trial(INGEST_DATASET, "t2", start)
     storage.append([Batch(INGEST_DATASET, "t2", 0, frames[T1_BATCHES[-1]:])])
     storage.end_trial(INGEST_DATASET, "t2", "incomplete", reason="the publisher stopped")
