@@ -42,7 +42,8 @@ def kernel_files(tmp_path_factory: pytest.TempPathFactory, data_root: Path) -> t
     return out[0], out[1]
 
 
-def write(path: str, home: Path, *args: str | Path, crash_at: str | None = None) -> subprocess.CompletedProcess[str]:
+def write(path: str, home: Path, *args: str | Path | int,
+          crash_at: str | None = None) -> subprocess.CompletedProcess[str]:
     """Run write path ``path`` (``tests/service/crash/writers.py``) on the store at ``home`` in a child process.
     With ``crash_at``, the child must die by its own SIGKILL at that point (else the point was never reached:
     the test fails); without, it must finish."""

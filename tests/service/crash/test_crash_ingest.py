@@ -45,7 +45,7 @@ def served(home: Path) -> dict[str, tuple[str, np.ndarray]]:
         out = service.ingest.dataset_out(INGEST_DATASET)
         if out is None:
             return {}
-        result = {}
+        result: dict[str, tuple[str, np.ndarray]] = {}
         for t in out.trials:
             frames = service.ingest.frames_of(service.ingest.storage.trial(INGEST_DATASET, t.trial))  # type: ignore[arg-type]
             assert t.n_frames == len(frames)  # the count and the frames committed together
