@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.interpolate import PchipInterpolator
 
 from fpca.datasets.bandai import load_bandai
 from fpca.errors import InputError
@@ -25,6 +26,25 @@ def test_monotone_slopes_match_hand_computed_fritsch_carlson_values() -> None:
     # the harmonic mean 2 / (1/0.5 + 1/1.5) = 0.75; the ends take their segment's secant
     d = monotone_slopes(np.array([0.0, 0.5, 1.0]), np.array([0.0, 0.25, 1.0]))
     np.testing.assert_allclose(d, [0.5, 0.75, 1.5], rtol=1e-14)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_monotone_slopes_inside_are_scipys_pchip_on_unequal_spacing(seed: int) -> None:
+    # scipy's PCHIP (an independent implementation of Fritsch & Butland's weighted harmonic mean) gives the same
+    # interior derivatives; on unequal spacing this tells the weights of the left and right interval apart
+    # (equal spacing, as in the hand-computed case above, does not)
+    rng = np.random.default_rng(seed)
+    t = np.concatenate([[0.0], np.sort(rng.uniform(0.02, 0.98, 4)), [1.0]])
+    s = np.concatenate([[0.0], np.sort(rng.uniform(0.02, 0.98, 4)), [1.0]])
+    expected = PchipInterpolator(t, s).derivative()(t[1:-1])
+    np.testing.assert_allclose(monotone_slopes(t, s)[1:-1], expected, rtol=1e-12)
+
+
+def test_monotone_slope_weights_by_hand_on_unequal_spacing() -> None:
+    # knots (0, 0), (0.25, 0.5), (1, 1): h = 0.25, 0.75, secants 2 and 2/3; w1 = 2 h1 + h0 = 1.75 weighs the
+    # left secant, w2 = h1 + 2 h0 = 1.25 the right: d = 3 / (1.75 / 2 + 1.25 / (2/3)) = 3 / 2.75
+    d = monotone_slopes(np.array([0.0, 0.25, 1.0]), np.array([0.0, 0.5, 1.0]))
+    np.testing.assert_allclose(d, [2.0, 3.0 / 2.75, 2.0 / 3.0], rtol=1e-14)
 
 
 @pytest.mark.parametrize("seed", range(20))
