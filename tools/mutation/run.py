@@ -255,8 +255,10 @@ def main() -> None:
     parser.add_argument("--tree", default="tree", help="scratch copy under out/mutation (one per parallel run)")
     parser.add_argument("--report-only", action="store_true", help="only rewrite the report from the last results")
     parser.add_argument("--report", type=Path, help="write the Markdown report here (e.g. docs/MUTATION.md)")
+    parser.add_argument("--targets", type=Path, default=HERE / "targets.toml",
+                        help="the targets file (e.g. a copy without tests not written yet: a first pass)")
     args = parser.parse_args()
-    config = tomllib.loads((HERE / "targets.toml").read_text())
+    config = tomllib.loads(args.targets.read_text())
     settings: Settings = config["settings"]
     modules: dict[str, dict[str, list[str]]] = config["modules"]
     chosen = args.modules or list(modules)

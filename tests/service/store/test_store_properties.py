@@ -16,16 +16,18 @@ import hashlib
 import json
 import shutil
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.stateful import RuleBasedStateMachine, invariant, precondition, rule
 
 from service.ingest.storage import Batch, IngestStore
-from service.store import Store, StoreError
+from service.store import Store, StoreError, now
 
 NAMES = st.sampled_from(["default", "hand", "arm.v2"])
 CONTENTS = st.binary(min_size=1, max_size=64)
@@ -204,3 +206,12 @@ def test_a_seals_digest_covers_its_complete_trials_only(trials: list[tuple[str, 
     digest = hashlib.sha256(json.dumps(sorted(expected)).encode()).hexdigest()
     assert sealed["digest"] == again["digest"] == digest
     assert sealed["id"] == f"ds-{digest[:16]}"
+
+
+@pytest.mark.parametrize(("t", "expected"), [(1766361600.9995, "2025-12-22T00:00:00.999Z"),
+                                             (1766361600.0, "2025-12-22T00:00:00.000Z"),
+                                             (1766448000.25, "2025-12-23T00:00:00.250Z")])
+def test_store_times_are_utc_iso_8601_with_milliseconds(monkeypatch: pytest.MonkeyPatch, t: float,
+                                                        expected: str) -> None:
+    monkeypatch.setattr(time, "time", lambda: t)
+    assert now() == expected
