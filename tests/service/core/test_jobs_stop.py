@@ -32,7 +32,7 @@ def test_a_stop_interrupts_the_running_and_the_queued_build_and_a_restart_keeps_
         assert waited is not None and waited["state"] == "interrupted" and waited["error"] == INTERRUPTED_QUEUED, waited
         h.manager = h._manager()  # the next start: nothing left active to reconcile
         assert h.store.active_jobs() == []
-        assert [h.store.job(j)["state"] for j in h.submitted] == ["interrupted", "interrupted"]  # type: ignore[index]
+        assert [h.store.job(j)["state"] for j in h.submitted] == ["interrupted", "interrupted"]
         assert h.store.job_versions() == {}
     finally:
         h.close()
