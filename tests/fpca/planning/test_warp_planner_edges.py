@@ -50,3 +50,13 @@ def test_a_landmark_frame_outside_the_motion_is_refused_naming_its_range(phase_k
     assert caught.value.field == "landmarks"
     warp = planner.warp_for(request, {"peak": 40.0})  # inside: accepted, and the warp goes through it
     assert np.isfinite(warp(np.linspace(0.0, 1.0, 5))).all()
+
+
+def test_the_objective_is_compared_by_value_and_the_prior_settings_by_keyword(phase_kernels: PhaseKernels) -> None:
+    planner = WarpPlanner(phase_kernels.amplitude, phase_kernels.phase)
+    objective = "".join(["wa", "rp"])  # an equal string that is not the interned literal (as parsed from JSON)
+    result = planner.plan(PlanRequest(N, (position(POSE, frame=0),), objective=objective))
+    assert result.trajectory.shape == (N, 4)
+    np.testing.assert_allclose(result.trajectory[0], POSE, atol=1e-8)
+    with pytest.raises(TypeError):
+        WarpPlanner(phase_kernels.amplitude, phase_kernels.phase, 0.2)  # type: ignore[call-arg]
