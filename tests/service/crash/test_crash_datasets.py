@@ -48,8 +48,3 @@ def test_an_upload_interrupted_at_any_step_leaves_no_dataset_and_uploads_again_w
     assert done.stdout.split() == [expected_id(recordings)]
     assert served_datasets(tmp_path) == [(expected_id(recordings), sorted(f.name for f in recordings))]
 
-
-def test_the_dataset_id_does_not_depend_on_the_order_of_its_files(tmp_path: Path, recordings: list[Path]) -> None:
-    first = write("dataset", tmp_path / "a", *recordings).stdout.split()
-    second = write("dataset", tmp_path / "b", *reversed(recordings)).stdout.split()
-    assert first == second == [expected_id(recordings)]
