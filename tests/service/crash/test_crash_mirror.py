@@ -2,8 +2,9 @@
 under the primary's number in one transaction), interrupted after the blob and inside the transaction.
 
 After the restart the version is absent or whole under the primary's number and digest, never under another
-number; the copy, tried again, brings it whole; and the mirror's own numbering never goes below what it has
-seen (a version made there next would come after the primary's)."""
+number; the copy, tried again, brings it whole (copying a version held is a no-op:
+``tests/service/store/test_store_properties.py::TestMirrorNumbering``); and the mirror's own numbering never
+goes below what it has seen (a version made there next would come after the primary's)."""
 
 from __future__ import annotations
 
@@ -38,4 +39,3 @@ def test_a_copy_interrupted_at_any_step_is_absent_then_copied_whole_under_the_pr
     versions, next_version = held(tmp_path)
     assert versions == [(PRIMARY_VERSION, digest)]
     assert next_version is not None and next_version > PRIMARY_VERSION
-    assert write("mirror", tmp_path, kernel_files[0], PRIMARY_VERSION).stdout.split() == ["0"]  # held: not again
