@@ -12,6 +12,7 @@ frame batch of an ingest stream. The points and the test of each are listed in d
 
 from __future__ import annotations
 
+import logging
 import os
 import signal
 import threading
@@ -20,6 +21,9 @@ _SPEC = os.environ.get("FPCA_CRASH_AT") or None
 _NAME, _, _NTH = (_SPEC or "").partition("#")
 _REMAINING = [int(_NTH) if _NTH else 1]
 _LOCK = threading.Lock()
+if _SPEC is not None:
+    logging.getLogger("fpca.faults").warning("FPCA_CRASH_AT=%s: this process kills itself there (a test hook; "
+                                             "never set it in a deployment)", _SPEC)
 
 
 def crash_point(name: str) -> None:
