@@ -3,10 +3,18 @@ plan and the NAO task, as a person sees them.
 
     python tools/screenshots.py [--out docs/img] [--work out/screenshots] [--styles normal elderly ...]
 
+    python tools/screenshots.py --check docs/img/*.png   # only check captures: exit 2 on a welcome/loading page
+
 It records the Bandai raise-up-right-hand analysis and the demo's plans (:mod:`service.demo`), then for each view
 serves the recording with ``rerun --serve-web`` on loopback and photographs the page with headless Chromium
 (Debian's ``chromium``; the flags that render here are in NOTES.md), driven over the DevTools protocol: it
 captures until the page shows the recording and has settled. Stops every process it starts.
+
+A capture of Rerun's welcome page (what the viewer shows for 30-60 s under the software rasterizer before the
+recording appears) or of its loading screen is never saved as a screenshot: :func:`capture_problem` compares each
+capture with a stored welcome-page signature (``tools/screenshot_signatures/welcome.png``, a 160 x 100 grey
+thumbnail) and checks for the loading screen's near-empty page; the tool exits 2 with the reason when the
+viewer never got past them.
 """
 
 from __future__ import annotations
@@ -35,6 +43,16 @@ RERUN = Path(sys.executable).parent / "rerun"
 CHROMIUM_BINARY = Path("/usr/lib/chromium/chromium")  # Debian's package
 MIN_PNG_BYTES = 60_000  # the loading logo alone is ~20 KB
 WINDOW = "1600,1000"
+SIGNATURES = ROOT / "tools" / "screenshot_signatures"
+THUMBNAIL = (160, 100)  # (width, height) of the grey thumbnails captures are compared at
+# Mean absolute grey difference (0..255) to the welcome-page signature over the page below the top bar: 0.1 for a
+# welcome-page capture, 8-27 for captures of recordings (measured on the 9 README screenshots, 2026-12-22).
+WELCOME_DISTANCE = 3.0
+LOADING_INK = 0.02  # the loading screen: under 2 % of the thumbnail darker than light grey (logo and one line)
+
+
+class CaptureError(RuntimeError):
+    """A capture that shows the viewer's welcome page or loading screen, not the recording."""
 
 
 @contextmanager
@@ -146,24 +164,48 @@ def shoot(files: list[Path], png: Path, settle_s: float = 20.0, limit_s: float =
                 last = size if shows else 0
         finally:
             browser.close()
-    raise RuntimeError(f"no settled screenshot of {files} in {limit_s:.0f} s (the last capture is {png})")
+    why = capture_problem(png) if png.exists() else "no capture"
+    raise CaptureError(f"no settled screenshot of {', '.join(map(str, files))} in {limit_s:.0f} s: "
+                       f"{why or 'the page kept changing'}")
+
+
+def thumbnail(png: Path) -> Any:
+    """The capture as a grey thumbnail, array (100, 160) of 0..255 (any capture size: it is resized)."""
+    import numpy as np
+    from PIL import Image
+
+    with Image.open(png) as image:
+        return np.asarray(image.convert("L").resize(THUMBNAIL, Image.Resampling.BILINEAR), dtype=np.float64)
+
+
+def capture_problem(png: Path) -> str | None:
+    """Why the capture is not a picture of the recording (the welcome page, the loading screen), or None."""
+    import numpy as np
+
+    grey = thumbnail(png)
+    below_top_bar = slice(4, None)  # the top bar (about 40 of 1000 px) is the same on every page
+    welcome = thumbnail(SIGNATURES / "welcome.png")
+    distance = float(np.abs(grey[below_top_bar] - welcome[below_top_bar]).mean())
+    if distance < WELCOME_DISTANCE:
+        return f"{png} shows Rerun's welcome page, not the recording (grey distance {distance:.1f} < " \
+               f"{WELCOME_DISTANCE} to {SIGNATURES / 'welcome.png'})"
+    ink = float(np.mean(grey < 200))
+    if ink < LOADING_INK:
+        return f"{png} shows the viewer's loading screen (only {100 * ink:.1f} % of the page drawn)"
+    return None
 
 
 def rendered(png: Path) -> bool:
-    """Whether the capture shows the recording as its blueprint lays it out: not the loading logo (a small file),
-    no longer the start-up screen, whose source list (left, with the selected recording as a wide blue bar)
-    the blueprint collapses once it is applied, and not caught fading in (the logo top left is black then)."""
-    if not png.exists() or png.stat().st_size < MIN_PNG_BYTES:
+    """Whether the capture shows the recording: a full-size file, not the welcome page or loading screen
+    (:func:`capture_problem`), and not caught fading in (the logo top left is black once drawn)."""
+    if not png.exists() or png.stat().st_size < MIN_PNG_BYTES or capture_problem(png) is not None:
         return False
     import numpy as np
     from PIL import Image
 
     with Image.open(png) as image:
         rgb = np.asarray(image.convert("RGB"), dtype=np.int64)  # (height, width, 3)
-    bar = rgb[138:152, 15:185]
-    blue = int(np.count_nonzero((bar[..., 2] > 180) & (bar[..., 0] < 90)))
-    logo = int(rgb[10:28, 14:75].min())
-    return blue < 500 and logo < 80
+    return int(rgb[10:28, 14:75].min()) < 80
 
 
 def record_everything(work: Path, styles: list[str] | None, repetitions: int, plans: bool = True) -> dict[str, Path]:
@@ -201,7 +243,24 @@ def main() -> int:
     p.add_argument("--repetitions", type=int, default=5, help="seen-class recognition splits")
     p.add_argument("--only", nargs="+", help="shoot only these (analysis:data, evaluation, plan, nao, ...)")
     p.add_argument("--reuse", action="store_true", help="shoot the recordings already in --work")
+    p.add_argument("--check", nargs="+", type=Path, metavar="PNG",
+                   help="only check these captures; exit 2 if any shows the welcome page or loading screen")
     args = p.parse_args()
+    if args.check:
+        problems = [why for png in args.check if (why := capture_problem(png)) is not None]
+        for why in problems:
+            print(f"error: {why}", file=sys.stderr)
+        return 2 if problems else 0
+    try:
+        return shoot_all(args)
+    except CaptureError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+
+
+def shoot_all(args: argparse.Namespace) -> int:
+    """Record (or reuse) the recordings and shoot each view; raises CaptureError on a capture that never showed
+    the recording."""
     work, out = Path(args.work), Path(args.out)
     if args.reuse:
         found = {"analysis": [work / "analysis.rrd"], "nao": [work / "nao_task.rrd"],
