@@ -4,7 +4,7 @@ Run ``python bench/bench_recording.py`` (``--repetitions N`` for the recognition
 Same run, same data (the 371 Bandai raises):
 
 - the analysis (``fpca.analysis.analyze`` with ``fpca analyze``'s defaults) once, against ``record_analysis``
-  (every step, bulk ``send_columns``; median of 3) -> the recording's share of the analysis time (target <= 20 %);
+  (every step, bulk ``send_columns``; median of 3) -> the recording's share of the analysis time (target <= 10 %);
 - the naive peer that logs each trial's curves one frame at a time with ``rec.log(..., rr.Scalars(...))``;
 - the size of each recording kind (analysis, one evaluation trial, one plan, the NAO task) and the share of it
   that is the blueprint (the same blueprint saved alone as ``.rbl``).
@@ -83,7 +83,7 @@ def main() -> int:
               f"(recognition with {args.repetitions} seen-class splits)")
         print(f"analysis (fpca analyze's computation):            {t_analysis:8.2f} s")
         print(f"record_analysis (every step, send_columns):        {t_ours:8.2f} s  "
-              f"= {100 * t_ours / t_analysis:.1f} % of the analysis (target <= 20 %)")
+              f"= {100 * t_ours / t_analysis:.1f} % of the analysis (target <= 10 %)")
         print(f"per-frame rec.log of the normalised trials (peer): {t_naive:8.2f} s  = {t_naive / t_ours:.1f}x ours")
         for name, (rrd, rbl) in sizes.items():
             size = rrd.stat().st_size

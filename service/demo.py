@@ -21,7 +21,8 @@ from fpca.planning.planner import Planner
 from fpca.preprocess import length_normalise
 from fpca.registration.landmarks import hand_positions
 from service.core.wire import plan_document
-from service.recording import record_evaluation_trial, record_nao_task, record_plans
+from service.recording import plan_comparison, record_evaluation_trial, record_nao_task
+from service.recording.plans import record_layout
 from service.schemas import KernelSetRef
 
 DEMO_STYLE = "normal"
@@ -62,8 +63,9 @@ def novel_motion(ms: MotionSet, out: Path, style: str = DEMO_STYLE, seed: int = 
     ref = KernelSetRef(name=f"demo-{style}", digest=KernelSet.from_estimator(kernels).digest)
     atomic_write_text(out / f"novel_{style}.json", plan_document(result, style, ref).decode())
     hand = hand_positions(reference, result.trajectory)
-    record_plans({"optimal": result}, plan_id=f"novel_{style}", hand_paths={"optimal": hand} if hand is not None
-                 else None, path=out / f"novel_{style}.rrd", trial=reference)
+    layout = plan_comparison(result, f"novel_{style}", kernels=kernels.classes_[style], trial=reference,
+                             demonstrations=[t.data for t in trials], method=result.objective)
+    record_layout(layout, out / f"novel_{style}.rrd")
     return {"style": style, "n_frames": n, "result": result, "bvh": bvh,
             "straightness": path_straightness(hand) if hand is not None else float("nan"),
             "peak_time": velocity_profile(hand, result.frame_rate).peak_time_fraction if hand is not None
@@ -102,6 +104,6 @@ def demo_nao_task(ms: MotionSet, out: Path, n_harmonics: int = 12) -> str:
         if objective == "velocity":
             json_path, csv_path = export_nao_plan(task, out)
             lines.append(f"  exported {json_path} and {csv_path}")
-    record_nao_task(tasks, out / "nao_task.rrd")
+    record_nao_task(tasks, out / "nao_task.rrd", kernels=kernels.pooled_, demonstrations=[t.data for t in nao_set])
     lines.append(f"  Rerun: {out / 'nao_task.rrd'} (NAO's arm moving with both plans)")
     return "\n".join(lines)

@@ -9,7 +9,6 @@ the newest data up to a memory limit (older chunks are dropped first), so a long
 
 from __future__ import annotations
 
-import itertools
 import logging
 import threading
 from collections.abc import Callable
@@ -31,13 +30,6 @@ class LiveRecording:
         self.stream = rr.RecordingStream(application_id, recording_id=f"{application_id}-{port}")
         self.stream.set_sinks(rr.GrpcServerSink(host, port, server_memory_limit=memory_limit))
         self._lock = threading.Lock()
-        self._count = itertools.count(1)
-
-    def next_id(self, what: str) -> str:
-        """A name for the next item logged live (``#3 default@1/normal``): repeated plans of one kind side by side
-        in the entity tree instead of on top of each other."""
-        with self._lock:
-            return f"#{next(self._count)} {what}"
 
     @property
     def url(self) -> str:

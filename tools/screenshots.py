@@ -35,6 +35,8 @@ from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from tests.support.service_process import free_port  # noqa: E402 - after the project root is on the path
@@ -139,7 +141,7 @@ class Chromium:
         os.close(self._receive)
 
 
-def shoot(files: list[Path], png: Path, settle_s: float = 20.0, limit_s: float = 300.0) -> Path:
+def shoot(files: list[Path], png: Path, settle_s: float = 20.0, limit_s: float = 900.0) -> Path:
     """A screenshot of the web viewer showing ``files`` (an .rrd, optionally an .rbl that picks the layout): the
     page is captured every few seconds until it shows the recording (:func:`rendered`) and two captures
     ``settle_s`` apart are the same size to 1 % (the last curves and bodies drawn), for at most ``limit_s``."""
@@ -171,7 +173,6 @@ def shoot(files: list[Path], png: Path, settle_s: float = 20.0, limit_s: float =
 
 def thumbnail(png: Path) -> Any:
     """The capture as a grey thumbnail, array (100, 160) of 0..255 (any capture size: it is resized)."""
-    import numpy as np
     from PIL import Image
 
     with Image.open(png) as image:
@@ -180,8 +181,6 @@ def thumbnail(png: Path) -> Any:
 
 def capture_problem(png: Path) -> str | None:
     """Why the capture is not a picture of the recording (the welcome page, the loading screen), or None."""
-    import numpy as np
-
     grey = thumbnail(png)
     below_top_bar = slice(4, None)  # the top bar (about 40 of 1000 px) is the same on every page
     welcome = thumbnail(SIGNATURES / "welcome.png")
@@ -200,7 +199,6 @@ def rendered(png: Path) -> bool:
     (:func:`capture_problem`), and not caught fading in (the logo top left is black once drawn)."""
     if not png.exists() or png.stat().st_size < MIN_PNG_BYTES or capture_problem(png) is not None:
         return False
-    import numpy as np
     from PIL import Image
 
     with Image.open(png) as image:
@@ -208,31 +206,103 @@ def rendered(png: Path) -> bool:
     return int(rgb[10:28, 14:75].min()) < 80
 
 
-def record_everything(work: Path, styles: list[str] | None, repetitions: int, plans: bool = True) -> dict[str, Path]:
-    """The recordings the screenshots show: analysis (+ one blueprint per tab), evaluation trial, plan, NAO task."""
+ANALYSIS_TABS = ("data", "principal postures", "functional PCA", "motion kernels", "clusters", "recognition")
+
+
+def record_analysis_tabs(work: Path, prefix: str, motion: str, styles: list[str] | None, repetitions: int,
+                         dtw: bool) -> dict[str, Path]:
+    """One motion's analysis recording and a blueprint per tab (the clusters tab on the ``k`` timeline)."""
     from fpca.analysis import AnalysisConfig, analyze, preprocess
     from fpca.datasets.bandai import load_bandai
-    from service.demo import demo_evaluation, demo_nao_task, novel_motion
     from service.recording import APPLICATION_ID, analysis_blueprint, record_analysis
 
-    work.mkdir(parents=True, exist_ok=True)
-    ms = load_bandai(None, "raise-up-right-hand", styles=tuple(styles) if styles else None)
-    config = AnalysisConfig(n_harmonics=20, repetitions=repetitions)
+    ms = load_bandai(None, motion, styles=tuple(styles) if styles else None)
+    config = AnalysisConfig(n_harmonics=20, repetitions=repetitions, dtw=dtw)
     report = analyze(ms, config)
     prepared = preprocess(ms, config)
-    out = {"analysis": record_analysis(report, prepared, raw=ms, path=work / "analysis.rrd")}
-    for tab in ("data", "principal postures", "functional PCA", "motion kernels", "clusters", "recognition"):
-        rbl = work / f"analysis_{tab.replace(' ', '_')}.rbl"
-        analysis_blueprint(report, prepared, ms, active_tab=tab).save(APPLICATION_ID, rbl)
-        out[f"analysis:{tab}"] = rbl
+    out = {prefix: record_analysis(report, prepared, raw=ms, path=work / f"{prefix}.rrd")}
+    for tab in ANALYSIS_TABS:
+        rbl = work / f"{prefix}_{tab.replace(' ', '_')}.rbl"
+        timeline = "k" if tab == "clusters" else None
+        analysis_blueprint(report, prepared, ms, active_tab=tab, timeline=timeline).save(APPLICATION_ID, rbl)
+        out[f"{prefix}:{tab}"] = rbl
+    return {k: v for k, v in out.items() if v is not None}
+
+
+def record_cli_plan(work: Path, ms: Any) -> Path:
+    """``fpca plan --reference --rerun`` on a held-out raise: a kernel set learned without it, the task its own
+    start, via (the hand's highest frame) and end poses with zero velocity, its BVH as the reference."""
+    from fpca.kernel_set import KernelSet
+    from fpca.motion_kernels import MotionKernels
+    from fpca.planning.evaluation import holdout_split, reach_task
+    from fpca.preprocess import length_normalise
+
+    train, test = holdout_split(ms.of_class("normal"), 0.2, 0)
+    n = int(np.median([t.n_frames for t in train]))
+    kernels = MotionKernels(n_harmonics=20, n_basis=30, n_frames=n).fit(length_normalise(train, n))
+    ks_dir = KernelSet.from_estimator(kernels).save(work / "cli_kernels")
+    trial = test[0]
+    task = reach_task(trial)
+    start, via, end = (",".join(f"{v:.6f}" for v in pose) for pose in task.poses)
+    reference = next(Path(os.environ.get("FPCA_DATA", "/work/shared/data")).rglob(f"{trial.name}.bvh*"))
+    rrd = work / "cli_plan.rrd"
+    subprocess.run([sys.executable, "-m", "service.cli", "plan", str(ks_dir), "--class", "normal", "--n-frames",
+                    str(trial.n_frames), "--frame-rate", str(trial.frame_rate), f"--start={start}",
+                    f"--via={task.frames[1]}:{via}", f"--end={end}", "--zero-velocity", "--reference", str(reference),
+                    "--rerun", str(rrd), "--out", str(work / "cli_plan.json")], check=True, cwd=ROOT)
+    return rrd
+
+
+def record_live_plans(work: Path, ms: Any, n_plans: int = 3) -> Path:
+    """What the service's live stream holds after ``n_plans`` recorded plans (:class:`LivePlanHistory`, the
+    service's code path), written to a file: one plan per class of a kernel set learned from the raises."""
+    from fpca.kernel_set import KernelSet
+    from fpca.motion_kernels import MotionKernels
+    from fpca.planning import ClassPlanner, PlanRequest
+    from fpca.planning.evaluation import reach_task
+    from fpca.preprocess import length_normalise
+    from service.live import APPLICATION_ID as LIVE_ID
+    from service.recording import LivePlanHistory, make_recording
+    from service.recording.stream import finish
+
+    n = int(np.median([t.n_frames for t in ms]))
+    ks = KernelSet.from_estimator(MotionKernels(n_harmonics=20, n_basis=30, n_frames=n).fit(length_normalise(ms, n)))
+    rrd = work / "live_plans.rrd"
+    rec = make_recording(LIVE_ID)
+    rec.save(rrd)
+    history = LivePlanHistory()
+    for label in list(ms.classes)[:n_plans]:
+        trial = ms.of_class(label)[0]
+        request = PlanRequest(trial.n_frames, reach_task(trial).constraints, frame_rate=trial.frame_rate,
+                              score_bounds=False)
+        history.log(rec, ClassPlanner.of(ks, label).plan(request), f"raises@1/{label}", ks[label])
+    finish(rec)
+    return rrd
+
+
+def record_everything(work: Path, styles: list[str] | None, repetitions: int, plans: bool = True) -> dict[str, Path]:
+    """The recordings the screenshots show: the raises' analysis and the waves' with DTW (+ one blueprint per
+    tab), an evaluation trial, the demo's plan, a CLI plan with --reference, the NAO task, the live plans."""
+    from fpca.datasets.bandai import load_bandai
+    from fpca.planning.evaluation import evaluate, holdout_split
+    from service.demo import demo_nao_task, novel_motion
+    from service.recording import record_evaluation_trial
+
+    work.mkdir(parents=True, exist_ok=True)
+    out = record_analysis_tabs(work, "analysis", "raise-up-right-hand", styles, repetitions, dtw=False)
+    out |= record_analysis_tabs(work, "waves", "wave-right-hand", styles, repetitions, dtw=True)
     if not plans:
-        return {k: v for k, v in out.items() if v is not None}
-    _, _, test = demo_evaluation(ms, work)
+        return out
+    ms = load_bandai(None, "raise-up-right-hand", styles=tuple(styles) if styles else None)
+    train, test = holdout_split(ms, 0.3, 0)  # the demo's split; only its first held-out trial is shown
     out["evaluation"] = work / f"evaluation_{test[0].name}.rrd"
+    record_evaluation_trial(evaluate(train, test.subset([0])).trials[0], test[0], out["evaluation"])
     out["plan"] = Path(novel_motion(ms, work)["bvh"]).with_suffix(".rrd")
+    out["cli_plan"] = record_cli_plan(work, ms)
     demo_nao_task(ms, work)
     out["nao"] = work / "nao_task.rrd"
-    return {k: v for k, v in out.items() if v is not None}
+    out["live"] = record_live_plans(work, ms)
+    return out
 
 
 def main() -> int:
@@ -263,21 +333,23 @@ def shoot_all(args: argparse.Namespace) -> int:
     the recording."""
     work, out = Path(args.work), Path(args.out)
     if args.reuse:
-        found = {"analysis": [work / "analysis.rrd"], "nao": [work / "nao_task.rrd"],
-                 "evaluation": sorted(work.glob("evaluation_*.rrd")), "plan": sorted(work.glob("novel_*.rrd"))}
+        found = {"analysis": [work / "analysis.rrd"], "waves": [work / "waves.rrd"], "nao": [work / "nao_task.rrd"],
+                 "evaluation": sorted(work.glob("evaluation_*.rrd")), "plan": sorted(work.glob("novel_*.rrd")),
+                 "cli_plan": [work / "cli_plan.rrd"], "live": [work / "live_plans.rrd"]}
         files = {name: paths[0] for name, paths in found.items() if paths and paths[0].exists()}
-        if "analysis" in files:
-            files |= {f"analysis:{r.stem.removeprefix('analysis_').replace('_', ' ')}": r
-                      for r in work.glob("analysis_*.rbl")}
+        for prefix in ("analysis", "waves"):
+            if prefix in files:
+                files |= {f"{prefix}:{r.stem.removeprefix(prefix + '_').replace('_', ' ')}": r
+                          for r in work.glob(f"{prefix}_*.rbl")}
     else:
-        only_analysis = bool(args.only) and all(name.startswith("analysis") for name in args.only)
+        only_analysis = bool(args.only) and all(name.startswith(("analysis", "waves")) for name in args.only)
         files = record_everything(work, args.styles, args.repetitions, plans=not only_analysis)
-    shots = {name: [files["analysis"], rbl] for name, rbl in files.items() if name.startswith("analysis:")}
-    shots |= {name: [files[name]] for name in ("evaluation", "plan", "nao") if name in files}
+    shots = {name: [files[name.split(":")[0]], rbl] for name, rbl in files.items() if ":" in name}
+    shots |= {name: [files[name]] for name in ("evaluation", "plan", "cli_plan", "nao", "live") if name in files}
     for name, inputs in shots.items():
         if args.only and name not in args.only:
             continue
-        shoot(inputs, out / f"rerun_{name.replace('analysis:', 'analysis_').replace(' ', '_')}.png")
+        shoot(inputs, out / f"rerun_{name.replace(':', '_').replace(' ', '_')}.png")
     return 0
 
 

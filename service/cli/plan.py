@@ -195,7 +195,7 @@ def run(opts: PlanOptions) -> int:
     if opts.out is not None:
         write_result(result, document, opts.out, opts.reference, opts.arm)
     if opts.rerun is not None:
-        _record(result, label, opts.rerun, opts.reference)
+        _record(result, label, ks, opts.rerun, opts.reference)
     if opts.json or opts.out is None:
         print(document.decode())
     else:
@@ -227,15 +227,15 @@ def local_ref(ks: KernelSet, path: Path) -> KernelSetRef:
     return KernelSetRef(name=name or "local", digest=ks.digest, path=str(path))
 
 
-def _record(result: PlanResult, label: str, target: RecordingTarget, reference: Path | None) -> None:
-    """The plan per DOF with its velocities and constraints (and, with a reference BVH, the bodies moving)."""
+def _record(result: PlanResult, label: str, ks: KernelSet, target: RecordingTarget, reference: Path | None) -> None:
+    """The plan per DOF with its velocities and constraints beside quintic, ProMP and the class mean (and, with a
+    reference BVH, the recorded motion, its skeleton and the hand paths)."""
     from fpca.io.arm import read_arm_trial
-    from service.recording import PLAN_APPLICATION_ID
-    from service.recording.plans import PlanLayout
+    from service.recording import PLAN_APPLICATION_ID, plan_comparison
     from service.recording.stream import record_to
 
     trial = read_arm_trial(str(reference)) if reference is not None and reference.suffix != ".json" else None
-    layout = PlanLayout.of({"plan": result}, label, None, None, None, None, None, trial)
+    layout = plan_comparison(result, label, kernels=ks[label], trial=trial)
     record_to(target, PLAN_APPLICATION_ID, layout.blueprint(), layout.log)
     print(f"Rerun recording of the plan sent to {target.describe()}", file=sys.stderr)
 

@@ -3,9 +3,10 @@ document) and the plan shown on the service's live stream."""
 
 from __future__ import annotations
 
+from fpca.motion_kernels import ClassKernels
 from fpca.planning import PlanResult
 from service.live import LiveRecording
-from service.recording import log_plan, plan_recording_bytes
+from service.recording import LivePlanHistory, plan_recording_bytes
 from service.store import Store
 
 
@@ -13,12 +14,13 @@ class PlanRecordings:
     def __init__(self, store: Store, live: LiveRecording | None) -> None:
         self.store = store
         self.live = live
+        self.history = LivePlanHistory()
 
-    def __call__(self, result: PlanResult, plan_id: str) -> str:
-        """Store the plan's recording and log it live; returns ``/v1/recordings/{sha256}``."""
-        sha = self.store.put_blob(plan_recording_bytes(result, plan_id), "recording")
+    def __call__(self, result: PlanResult, plan_id: str, kernels: ClassKernels | None = None) -> str:
+        """Store the plan's recording (beside quintic, ProMP and the class mean of ``kernels``) and log it live;
+        returns ``/v1/recordings/{sha256}``."""
+        sha = self.store.put_blob(plan_recording_bytes(result, plan_id, kernels=kernels), "recording")
         live = self.live
         if live is not None:
-            live_id = live.next_id(plan_id)
-            live.log(lambda stream: log_plan(stream, result, live_id))
+            live.log(lambda stream: self.history.log(stream, result, plan_id, kernels))
         return f"/v1/recordings/{sha}"

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 from fpca.cache import DEFAULT_CACHE_BYTES
 from fpca.kernel_set import KernelSet
+from fpca.motion_kernels import ClassKernels
 from fpca.planning import ClassPlanner, PlanRequest, PlanResult
 from fpca.planning.cost import PlanCost, plan_cost
 from service.core.errors import PLAN_FAILURES, Document, ServiceError, parse, plan_refusal
@@ -22,7 +23,7 @@ from service.schemas import PlanRequestIn
 from service.store import VersionRow
 
 PlannerOf = Callable[[KernelSet, str], ClassPlanner]
-RecordPlan = Callable[[PlanResult, str], str]  # (plan, its id) -> the URL of its stored recording
+RecordPlan = Callable[[PlanResult, str, ClassKernels], str]  # (plan, its id, its class's kernels) -> recording URL
 ObservePlan = Callable[[float], None]  # told each plan's solve time (seconds; metrics)
 # Where a plan runs, by its cost (:func:`fpca.planning.cost.plan_cost`, multiply-adds): at most INLINE_MAX_COST
 # (the thesis task costs 7.4e6, 1.7e7 with joint limits; ~10 ms cold, ~0.2 ms warm) on the caller's thread when
@@ -137,7 +138,7 @@ class Plans:
             self._observe(result.solve_time_s)
         recording = None
         if prepared.record and self._record is not None:
-            recording = self._record(result, f"{row.name}@{row.version}/{label}")
+            recording = self._record(result, f"{row.name}@{row.version}/{label}", prepared.kernel_set[label])
         return plan_document(result, label, ref_of(row), recording)
 
     def plan(self, name: str, version: str | int | None, body: Document | PlanRequestIn, *,

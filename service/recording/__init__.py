@@ -3,7 +3,8 @@
 - :mod:`.analysis`: every step of ``fpca analyze`` (data, principal postures, functional PCA, motion kernels,
   clusters, recognition), one blueprint tab per step;
 - :mod:`.plans`: plans per DOF against the recorded motion and the baselines, velocities, constraints, and the
-  skeleton / NAO arm moving with them (held-out evaluation trials, single plans, the NAO task);
+  skeleton / NAO arm moving with them (held-out evaluation trials, single plans beside quintic, ProMP and the
+  class mean, the NAO task, the service's live plans with their history);
 - :mod:`.body`: skeletons and NAO's arm in 3D; :mod:`.stream`: sinks (file, live viewer, spawn) and bulk curves.
 
 Timelines everywhere: ``frame``, ``phase`` (normalised time 0..1) and ``t`` (seconds).
@@ -18,7 +19,8 @@ import rerun as rr
 from service.recording.analysis import APPLICATION_ID, analysis_blueprint, log_analysis, record_analysis
 from service.recording.plans import (
     PLAN_APPLICATION_ID,
-    log_plan,
+    LivePlanHistory,
+    plan_comparison,
     plan_recording_bytes,
     record_evaluation_trial,
     record_nao_task,
@@ -51,7 +53,7 @@ def analysis_recording_bytes(report: AnalysisReport, motion_set_after_preprocess
     return recording_bytes(lambda path: record_analysis(report, motion_set_after_preprocess, raw=raw, path=path))
 
 
-__all__ = ["APPLICATION_ID", "FRAME", "PHASE", "PLAN_APPLICATION_ID", "TIME", "RecordingTarget",
-           "analysis_blueprint", "analysis_recording_bytes", "finish", "log_analysis", "log_plan", "make_recording",
-           "open_target", "plan_recording_bytes", "record_analysis", "record_evaluation_trial", "record_nao_task",
-           "record_plans", "recording_bytes"]
+__all__ = ["APPLICATION_ID", "FRAME", "PHASE", "PLAN_APPLICATION_ID", "TIME", "LivePlanHistory", "RecordingTarget",
+           "analysis_blueprint", "analysis_recording_bytes", "finish", "log_analysis", "make_recording",
+           "open_target", "plan_comparison", "plan_recording_bytes", "record_analysis", "record_evaluation_trial",
+           "record_nao_task", "record_plans", "recording_bytes"]

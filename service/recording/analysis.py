@@ -46,11 +46,14 @@ from fpca.arrays import FloatArray
 from fpca.motion import MotionSet, Trial
 from fpca.motion_kernels import ClassKernels
 from fpca.preprocess import align_by_class, length_normalise
-from service.recording.body import log_posture_skeletons
+from service.recording.body import log_posture_skeletons, posture_eye
 from service.recording.stream import (
-    FRAME,
+    BLACK,
     GREY,
     PALETTE,
+    PHASE,
+    REAL_WIDTH,
+    TIME,
     bars_view,
     close_stream,
     colour,
@@ -69,6 +72,12 @@ SPREAD = 2.0  # harmonics drawn as mean +/- 2 sqrt(lambda) xi: two standard devi
 RECOVERY_HARMONICS = (1, 2, 5)
 MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR = GREY, (255, 127, 14), (31, 119, 180)
 STAGES = ("raw", "segmented", "normalised", "aligned")
+STAGE_TITLES = {"raw": "raw (as recorded)", "segmented": "segmented (the movement)",
+                "normalised": "length-normalised", "aligned": "DTW-aligned"}
+# k-means groups get colours of their own (Dark2), so "blue" never means a class in one view and a group in the next
+GROUP_PALETTE: tuple[tuple[int, int, int], ...] = ((27, 158, 119), (217, 95, 2), (117, 112, 179), (231, 41, 138),
+                                                  (102, 166, 30), (230, 171, 2), (166, 118, 29), (60, 60, 60))
+FPCA_KEY = ("mean", "mean + 2 sqrt(lambda) harmonic", "mean - 2 sqrt(lambda) harmonic")
 
 
 def record_analysis(report: AnalysisReport, motion_set_after_preprocess: MotionSet | None = None, *,
@@ -99,19 +108,23 @@ def record_analysis(report: AnalysisReport, motion_set_after_preprocess: MotionS
 
 def log_analysis(stream: rr.RecordingStream, report: AnalysisReport, prepared: MotionSet | None = None,
                  raw: MotionSet | None = None) -> None:
-    """Every step of the analysis into ``stream`` (no blueprint, no sinks touched)."""
+    """Every step of the analysis into ``stream`` (no blueprint, no sinks touched). Curves on the common grid go
+    on ``t`` too (seconds at the recordings' frame rate over the common length) when the trials as read share one
+    rate."""
+    rate = frame_rate_of(raw) or frame_rate_of(prepared)  # normalising changes each trial's own rate
     if prepared is not None:
-        log_data(stream, report, prepared, raw)
+        log_data(stream, report, prepared, raw, rate)
     log_outliers(stream, report)
     log_principal_postures(stream, report)
     if prepared is not None:
         skeleton_of = next((t for t in [*(raw or ()), *prepared] if "bvh" in t.meta and "arm" in t.meta), None)
         if skeleton_of is not None:
             log_posture_skeletons(stream, f"{ROOT}/pca/skeleton", report.kernels.postures_, skeleton_of)
-    log_motion_kernels(stream, report.kernels.pooled_, report.kernels.grid_, POOLED)
+    log_motion_kernels(stream, report.kernels.pooled_, report.kernels.grid_, POOLED, rate)
     for label, kernels in report.kernels.classes_.items():
-        log_motion_kernels(stream, kernels, report.kernels.grid_, label)
-    log_recovery(stream, report, prepared)
+        log_motion_kernels(stream, kernels, report.kernels.grid_, label, rate)
+    log_legend(stream, f"{ROOT}/fpca/legend", FPCA_KEY, [MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR], columns=3)
+    log_recovery(stream, report, prepared, rate=rate)
     log_scores(stream, report)
     log_clusters(stream, report)
     log_recognition(stream, report)
@@ -120,8 +133,16 @@ def log_analysis(stream: rr.RecordingStream, report: AnalysisReport, prepared: M
 # ----------------------------------------------------------------------------------------------- data
 
 
-def log_data(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSet, raw: MotionSet | None) -> None:
-    """The trials at every preprocessing stage, one wide entity per class and stage, coloured by DOF."""
+def frame_rate_of(trials: MotionSet | None) -> float | None:
+    """The trials' common frame rate (Hz), or None without trials or with several rates."""
+    rates = {t.frame_rate for t in trials or ()}
+    return rates.pop() if len(rates) == 1 else None
+
+
+def log_data(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSet, raw: MotionSet | None,
+             rate: float | None = None) -> None:
+    """The trials at every preprocessing stage, one wide entity per class and stage, coloured by DOF (all stages
+    on ``t``: raw and segmented at their own length, the rest on the common length at ``rate``)."""
     n_frames = report.kernels.n_frames_
     if any(t.n_frames != n_frames for t in prepared):
         prepared = length_normalise(prepared, n_frames)
@@ -140,7 +161,7 @@ def log_data(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSe
         for label in prepared.classes:
             members = [t for t in trials if t.label == label]
             _send_ragged(rec, f"{ROOT}/data/{stage}/{rr.escape_entity_path_part(label)}", members, dof,
-                         with_time=stage in ("raw", "segmented"))
+                         members[0].frame_rate if stage in ("raw", "segmented") and members else rate)
     log_legend(rec, f"{ROOT}/data/legend", [f"{d} ({u})" for d, u in zip(dof, prepared.units, strict=True)],
                [colour(j) for j in range(len(dof))])
 
@@ -154,7 +175,7 @@ def _segmented(raw: Trial, prepared: Trial) -> Trial:
 
 
 def _send_ragged(rec: rr.RecordingStream, entity: str, trials: Sequence[Trial], dof: Sequence[str],
-                 with_time: bool) -> None:
+                 rate: float | None) -> None:
     """Trials of different lengths as one wide entity (max_frames, n_trials * n_dof), NaN past each trial's end."""
     if not trials:
         return
@@ -162,7 +183,6 @@ def _send_ragged(rec: rr.RecordingStream, entity: str, trials: Sequence[Trial], 
     values = np.full((n, len(trials) * len(dof)), np.nan)
     for i, t in enumerate(trials):
         values[: t.n_frames, i * len(dof):(i + 1) * len(dof)] = t.data
-    rate = trials[0].frame_rate if with_time else None
     send_curves(rec, entity, values, [f"{t.name}/{d}" for t in trials for d in dof],
                 [colour(j) for _ in trials for j in range(len(dof))], frame_rate=rate,
                 widths=[1.0] * values.shape[1])
@@ -232,7 +252,8 @@ def harmonic_bands(kernels: ClassKernels, grid: FloatArray, k: int, n_shown: int
     return np.stack([np.broadcast_to(mean, spread.shape), mean + spread, mean - spread], axis=-1)
 
 
-def log_motion_kernels(rec: rr.RecordingStream, kernels: ClassKernels, grid: FloatArray, group: str) -> None:
+def log_motion_kernels(rec: rr.RecordingStream, kernels: ClassKernels, grid: FloatArray, group: str,
+                       rate: float | None = None) -> None:
     """Each posture's first harmonics as mean +/- 2 sqrt(lambda) harmonic, and the harmonic variance."""
     base = f"{ROOT}/fpca/{rr.escape_entity_path_part(group)}"
     for k, pk in enumerate(kernels.posture_kernels):
@@ -240,16 +261,17 @@ def log_motion_kernels(rec: rr.RecordingStream, kernels: ClassKernels, grid: Flo
         for h, band in enumerate(bands):
             send_curves(rec, f"{base}/posture_{k}/harmonic_{h}", band,
                         ["mean", f"+2 sd of harmonic {h + 1}", f"-2 sd of harmonic {h + 1}"],
-                        [MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR], widths=[2.0, 1.5, 1.5])
+                        [MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR], frame_rate=rate, widths=[2.0, 1.5, 1.5])
         ratio = pk.explained_variance_ratio
         rec.log(f"{base}/posture_{k}/variance", rr.BarChart(ratio, abscissa=np.arange(1, ratio.size + 1)),
                 static=True)
 
 
 def log_recovery(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSet | None = None,
-                 trial: int = 0) -> None:
-    """One trial (grey, when ``prepared`` holds it) and its recovery with 1, 2, 5 and all harmonics per posture,
-    per DOF (thesis fig. 5.1); and the mean RMS recovery error (DOF units) for 0..n harmonics."""
+                 trial: int = 0, rate: float | None = None) -> None:
+    """One trial (thick black, under the rest, when ``prepared`` holds it) and its recovery with 1, 2, 5 and all
+    harmonics per posture, per DOF (thesis fig. 5.1); their colour key; and the mean RMS recovery error (DOF units)
+    for 0..n harmonics."""
     kernels = report.kernels
     pooled, grid = kernels.pooled_, kernels.grid_
     counts = [n for n in RECOVERY_HARMONICS if n < pooled.n_harmonics] + [pooled.n_harmonics]
@@ -260,11 +282,17 @@ def log_recovery(rec: rr.RecordingStream, report: AnalysisReport, prepared: Moti
         curves = recovered[:, :, j].T  # (n_frames, len(counts))
         names = [f"{n} fPC{'s' if n > 1 else ''}" for n in counts]
         colours = [colour(i + 1) for i in range(len(counts))]
+        widths = [1.5] * len(counts)
         if original is not None:
             curves = np.column_stack([original.data[:, j], curves])
-            names, colours = [name, *names], [GREY, *colours]
+            names, colours, widths = [name, *names], [BLACK, *colours], [REAL_WIDTH, *widths]
         send_curves(rec, f"{ROOT}/kernels/recovery/{rr.escape_entity_path_part(dof)}", curves, names, colours,
-                    widths=[1.5] * curves.shape[1])
+                    frame_rate=rate, widths=widths)
+    key = [f"{n} fPC{'s' if n > 1 else ''}" for n in counts]
+    key_colours = [colour(i + 1) for i in range(len(counts))]
+    if original is not None:
+        key, key_colours = [f"recorded trial {name}", *key], [BLACK, *key_colours]
+    log_legend(rec, f"{ROOT}/kernels/legend", key, key_colours, columns=len(key))
     error = report.recovery_error
     rec.log(f"{ROOT}/recovery_error", rr.BarChart(error, abscissa=np.arange(error.size)), static=True)
 
@@ -308,13 +336,15 @@ def log_clusters(rec: rr.RecordingStream, report: AnalysisReport) -> None:
     rec.log(f"{base}/by_class", _class_context(classes), static=True)
     rec.log(f"{base}/by_class", rr.Points2D(plane, class_ids=class_ids, radii=radius, labels=list(kernels.trial_names_),
                                             show_labels=False), static=True)
-    _log_plane_legend(rec, f"{base}/by_class/legend", plane, classes)
+    log_legend(rec, f"{base}/legend/classes", classes, [colour(i) for i in range(len(classes))])
     hierarchy = report.hierarchy
     if hierarchy is None:
         return
     n_groups = max(hierarchy.ks)
     groups = [f"group {g}" for g in range(n_groups)]  # numbered as the taxonomy text numbers them
-    context = rr.AnnotationContext([rr.AnnotationInfo(id=g, label=groups[g], color=colour(g)) for g in range(n_groups)])
+    log_legend(rec, f"{base}/legend/groups", groups, [group_colour(g) for g in range(n_groups)])
+    context = rr.AnnotationContext([rr.AnnotationInfo(id=g, label=groups[g], color=group_colour(g))
+                                    for g in range(n_groups)])
     rec.log(f"{base}/kmeans", context, static=True)
     rec.log(f"{base}/kmeans", rr.Points2D.from_fields(positions=plane, radii=radius), static=True)
     labels = np.concatenate([hierarchy.labels[k] for k in hierarchy.ks])
@@ -327,16 +357,25 @@ def log_clusters(rec: rr.RecordingStream, report: AnalysisReport) -> None:
                                                 media_type=rr.MediaType.MARKDOWN), static=True)
 
 
-def _log_plane_legend(rec: rr.RecordingStream, entity: str, plane: FloatArray, names: Sequence[str]) -> None:
-    """The class colours as labelled dots in a column right of the cloud."""
-    high, low, span = plane.max(axis=0), plane.min(axis=0), np.ptp(plane, axis=0)
-    step = span[1] / max(len(names), 1)
-    positions = np.column_stack([np.full(len(names), high[0] + 0.1 * span[0]), low[1] + step * np.arange(len(names))])
-    rec.log(entity, rr.Points2D(positions, radii=0.02 * span.max(), class_ids=np.arange(len(names)),
-                                labels=list(names), show_labels=True), static=True)
+def group_colour(group: int) -> tuple[int, int, int]:
+    """The colour of k-means group ``group`` (:data:`GROUP_PALETTE`, not the class palette)."""
+    return GROUP_PALETTE[group % len(GROUP_PALETTE)]
 
 
 # ----------------------------------------------------------------------------------------------- recognition
+
+
+PROTOCOL_NOTES = {
+    "seen_class": "Each split trains on part of every class's trials and recognises the rest; rows: true class, "
+                  "columns: the class it was taken for, summed over the splits (the diagonal is right).",
+    "unseen_class": "Leave one class out: k-means is fitted without it and each of its trials joins a group; a "
+                    "trial counts as right when it joins the group of the trials it grouped with when every class "
+                    "was seen. The matrix shows which known class a new motion is taken for (the majority class "
+                    "of the group it joins): its own class was never trained, so **the diagonal is empty by "
+                    "construction** and says nothing about the accuracy.",
+    "kfold": "Stratified cross-validation: every trial is recognised once by a model trained on the other folds; "
+             "rows: true class, columns: the class it was taken for (the diagonal is right).",
+}
 
 
 def protocol_entity(features: str, protocol: str) -> str:
@@ -355,8 +394,9 @@ def log_recognition(rec: rr.RecordingStream, report: AnalysisReport) -> None:
             head = ["true \\ taken for", *names]
             rows = [[names[i], *(str(int(v)) for v in row)] for i, row in enumerate(np.asarray(r.confusion))]
             lines = ["| " + " | ".join(x) + " |" for x in [head, ["---"] * len(head), *rows]]
+            note = PROTOCOL_NOTES.get(r.protocol, "") + (f" ({r.note})" if r.note else "")
             text = (f"**{features}, {r.protocol.replace('_', ' ')}**: accuracy {100 * r.accuracy_mean:.1f} "
-                    f"± {100 * r.accuracy_std:.1f} % over {r.n_splits} splits\n\n" + "\n".join(lines))
+                    f"± {100 * r.accuracy_std:.1f} % over {r.n_splits} splits. {note}\n\n" + "\n".join(lines))
             rec.log(entity, rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
 
 
@@ -369,19 +409,22 @@ def _monospace(text: str) -> str:
 
 
 def analysis_blueprint(report: AnalysisReport, prepared: MotionSet | None = None, raw: MotionSet | None = None,
-                       active_tab: str | None = None) -> rrb.Blueprint:
+                       active_tab: str | None = None, timeline: str | None = None) -> rrb.Blueprint:
     """One tab per step (data, principal postures, functional PCA, motion kernels, clusters, recognition); each
-    tab shows all of its step at once."""
+    tab shows its step laid out for the number of classes (one sub-tab per class where a row per class would not
+    fit). The time axis is ``t`` (seconds) when the trials share a frame rate, else ``phase``; ``timeline``
+    overrides it (``k``: the k-means view steps through k)."""
     tabs: list[rrb.Container] = []
     if prepared is not None:
         tabs.append(_data_tab(report, prepared, raw))
-    tabs += [_postures_tab(report, prepared is not None), _fpca_tab(report), _kernels_tab(report),
+    tabs += [_postures_tab(report, prepared is not None), _fpca_tab(report), _kernels_tab(report, prepared),
              _clusters_tab(report), _recognition_tab(report)]
     names = [str(t.name) for t in tabs]
     if active_tab is not None and active_tab not in names:
         raise ValueError(f"no tab {active_tab!r}; the tabs are {names}")
     active = None if active_tab is None else names.index(active_tab)
-    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=active), rrb.TimePanel(timeline=FRAME, state="collapsed"),
+    axis = timeline or (TIME if (frame_rate_of(raw) or frame_rate_of(prepared)) is not None else PHASE)
+    return rrb.Blueprint(rrb.Tabs(*tabs, active_tab=active), rrb.TimePanel(timeline=axis, state="collapsed"),
                          rrb.SelectionPanel(state="collapsed"), rrb.BlueprintPanel(state="collapsed"),
                          collapse_panels=False)
 
@@ -390,18 +433,24 @@ def _no_legend() -> rrb.PlotLegend:
     return rrb.PlotLegend(visible=False)
 
 
+def _units(units: Sequence[str]) -> str:
+    return "/".join(dict.fromkeys(units))
+
+
 def _data_tab(report: AnalysisReport, prepared: MotionSet, raw: MotionSet | None) -> rrb.Container:
+    """One sub-tab per class with its stages side by side (raw, segmented, length-normalised, DTW-aligned)."""
     stages = (["raw", "segmented"] if raw is not None else []) + ["normalised"] + (["aligned"] if report.config.dtw
                                                                                  else [])
-    titles = {"raw": "raw", "segmented": "segmented", "normalised": "length-normalised", "aligned": "DTW-aligned"}
-    classes = list(prepared.classes)
-    views = [rrb.TimeSeriesView(origin=f"{ROOT}/data/{s}/{rr.escape_entity_path_part(c)}", name=f"{c}: {titles[s]}",
-                                plot_legend=_no_legend())
-             for s in stages for c in classes]
-    grid = rrb.Grid(*views, grid_columns=len(classes))
-    side = rrb.Vertical(legend_view(f"{ROOT}/data/legend", prepared.n_dof, "DOF (colours)"),
+    unit = _units(prepared.units)
+    per_class = [rrb.Horizontal(*(rrb.TimeSeriesView(origin=f"{ROOT}/data/{s}/{rr.escape_entity_path_part(c)}",
+                                                     name=f"{c}: {STAGE_TITLES[s]}, {unit} over s",
+                                                     plot_legend=_no_legend()) for s in stages), name=c)
+                 for c in prepared.classes]
+    note = (f"x: seconds; raw and segmented at their own length, length-normalised and DTW-aligned on "
+            f"{report.kernels.n_frames_} frames")
+    side = rrb.Vertical(legend_view(f"{ROOT}/data/legend", prepared.n_dof, f"DOF colours ({note})"),
                         rrb.TextDocumentView(origin=f"{ROOT}/data/outliers", name="outliers"), row_shares=[1, 3])
-    return rrb.Horizontal(grid, side, column_shares=[5, 1], name="data")
+    return rrb.Horizontal(rrb.Tabs(*per_class), side, column_shares=[5, 1], name="data")
 
 
 def _postures_tab(report: AnalysisReport, skeleton: bool) -> rrb.Container:
@@ -410,76 +459,96 @@ def _postures_tab(report: AnalysisReport, skeleton: bool) -> rrb.Container:
     loadings = [bars_view(f"{ROOT}/pca/postures/posture_{k}", len(pooled.dof_names), pooled.postures[k],
                           f"posture {k + 1}: loadings over the DOF") for k in range(pooled.n_postures)]
     left = rrb.Vertical(bars_view(f"{ROOT}/pca/variance", ratios.size, ratios, "variance by principal posture"),
-                        rrb.Grid(*loadings), row_shares=[1, 2])
+                        rrb.Grid(*loadings, grid_columns=2), row_shares=[1, 2])
     right: list[rrb.View] = [rrb.TextDocumentView(origin=f"{ROOT}/pca/postures", name="loadings")]
     if skeleton:
         right.insert(0, rrb.Spatial3DView(origin=f"{ROOT}/pca/skeleton", name="postures on the skeleton: mean "
-                                          "(grey) +/- 2 sd (orange / blue)"))
+                                          "(grey), +2 sd (orange), -2 sd (blue)",
+                                          eye_controls=posture_eye(len(report.kernels.postures_.postures_))))
     return rrb.Horizontal(left, rrb.Vertical(*right, row_shares=[3, 1][: len(right)]), name="principal postures")
 
 
 def _fpca_tab(report: AnalysisReport) -> rrb.Container:
+    """One sub-tab per group (pooled, each class): a row per posture, its harmonics on one y scale, the key on
+    top."""
     groups = [POOLED, *report.kernels.classes_]
+    grid = report.kernels.grid_
     per_group = []
     for g in groups:
         kernels = report.kernels.pooled_ if g == POOLED else report.kernels.classes_[g]
         base = f"{ROOT}/fpca/{rr.escape_entity_path_part(g)}"
-        rows = []
+        rows: list[rrb.Container | rrb.View] = [legend_view(f"{ROOT}/fpca/legend", 3, "key (x: normalised time as "
+                                                            "s of the common length)", 3)]
         for k, pk in enumerate(kernels.posture_kernels):
-            n = min(HARMONICS_SHOWN, pk.n_harmonics)
+            bands = harmonic_bands(kernels, grid, k)
+            low, high = float(bands.min()), float(bands.max())
+            pad = 0.05 * (high - low) or 0.1
+            axis = rrb.ScalarAxis(range=(low - pad, high + pad))
             views: list[rrb.View] = [
                 rrb.TimeSeriesView(origin=f"{base}/posture_{k}/harmonic_{h}",
                                    name=f"P{k + 1} fPC {h + 1} ({100 * pk.explained_variance_ratio[h]:.0f}%)",
-                                   plot_legend=_no_legend()) for h in range(n)]
+                                   plot_legend=_no_legend(), axis_y=axis) for h in range(bands.shape[0])]
             views.append(rrb.BarChartView(origin=f"{base}/posture_{k}/variance", name=f"P{k + 1} variance by fPC",
-                                         plot_legend=_no_legend()))
+                                          plot_legend=_no_legend()))
             rows.append(rrb.Horizontal(*views))
-        per_group.append(rrb.Vertical(*rows, name=g))
+        per_group.append(rrb.Vertical(*rows, row_shares=[0.5] + [2.0] * (len(rows) - 1), name=g))
     return rrb.Tabs(*per_group, name="functional PCA")
 
 
-def _kernels_tab(report: AnalysisReport) -> rrb.Container:
+def _kernels_tab(report: AnalysisReport, prepared: MotionSet | None) -> rrb.Container:
     pooled = report.kernels.pooled_
-    unit = "/".join(dict.fromkeys(pooled.units))
+    unit = _units(pooled.units)
     views = [rrb.TimeSeriesView(origin=f"{ROOT}/kernels/recovery/{rr.escape_entity_path_part(d)}",
-                                name=f"{d}: recovered with 1, 2, 5, all fPCs", plot_legend=rrb.PlotLegend(
-                                    corner=rrb.Corner2D.LeftTop, visible=j == 0))
-             for j, d in enumerate(pooled.dof_names)]
-    return rrb.Vertical(rrb.Grid(*views), rrb.BarChartView(origin=f"{ROOT}/recovery_error",
-                                                           name=f"mean RMS recovery error ({unit}) by fPCs per posture",
-                                                           plot_legend=_no_legend()),
-                        row_shares=[3, 1], name="motion kernels")
+                                name=f"{d} ({u}): recovered with 1, 2, 5, all fPCs", plot_legend=_no_legend())
+             for d, u in zip(pooled.dof_names, pooled.units, strict=True)]
+    n_keys = len([n for n in RECOVERY_HARMONICS if n < pooled.n_harmonics]) + 1 + (prepared is not None)
+    key = legend_view(f"{ROOT}/kernels/legend", n_keys, "key (x: s of the common length)", n_keys)
+    return rrb.Vertical(key, rrb.Grid(*views, grid_columns=2),
+                        rrb.BarChartView(origin=f"{ROOT}/recovery_error",
+                                         name=f"mean RMS recovery error ({unit}) by fPCs per posture",
+                                         plot_legend=_no_legend()),
+                        row_shares=[0.4, 3, 1], name="motion kernels")
 
 
 def _clusters_tab(report: AnalysisReport) -> rrb.Container:
+    """The trials by class (2D and 3D), by k-means group on the ``k`` timeline and at every k, each colour scheme
+    with its key beside the views; the taxonomy."""
     base = f"{ROOT}/clusters"
     plane = cluster_plane(report)
     low, high = plane.min(axis=0), plane.max(axis=0)
     span = high - low
     cloud = rrb.VisualBounds2D(x_range=[low[0] - 0.05 * span[0], high[0] + 0.05 * span[0]],
                                y_range=[low[1] - 0.05 * span[1], high[1] + 0.05 * span[1]])
-    with_legend = rrb.VisualBounds2D(x_range=[low[0] - 0.05 * span[0], high[0] + 0.4 * span[0]],
-                                     y_range=[low[1] - 0.1 * span[1], high[1] + 0.1 * span[1]])
-    views: list[rrb.View] = [rrb.Spatial2DView(origin=f"{base}/by_class", name="by class: posture 1 fPC 1 (right) "
-                                               "vs fPC 2 (up)", visual_bounds=with_legend),
-                             rrb.Spatial3DView(origin=f"{ROOT}/scores", name="posture 1 fPC 1-3 by class")]
+    classes = list(dict.fromkeys(report.kernels.labels_))
+    views: list[rrb.View] = [rrb.Spatial2DView(origin=f"{base}/by_class", name="by class: P1 fPC 1 (right), "
+                                               "fPC 2 (up)", visual_bounds=cloud),
+                             rrb.Spatial3DView(origin=f"{ROOT}/scores", name="by class: P1 fPC 1-3")]
+    keys: list[rrb.View] = [legend_view(f"{base}/legend/classes", len(classes), "classes")]
     side: list[rrb.View] = []
-    if report.hierarchy is not None:  # the k timeline's entity (/kmeans) stays out: these show every k at once
+    if report.hierarchy is not None:
+        ks = list(report.hierarchy.ks)
+        views.append(rrb.Spatial2DView(origin=f"{base}/kmeans", name="k-means groups at the 'k' timeline's k",
+                                       visual_bounds=cloud))
         views += [rrb.Spatial2DView(origin=f"{base}/k_{k}", name=f"k-means, k = {k}", visual_bounds=cloud)
-                  for k in report.hierarchy.ks]
-        side.append(rrb.TextDocumentView(origin=f"{base}/taxonomy", name="k-means taxonomy"))
-    grid = rrb.Grid(*views)
-    return rrb.Horizontal(grid, *side, column_shares=[3, 1][: 1 + len(side)], name="clusters")
+                  for k in ks]
+        keys.append(legend_view(f"{base}/legend/groups", max(ks), "k-means groups"))
+        side.append(rrb.TextDocumentView(origin=f"{base}/taxonomy", name="k-means taxonomy (k to k + 1)"))
+    grid = rrb.Grid(*views, grid_columns=4)
+    column = rrb.Vertical(rrb.Horizontal(*keys), *side, row_shares=[1, 2][: 1 + len(side)])
+    return rrb.Horizontal(grid, column, column_shares=[3, 1], name="clusters")
 
 
 def _recognition_tab(report: AnalysisReport) -> rrb.Container:
-    docs = [rrb.TextDocumentView(origin=protocol_entity(f, r.protocol), contents=["$origin"],
-                                 name=f"{f}: {r.protocol.replace('_', ' ')}")
-            for f, results in report.recognition.items() for r in results]
+    """The accuracy table on top; per features a sub-tab with the protocols' matrices one above the other (full
+    class names fit), each with its note."""
     summary = rrb.TextDocumentView(origin=f"{ROOT}/recognition", contents=["$origin"], name="recognition")
-    if not docs:
+    per_features = [rrb.Vertical(*(rrb.TextDocumentView(origin=protocol_entity(f, r.protocol), contents=["$origin"],
+                                                        name=f"{f}: {r.protocol.replace('_', ' ')}")
+                                   for r in results), name=f)
+                    for f, results in report.recognition.items() if results]
+    if not per_features:
         return rrb.Vertical(summary, name="recognition")
-    return rrb.Vertical(summary, rrb.Grid(*docs, grid_columns=3), row_shares=[1, 3], name="recognition")
+    return rrb.Vertical(summary, rrb.Tabs(*per_features), row_shares=[1, 5], name="recognition")
 
 
 __all__ = ["APPLICATION_ID", "ROOT", "analysis_blueprint", "harmonic_bands", "log_analysis", "record_analysis",

@@ -149,6 +149,17 @@ def log_posture_skeletons(rec: rr.RecordingStream, base: str, postures: Principa
                                              show_labels=True), static=True)
 
 
+def posture_eye(n_postures: int, spacing_cm: float = POSTURE_SPACING_CM) -> rrb.EyeControls3D:
+    """A camera that frames :func:`log_posture_skeletons`' row (Y up, cm): in front of the row's middle, a little
+    to the side and above, far enough that every arm at +/- 2 sd stays in view (the viewer's default eye, fitted
+    to the bodies' bounding box, cut the outer arms off)."""
+    middle = (n_postures - 1) * spacing_cm / 2
+    reach = 130.0  # a body's half-width with an arm out at 2 sd, with a margin
+    distance = max(350.0, (middle + reach) / math.tan(math.radians(30)))  # 60 deg view
+    return rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=[middle + 0.25 * distance, 140.0, distance],
+                             look_target=[middle, 90.0, 0.0], eye_up=[0.0, 1.0, 0.0])
+
+
 # ----------------------------------------------------------------------------------------------- NAO
 
 

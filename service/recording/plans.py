@@ -20,7 +20,9 @@ Entity tree (timelines ``frame``, ``phase`` and ``t``, seconds from the first fr
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Mapping, Sequence
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -30,20 +32,30 @@ import rerun.blueprint as rrb
 
 from fpca.arrays import FloatArray
 from fpca.errors import InputError
+from fpca.io.arm_export import resample_motion
 from fpca.motion import Trial
+from fpca.motion_kernels import ClassKernels
+from fpca.planning.baselines import baseline
 from fpca.planning.constraints import ConstraintResidual, PlanResult
-from fpca.planning.evaluation import TrialEvaluation, reach_task
+from fpca.planning.evaluation import EvaluationConfig, TrialEvaluation, reach_task
+from fpca.planning.promp_peer import ProMPPeer, promp_available
+from fpca.preprocess import resample
 from fpca.registration.landmarks import hand_positions
 from fpca.robot import NAO_JOINT_NAMES
 from service.recording.body import log_nao_bodies, log_trial_bodies, nao_eye, skeleton_of
 from service.recording.stream import (
-    FRAME,
-    GREY,
+    BLACK,
+    OTHER_WIDTH,
+    PHASE,
+    PLAN_WIDTH,
+    REAL_WIDTH,
+    TIME,
     Colour,
     close_stream,
     colour,
     legend_view,
     log_legend,
+    method_colours,
     open_stream,
     recording_bytes,
     send_curves,
@@ -57,9 +69,11 @@ PLAN_APPLICATION_ID = "fpca-plan"
 PLAN_ROOT = "/plan"
 REAL = "real"
 RESERVED_PLAN_PARTS = (REAL, "constraints")  # the other names sit at the leaves, beside a method
-REAL_COLOUR = GREY
+REAL_COLOUR = BLACK
 TARGET_COLOUR: Colour = (0, 0, 0)
 HAND_RADIUS_CM = 0.4
+COMPARED = ("quintic", "promp", "mean")  # the baselines every plan recording shows beside the plan
+PROMP_SAMPLES = 40  # motions drawn in the class's score region to imitate a ProMP when no trials are at hand
 
 
 def record_plans(plans: Mapping[str, PlanResult | FloatArray], *, plan_id: str, reference: FloatArray | None = None,
@@ -87,10 +101,8 @@ def record_plans(plans: Mapping[str, PlanResult | FloatArray], *, plan_id: str, 
     -------
     The ``.rrd`` path when ``path`` was given, else None.
     """
-    layout = PlanLayout.of(plans, plan_id, reference, frame_rate, dof_names, residuals, hand_paths, trial)
-    stream, target = open_stream(layout.blueprint(), "record_plans", path, rec, PLAN_APPLICATION_ID)
-    layout.log(stream)
-    return close_stream(stream, target)
+    return record_layout(PlanLayout.of(plans, plan_id, reference, frame_rate, dof_names, residuals, hand_paths,
+                                       trial), path, rec)
 
 
 class PlanLayout:
@@ -105,7 +117,7 @@ class PlanLayout:
         self.frame_rate, self.residuals, self.achieved_by = frame_rate, residuals, achieved_by
         self.hands, self.trial = hands, trial
         methods = list(trajectories)
-        self.colours = {m: REAL_COLOUR if m == REAL else colour(i) for i, m in enumerate(methods)}
+        self.colours = method_colours(methods)
         animated = [m for m in methods if m != REAL][:1] + ([REAL] if REAL in trajectories else [])
         self.skeleton: dict[str, FloatArray | None] = ({m: None if m == REAL else trajectories[m] for m in animated}
                          if trial is not None and skeleton_of(trial) is not None and len(names) == 4 else {})
@@ -157,7 +169,7 @@ class PlanLayout:
             part = rr.escape_entity_path_part(dof)
             for quantity, curves in (("position", self.trajectories), ("velocity", self.velocities)):
                 for method, values in curves.items():
-                    width = 3.0 if method == self.achieved_by else 1.5
+                    width = REAL_WIDTH if method == REAL else PLAN_WIDTH if method == self.achieved_by else OTHER_WIDTH
                     send_curves(stream, f"{base}/{quantity}/{part}/{rr.escape_entity_path_part(method)}",
                                 values[:, j:j + 1], [method], [self.colours[method]], self.frame_rate, [width])
         for (quantity, dof), points in _markers(self.residuals).items():
@@ -165,6 +177,7 @@ class PlanLayout:
                 frames, targets = zip(*points, strict=True)
                 send_markers(stream, f"{base}/{quantity}/{rr.escape_entity_path_part(dof)}/constraints", list(frames),
                              list(targets), n_frames, "constraint targets", TARGET_COLOUR, self.frame_rate)
+        # The samples fan (service/recording/samples.py) logs here, under the plan's entity path ``base``.
         log_legend(stream, f"{base}/legend", [*self.colours, "constraint target"],
                    [*self.colours.values(), TARGET_COLOUR], columns=self.legend_columns)
         if self.residuals:
@@ -194,10 +207,13 @@ class PlanLayout:
 
     # ------------------------------------------------------------------------------------------- blueprint
 
+    @property
+    def timeline(self) -> str:
+        """The time axis of the plots: ``t`` (seconds) with a frame rate, else ``phase`` (normalised time)."""
+        return TIME if self.frame_rate is not None else PHASE
+
     def blueprint(self) -> rrb.Blueprint:
-        return rrb.Blueprint(self.container(), rrb.TimePanel(timeline=FRAME, state="collapsed"),
-                             rrb.SelectionPanel(state="collapsed"), rrb.BlueprintPanel(state="collapsed"),
-                             collapse_panels=False)
+        return rrb.Blueprint(self.container(), *_panels(self.timeline), collapse_panels=False)
 
     def container(self) -> rrb.Container:
         """Position and velocity per DOF (every method overlaid, targets marked) on the left; the legend, the
@@ -208,8 +224,9 @@ class PlanLayout:
             return rrb.TimeSeriesView(origin=f"{self.base}/{quantity}/{rr.escape_entity_path_part(dof)}", name=title,
                                       plot_legend=rrb.PlotLegend(visible=False))
 
-        positions = [plot("position", d, f"{d} (rad)") for d in self.names]
-        velocities = [plot("velocity", d, f"{d} velocity ({unit})") for d in self.names]
+        x = "s" if self.frame_rate is not None else "normalised time"
+        positions = [plot("position", d, f"{d} (rad) over {x}") for d in self.names]
+        velocities = [plot("velocity", d, f"{d} velocity ({unit}) over {x}") for d in self.names]
         columns = 2 if len(self.names) <= 4 else 3
         curves = rrb.Vertical(rrb.Grid(*positions, grid_columns=columns), rrb.Grid(*velocities, grid_columns=columns),
                               row_shares=[3, 2])
@@ -224,13 +241,98 @@ class PlanLayout:
             bodies.append(rrb.Spatial3DView(origin=f"{self.base}/hand", name="hand paths (cm)"))
         side: list[rrb.View | rrb.Container] = [legend_view(f"{self.base}/legend", len(self.colours) + 1, "methods",
                                                             self.legend_columns)]
-        if bodies:
-            side.append(rrb.Horizontal(*bodies) if len(bodies) <= 2 else rrb.Grid(*bodies, grid_columns=2))
+        if bodies:  # two side by side; a third (the hand paths) below them, full width
+            side.append(rrb.Horizontal(*bodies) if len(bodies) <= 2 else
+                        rrb.Vertical(rrb.Horizontal(*bodies[:2]), rrb.Horizontal(*bodies[2:])))
         if self.residuals:
             side.append(rrb.TextDocumentView(origin=f"{self.base}/constraints", name="constraints"))
         shares = [1, 3, 2][: len(side)] if bodies else [1, 3][: len(side)]
         return rrb.Horizontal(curves, rrb.Vertical(*side, row_shares=shares), column_shares=[3, 2],
                               name=self.plan_id)
+
+
+def comparison_plans(result: PlanResult, kernels: ClassKernels | None = None,
+                     demonstrations: Sequence[FloatArray] | None = None, *, seed: int = 0) -> dict[str, FloatArray]:
+    """The baselines a plan is shown beside (:data:`COMPARED`), each (n_frames, n_dof), rad, on the plan's frames.
+
+    - ``quintic``: minimum-jerk segments through the plan's position constraints (:func:`baseline`);
+    - ``promp``: the ProMP peer conditioned on the same poses, imitated from ``demonstrations`` (trials, each
+      (n_frames_i, n_dof)), else from :data:`PROMP_SAMPLES` motions drawn uniformly in the class's score region
+      (a kernel set holds no trials); left out without the optional ``movement_primitives``;
+    - ``mean``: the class mean motion (all scores zero), from ``kernels``.
+
+    quintic and ProMP need full poses at the first and last frames (:func:`plan_knots`); a plan without them
+    gets only the mean.
+    """
+    n = result.trajectory.shape[0]
+    out: dict[str, FloatArray] = {}
+    knots = plan_knots(result)
+    if knots is not None:
+        frames, poses = knots
+        out["quintic"] = baseline("quintic", frames, poses, n)
+        demos = list(demonstrations) if demonstrations is not None else (
+            list(_score_region_samples(kernels, n, seed)) if kernels is not None else [])
+        if len(demos) >= 2 and promp_available():
+            peer = ProMPPeer(demos, EvaluationConfig.promp_weights, n)
+            out["promp"] = peer.plan([f / (n - 1) for f in frames], poses, n)
+    if kernels is not None:
+        out["mean"] = kernels.mean_trajectory(np.linspace(0.0, 1.0, n))
+    return out
+
+
+def plan_knots(result: PlanResult) -> tuple[list[int], FloatArray] | None:
+    """(frames, poses (n_knots, n_dof), rad) of the plan's position constraints that pin every DOF on a whole
+    frame, in frame order; None unless the first and the last frame are among them."""
+    names = list(result.dof_names)
+    n = result.trajectory.shape[0]
+    by_frame: dict[int, dict[str, float]] = {}
+    for r in result.residuals:
+        if r.kind == "position" and float(r.frame).is_integer():
+            by_frame.setdefault(int(r.frame), {})[r.joint] = r.target
+    frames = sorted(f for f, pose in by_frame.items() if names and all(d in pose for d in names))
+    if not frames or frames[0] != 0 or frames[-1] != n - 1:
+        return None
+    return frames, np.array([[by_frame[f][d] for d in names] for f in frames])
+
+
+def _score_region_samples(kernels: ClassKernels, n_frames: int, seed: int) -> FloatArray:
+    """:data:`PROMP_SAMPLES` motions with scores uniform in the class's score box, (n, n_frames, n_dof), rad."""
+    rng = np.random.default_rng(seed)
+    scores = rng.uniform(kernels.score_min, kernels.score_max, size=(PROMP_SAMPLES, *kernels.score_min.shape))
+    return kernels.trajectories(scores, np.linspace(0.0, 1.0, n_frames))
+
+
+def reference_on(trial: Trial, n_frames: int, frame_rate: float) -> Trial:
+    """The recorded trial resampled to a plan's ``n_frames`` (its skeleton's channels too), so the recorded
+    motion, its skeleton and hand path line up frame by frame with the plan's."""
+    if trial.n_frames == n_frames:
+        return trial
+    found = skeleton_of(trial)
+    meta: dict[str, object] = {} if found is None else {"bvh": resample_motion(found[0], n_frames)}
+    return trial.with_data(resample(trial.data, n_frames), frame_rate, **meta)
+
+
+def plan_comparison(result: PlanResult, plan_id: str, *, kernels: ClassKernels | None = None,
+                    trial: Trial | None = None, demonstrations: Sequence[FloatArray] | None = None,
+                    method: str = "plan") -> PlanLayout:
+    """One plan's layout beside its baselines (:func:`comparison_plans`) and, with a recorded ``trial`` of its
+    DOF, the recorded motion (resampled to the plan's frames: ``real``), the skeleton and the hand paths."""
+    n = result.trajectory.shape[0]
+    plans: dict[str, PlanResult | FloatArray] = {method: result}
+    plans |= comparison_plans(result, kernels, demonstrations)
+    reference = None
+    if trial is not None and trial.n_dof == result.trajectory.shape[1]:
+        trial = reference_on(trial, n, result.frame_rate)
+        reference = trial.data
+    elif trial is not None:
+        trial = None
+    hands: dict[str, FloatArray] = {}
+    if trial is not None:
+        found = {m: hand_positions(trial, p.trajectory if isinstance(p, PlanResult) else p) for m, p in plans.items()}
+        hands = {REAL: h} if (h := hand_positions(trial)) is not None else {}
+        hands |= {m: x for m, x in found.items() if x is not None}
+    return PlanLayout.of(plans, plan_id, reference, result.frame_rate, result.dof_names or None, None, hands or None,
+                         trial)
 
 
 def record_evaluation_trial(trial_evaluation: TrialEvaluation, trial: Trial, path: str | Path | None = None, *,
@@ -240,10 +342,7 @@ def record_evaluation_trial(trial_evaluation: TrialEvaluation, trial: Trial, pat
     The constraint table is the trial's reach task (start, via, end poses) as met by the first method; the hand
     paths, the skeleton and NAO's retargeted arm go through the trial's own skeleton (none without one).
     """
-    layout = evaluation_layout(trial_evaluation, trial)
-    stream, target = open_stream(layout.blueprint(), "record_plans", path, rec, PLAN_APPLICATION_ID)
-    layout.log(stream)
-    return close_stream(stream, target)
+    return record_layout(evaluation_layout(trial_evaluation, trial), path, rec)
 
 
 def evaluation_layout(trial_evaluation: TrialEvaluation, trial: Trial) -> PlanLayout:
@@ -265,33 +364,85 @@ def plans_blueprint(layouts: Sequence[PlanLayout]) -> rrb.Blueprint:
     if len(layouts) == 1:
         return layouts[0].blueprint()
     tabs = [rrb.Tabs(*(layout.container() for layout in layouts))]
-    return rrb.Blueprint(*tabs, rrb.TimePanel(timeline=FRAME, state="collapsed"), rrb.SelectionPanel(state="collapsed"),
-                         rrb.BlueprintPanel(state="collapsed"), collapse_panels=False)
+    return rrb.Blueprint(*tabs, *_panels(layouts[0].timeline), collapse_panels=False)
 
 
 def record_nao_task(tasks: Mapping[str, NaoTaskResult], path: str | Path | None = None, *,
-                    rec: rr.RecordingStream | None = None, plan_id: str = "nao_task") -> Path | None:
-    """The thesis's NAO task (table 6.1) planned with each objective: joint angles, velocities, the targets,
-    and NAO's arm moving with each plan side by side (``/plan/{plan_id}``)."""
+                    rec: rr.RecordingStream | None = None, plan_id: str = "nao_task",
+                    kernels: ClassKernels | None = None,
+                    demonstrations: Sequence[FloatArray] | None = None) -> Path | None:
+    """The thesis's NAO task (table 6.1) planned with each objective beside the baselines of the first
+    (:func:`comparison_plans` of ``kernels``, the NAO-joint kernels, and ``demonstrations``): joint angles,
+    velocities, the targets, and NAO's arm moving with the plans side by side (``/plan/{plan_id}``)."""
     if not tasks:
         raise InputError("record_nao_task needs at least one planned task", field="tasks")
-    plans = {objective: task.plan for objective, task in tasks.items()}
+    plans: dict[str, PlanResult | FloatArray] = {objective: task.plan for objective, task in tasks.items()}
+    first = next(iter(tasks.values())).plan
+    plans |= comparison_plans(first, kernels, demonstrations)
     return record_plans(plans, plan_id=plan_id, path=path, rec=rec)
 
 
-def plan_recording_bytes(result: PlanResult, plan_id: str, trial: Trial | None = None) -> bytes:
-    """One plan's recording (:func:`record_plans`) as the bytes of a finished ``.rrd`` file."""
-    return recording_bytes(lambda path: record_plans({"plan": result}, plan_id=plan_id, path=path, trial=trial))
+def plan_recording_bytes(result: PlanResult, plan_id: str, trial: Trial | None = None,
+                         kernels: ClassKernels | None = None) -> bytes:
+    """One plan's recording beside its baselines (:func:`plan_comparison`) as the bytes of a finished ``.rrd``."""
+    layout = plan_comparison(result, plan_id, kernels=kernels, trial=trial)
+    return recording_bytes(lambda path: record_layout(layout, path))
 
 
-def log_plan(stream: rr.RecordingStream, result: PlanResult, plan_id: str, *, make_active: bool = True) -> None:
-    """One plan into an open stream (the service's live recording), with its layout as the active blueprint."""
-    layout = PlanLayout.of({"plan": result}, plan_id, None, None, None, None, None, None)
+def record_layout(layout: PlanLayout, path: str | Path | None = None, rec: rr.RecordingStream | None = None
+                  ) -> Path | None:
+    """Write a plan layout (its blueprint as the default) to ``path`` (closed at the end) or into ``rec``."""
+    stream, target = open_stream(layout.blueprint(), "record_plans", path, rec, PLAN_APPLICATION_ID)
     layout.log(stream)
-    stream.send_blueprint(layout.blueprint(), make_active=make_active, make_default=False)
+    return close_stream(stream, target)
+
+
+LIVE_PLANS_KEPT = 5
+LIVE_LOG = "/plans"  # TextLog on timeline ``plan``: one line per live plan (its title and how it was solved)
+
+
+class LivePlanHistory:
+    """The service's live plans: each under its own entity ``/plan/{title}``, titled by number, kernel set,
+    version, class and the time (UTC) it was made; the live layout keeps the last ``keep`` as tabs (newest first
+    and active) above the log of every plan on the ``plan`` timeline. Not thread-safe: the live stream's lock
+    (``LiveRecording.log``) serialises calls."""
+
+    def __init__(self, keep: int = LIVE_PLANS_KEPT) -> None:
+        self.layouts: deque[PlanLayout] = deque(maxlen=keep)
+        self.count = 0
+
+    def log(self, stream: rr.RecordingStream, result: PlanResult, plan_id: str,
+            kernels: ClassKernels | None = None, at: datetime | None = None) -> PlanLayout:
+        """Log one plan (``plan_id``: ``name@version/class``) beside its baselines and show it first."""
+        self.count += 1
+        when = (at or datetime.now(UTC)).strftime("%H:%M:%S UTC")
+        title = f"#{self.count} {plan_id} {when}"
+        layout = plan_comparison(result, title, kernels=kernels)
+        layout.log(stream)
+        line = (f"{title}: {result.n_frames} frames at {result.frame_rate:g} Hz, objective {result.objective}, "
+                f"{result.method} in {1e3 * result.solve_time_s:.2f} ms, max residual {result.max_residual:.1e}")
+        stream.send_columns(LIVE_LOG, indexes=[rr.TimeColumn("plan", sequence=[self.count])],
+                            columns=rr.TextLog.columns(text=[line], level=[rr.TextLogLevel.INFO]))
+        self.layouts.appendleft(layout)
+        stream.send_blueprint(self.blueprint(), make_active=True, make_default=True)
+        return layout
+
+    def blueprint(self) -> rrb.Blueprint:
+        """The last plans as tabs (newest first, active) over the plan log."""
+        tabs = rrb.Tabs(*(layout.container() for layout in self.layouts), active_tab=0)
+        log = rrb.TextLogView(origin=LIVE_LOG, name=f"every live plan (timeline 'plan'; last {self.layouts.maxlen} "
+                                                    "as tabs above)")
+        return rrb.Blueprint(rrb.Vertical(tabs, log, row_shares=[8, 1]), *_panels(self.layouts[0].timeline),
+                             collapse_panels=False)
 
 
 # ----------------------------------------------------------------------------------------------- helpers
+
+
+def _panels(timeline: str) -> tuple[rrb.TimePanel, rrb.SelectionPanel, rrb.BlueprintPanel]:
+    """The panels of every plan layout: the time panel on ``timeline``, all collapsed (the views get the room)."""
+    return (rrb.TimePanel(timeline=timeline, state="collapsed"), rrb.SelectionPanel(state="collapsed"),
+            rrb.BlueprintPanel(state="collapsed"))
 
 
 def _velocity_of(plan: PlanResult | FloatArray | None, trajectory: FloatArray, frame_rate: float | None) -> FloatArray:

@@ -7,6 +7,7 @@ the last) and ``t`` (seconds from the first frame, when the frame rate is known)
 
 from __future__ import annotations
 
+import itertools
 import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -30,12 +31,29 @@ Colour = tuple[int, int, int]
 PALETTE: tuple[Colour, ...] = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40), (148, 103, 189),
                                (140, 86, 75), (227, 119, 194), (188, 189, 34), (23, 190, 207), (127, 127, 127))
 GREY: Colour = (128, 128, 128)  # readable on the viewer's light and dark themes
+BLACK: Colour = (0, 0, 0)  # the recorded motion: thick black on the viewer's (light) plot background
+# One colour per method, the same in every recording (evaluation, CLI and demo plans, live plans); the recorded
+# motion is thick black. Chosen apart in hue and dark enough on white (no olive, no light grey).
+METHOD_COLOURS: dict[str, Colour] = {
+    "plan": (31, 119, 180), "optimal": (31, 119, 180), "map": (255, 127, 14), "mix": (44, 160, 44),
+    "warp": (148, 103, 189), "warp_timed": (0, 139, 139), "quintic": (214, 39, 40), "cubic": (227, 119, 194),
+    "linear": (140, 86, 75), "mean": (110, 110, 110), "promp": (200, 150, 0), "velocity": (31, 119, 180),
+    "real": BLACK}
+REAL_WIDTH, PLAN_WIDTH, OTHER_WIDTH = 4.0, 3.0, 1.5  # px: recorded, the plan shown first, the rest
 LEGEND_STEP_X, LEGEND_STEP_Y = 2.0, 1.0  # legend entries apart, in the legend view's units
-BAR_STEP = 1.5  # bar centres apart, in bar widths (1.0): room for the labels under them
+BAR_STEP = 2.5  # bar centres apart, in bar widths (1.0): room for the labels beside them
 
 
 def colour(index: int) -> Colour:
     return PALETTE[index % len(PALETTE)]
+
+
+def method_colours(methods: Sequence[str]) -> dict[str, Colour]:
+    """Each method's colour (:data:`METHOD_COLOURS`); methods without one take palette hues no listed method
+    among ``methods`` uses."""
+    taken = {METHOD_COLOURS[m] for m in methods if m in METHOD_COLOURS}
+    spare = itertools.cycle([c for c in PALETTE[:9] if c not in taken] or PALETTE[:9])
+    return {m: METHOD_COLOURS[m] if m in METHOD_COLOURS else next(spare) for m in methods}
 
 
 def make_recording(application_id: str, recording_id: str | None = None) -> rr.RecordingStream:
@@ -180,15 +198,16 @@ def legend_view(entity: str, n: int, name: str = "legend", columns: int = 1) -> 
     """The 2D view framing :func:`log_legend`'s grid (labels are centred under their dots)."""
     rows = -(-n // columns)
     return rrb.Spatial2DView(origin=entity, name=name, visual_bounds=rrb.VisualBounds2D(
-        x_range=[-LEGEND_STEP_X / 2, LEGEND_STEP_X * (columns - 0.5)],
+        x_range=[-LEGEND_STEP_X * 0.6, LEGEND_STEP_X * (columns - 0.4)],
         y_range=[-0.4 * LEGEND_STEP_Y, LEGEND_STEP_Y * (rows - 0.2)]))
 
 
 def log_labelled_bars(rec: rr.RecordingStream, entity: str, values: FloatArray, labels: Sequence[str],
                       value_format: str = "{:.3f}", colours: Sequence[Colour] | None = None) -> None:
     """A bar chart whose bars carry category names (``rr.BarChart`` has a numeric axis only): boxes in a 2D
-    view, up for positive values, each labelled ``name: value``. Also logs ``rr.BarChart`` (the values) on
-    ``{entity}/values`` for readers of the file."""
+    view, up for positive values, each labelled ``name: value``, filled (``{entity}/fill``: one thick line per
+    bar) above a zero line (``{entity}/zero``). Also logs ``rr.BarChart`` (the values) on ``{entity}/values``
+    for readers of the file."""
     values = np.asarray(values, dtype=np.float64)
     n = values.size
     scale = 0.6 * n * BAR_STEP / max(float(np.abs(values).max()), 1e-12)  # about as tall as 0.6 x its width
@@ -196,8 +215,14 @@ def log_labelled_bars(rec: rr.RecordingStream, entity: str, values: FloatArray, 
     centres = np.column_stack([BAR_STEP * np.arange(n, dtype=np.float64), -heights / 2])  # 2D views point y down
     half = np.column_stack([np.full(n, 0.5), np.maximum(np.abs(heights) / 2, 1e-3)])
     text = [f"{lab.replace('_', ' ')}: {value_format.format(v)}" for lab, v in zip(labels, values, strict=True)]
-    rec.log(entity, rr.Boxes2D(centers=centres, half_sizes=half, colors=list(colours or [colour(0)] * n), labels=text,
-                               show_labels=True), static=True)
+    tints = list(colours or [colour(0)] * n)
+    rec.log(entity, rr.Boxes2D(centers=centres, half_sizes=half, colors=tints, labels=text, show_labels=True),
+            static=True)
+    x = BAR_STEP * np.arange(n, dtype=np.float64)
+    rec.log(f"{entity}/fill", rr.LineStrips2D([[[xi, 0.0], [xi, -hi]] for xi, hi in zip(x, heights, strict=True)],
+                                              radii=0.5, colors=tints), static=True)
+    rec.log(f"{entity}/zero", rr.LineStrips2D([[[-0.8, 0.0], [BAR_STEP * (n - 1) + 0.8, 0.0]]], radii=0.04,
+                                              colors=[BLACK]), static=True)
     rec.log(f"{entity}/values", rr.BarChart(values), static=True)
 
 
@@ -206,6 +231,8 @@ def bars_view(entity: str, n: int, values: FloatArray, name: str) -> rrb.Spatial
     values = np.asarray(values, dtype=np.float64)
     scale = 0.6 * n * BAR_STEP / max(float(np.abs(values).max()), 1e-12)
     top, bottom = float(-max(values.max(), 0.0) * scale), float(-min(values.min(), 0.0) * scale)
-    pad = 0.2 * n * BAR_STEP
-    bounds = rrb.VisualBounds2D(x_range=[-0.8, BAR_STEP * (n - 1) + 0.8], y_range=[top - 0.5 * pad, bottom + pad])
-    return rrb.Spatial2DView(origin=entity, contents=["$origin"], name=name, visual_bounds=bounds)
+    pad = 0.2 * n * BAR_STEP  # room for the labels, most of it below (labels sit under their boxes)
+    bounds = rrb.VisualBounds2D(x_range=[-0.8 * BAR_STEP, BAR_STEP * (n - 0.2)], y_range=[top - 0.5 * pad,
+                                                                                          bottom + 1.2 * pad])
+    return rrb.Spatial2DView(origin=entity, contents=["$origin", "$origin/fill", "$origin/zero"], name=name,
+                             visual_bounds=bounds)

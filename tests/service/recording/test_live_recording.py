@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -86,7 +87,22 @@ def test_analysis_streamed_with_rerun_url_arrives_at_the_viewer(data_root: Path,
     np.testing.assert_allclose(frame_series(store, entity)[:, 0], mean, rtol=0, atol=1e-9)
 
 
-def test_a_recorded_plan_made_through_the_service_arrives_on_its_live_stream(
+def live_plan_entities(store: ChunkStore) -> list[str]:
+    """The live plans' entity roots (``/plan/<title>``) in the order of their numbers."""
+    roots = {p.removesuffix("/legend") for p in store.schema().entity_paths()
+             if p.startswith("/plan/") and p.endswith("/legend")}  # every plan has one legend
+    return sorted(roots, key=lambda r: int(re.search(r"#(\d+)", r).group(1)))  # type: ignore[union-attr]
+
+
+def plans_logged(saved: Path, n: int) -> ChunkStore | None:
+    store = entity_arrived(saved, "/plans")
+    if store is None:
+        return None
+    rows = store.reader(index="plan", contents="/plans").to_pandas()
+    return store if len(rows) >= n and len(live_plan_entities(store)) >= n else None
+
+
+def test_recorded_plans_made_through_the_service_arrive_on_its_live_stream_titled_with_baselines_and_a_history(
         served_kernel_set: ServiceProcess, data_root: Path, tmp_path: Path) -> None:
     from fpca.datasets.bandai import load_bandai
 
@@ -99,20 +115,33 @@ def test_a_recorded_plan_made_through_the_service_arrives_on_its_live_stream(
             "constraints": [{"kind": "position", "frame": f, "values": trial[f].tolist(), "name": name}
                             for f, name in zip(frames, ("start", "top", "end"), strict=True)]}
     with receiver([svc.live_url, "--bind", "127.0.0.1", "--port", str(free_port())], saved, tmp_path):
-        r = httpx.post(f"{svc.base_url}/v1/kernel-sets/default/versions/latest/plan", json=task, timeout=120)
-        assert r.status_code == 200, r.text
-        plan = r.json()
-        assert plan["recording"].startswith("/v1/recordings/")  # the stored blob stays
-        base = "/plan/" + rr.escape_entity_path_part("#1 default@1/normal")  # the service's first live plan
-        dof = plan["dof_names"]
-        store = wait_until(lambda: entity_arrived(saved, f"{base}/velocity/{dof[-1]}/plan"), 60,
-                           message="the plan arrives on the live stream")
+        plans = []
+        for _ in range(3):
+            r = httpx.post(f"{svc.base_url}/v1/kernel-sets/default/versions/latest/plan", json=task, timeout=120)
+            assert r.status_code == 200, r.text
+            plans.append(r.json())
+            assert plans[-1]["recording"].startswith("/v1/recordings/")  # the stored blob stays
+        store = wait_until(lambda: plans_logged(saved, 3), 60, message="three plans arrive on the live stream")
+    roots = live_plan_entities(store)
+    assert len(roots) == 3, "each plan keeps its own entity: a history, not a replacement"
+    titles = [rr.escape_entity_path_part(f"#{i} default@1/normal") for i in (1, 2, 3)]
+    for root, title in zip(roots, titles, strict=True):  # numbered, kernel set @ version / class, then the time
+        assert root.startswith(f"/plan/{title}\\ ") and root.endswith("\\ UTC")
+    log = store.reader(index="plan", contents="/plans").to_pandas().sort_values("plan")
+    assert log["plan"].tolist() == [1, 2, 3]
+    texts = [v[0] for v in log["/plans:TextLog:text"]]
+    assert all(t.startswith(f"#{i} default@1/normal ") for i, t in zip((1, 2, 3), texts, strict=True))
+    base, plan, dof = roots[-1], plans[-1], plans[-1]["dof_names"]
     trajectory, velocities = np.array(plan["trajectory"]), np.array(plan["velocities"])
     for j, name in enumerate(dof):
         np.testing.assert_allclose(frame_series(store, f"{base}/position/{name}/plan")[:, 0], trajectory[:, j],
                                    rtol=0, atol=1e-9)
         np.testing.assert_allclose(frame_series(store, f"{base}/velocity/{name}/plan")[:, 0], velocities[:, j],
                                    rtol=0, atol=1e-9)
+        for method in ("quintic", "promp", "mean"):  # the plan beside its baselines
+            assert frame_series(store, f"{base}/position/{name}/{method}").shape == (n, 1)
+    quintic = frame_series(store, f"{base}/position/{dof[0]}/quintic")[:, 0]
+    np.testing.assert_allclose(quintic[list(frames)], trial[list(frames), 0], rtol=0, atol=1e-9)
 
 
 def test_rerun_option_takes_a_file_or_a_live_viewer_url() -> None:

@@ -13,6 +13,7 @@ import datafusion  # noqa: F401,E402  (rerun-sdk[catalog]: RrdReader reads the .
 import numpy as np
 import pytest
 import rerun as rr  # noqa: E402
+import rerun.blueprint as rrb  # noqa: E402
 from rerun.chunk import ChunkStore, RrdReader  # noqa: E402
 
 from fpca.analysis import AnalysisConfig, AnalysisReport, analyze, preprocess  # noqa: E402
@@ -20,7 +21,7 @@ from fpca.datasets.bandai import load_bandai  # noqa: E402
 from fpca.errors import InputError  # noqa: E402
 from fpca.kernel_set import KernelSet  # noqa: E402
 from fpca.motion import MotionSet  # noqa: E402
-from service.recording import make_recording, record_analysis  # noqa: E402
+from service.recording import analysis_blueprint, make_recording, record_analysis  # noqa: E402
 
 RERUN_CLI = Path(sys.executable).parent / "rerun"  # the console script next to this interpreter
 CONFIG = AnalysisConfig(repetitions=3)
@@ -284,3 +285,75 @@ def test_make_recording_is_not_the_global_stream() -> None:
     rec = make_recording("fpca-test", "rid-1")
     assert rec.get_recording_id() == "rid-1"
     assert rr.get_global_data_recording() is not rec
+
+
+def rgba(colour: tuple[int, int, int]) -> int:
+    """A colour as the viewer stores it (0xRRGGBBAA, opaque)."""
+    r, g, b = colour
+    return (r << 24) | (g << 16) | (b << 8) | 0xFF
+
+
+def views_of(part: Any) -> list[Any]:
+    """Every view under a blueprint container (depth first)."""
+    if isinstance(part, rrb.Container):
+        return [v for c in part.contents for v in views_of(c)]
+    assert isinstance(part, rrb.View)
+    return [part]
+
+
+def test_every_colour_coded_view_has_its_key_in_the_same_tab(
+        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
+    from service.recording.analysis import FPCA_KEY, GROUP_PALETTE, MEAN_COLOUR, MINUS_COLOUR, PLUS_COLOUR
+    from service.recording.stream import PALETTE
+
+    report, prepared, raw = analysed
+    assert static_column(store, "/analysis/fpca/legend", "Points2D:labels") == list(FPCA_KEY)
+    assert static_column(store, "/analysis/fpca/legend", "Points2D:colors") == [
+        rgba(c) for c in (MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR)]
+    key = static_column(store, "/analysis/kernels/legend", "Points2D:labels")
+    assert key[0] == f"recorded trial {report.kernels.trial_names_[0]}" and key[-1] == f"{CONFIG.n_harmonics} fPCs"
+    classes = list(dict.fromkeys(report.kernels.labels_))
+    assert static_column(store, "/analysis/clusters/legend/classes", "Points2D:labels") == classes
+    assert report.hierarchy is not None
+    groups = static_column(store, "/analysis/clusters/legend/groups", "Points2D:colors")
+    assert len(groups) == max(report.hierarchy.ks)
+    group_colours = {rgba(c) for c in GROUP_PALETTE}
+    class_colours = {rgba(c) for c in PALETTE}
+    assert set(groups) <= group_colours and not set(groups) & class_colours  # groups never look like classes
+    root: Any = analysis_blueprint(report, prepared, raw).root_container
+    for tab in root.contents:
+        origins = [str(v.origin) for v in views_of(tab)]
+        coloured = [o for o in origins if o.startswith(("/analysis/data/", "/analysis/fpca/", "/analysis/kernels/",
+                                                        "/analysis/clusters/"))]
+        assert origins, f"tab {tab.name!r} shows nothing"
+        if coloured:
+            assert any("legend" in o for o in origins), f"tab {tab.name!r} has colours without a key"
+
+
+def test_kmeans_on_the_k_timeline_is_in_the_layout_and_the_stages_are_named_per_class(
+        analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
+    report, prepared, raw = analysed
+    root: Any = analysis_blueprint(report, prepared, raw).root_container
+    assert "/analysis/clusters/kmeans" in {str(v.origin) for v in views_of(root)}
+    data = next(t for t in root.contents if t.name == "data")
+    per_class = data.contents[0]
+    assert [str(c.name) for c in per_class.contents] == list(prepared.classes)  # one sub-tab per class
+    for tab in per_class.contents:
+        names = [str(v.name) for v in views_of(tab)]
+        assert names == [f"{tab.name}: {s}, rad over s" for s in
+                         ("raw (as recorded)", "segmented (the movement)", "length-normalised")]
+    assert str(analysis_blueprint(report, prepared, raw).time_panel.timeline) == "t"  # x axes in seconds
+    on_k = analysis_blueprint(report, prepared, raw, active_tab="clusters", timeline="k")
+    assert str(on_k.time_panel.timeline) == "k"
+
+
+def test_unseen_class_matrices_say_why_their_diagonal_is_empty(
+        store: ChunkStore, analysed: tuple[AnalysisReport, MotionSet, MotionSet]) -> None:
+    from service.recording.analysis import protocol_entity
+
+    report = analysed[0]
+    for features, results in report.recognition.items():
+        for r in results:
+            text = static_column(store, protocol_entity(features, r.protocol), "TextDocument:text")[0]
+            assert ("diagonal is empty by construction" in text) == (r.protocol == "unseen_class")
+            assert all(str(c) in text for c in r.classes)  # full class names

@@ -314,3 +314,52 @@ def test_the_nao_camera_looks_at_the_middle_of_the_row_from_far_enough_to_see_ev
     distance = float(np.linalg.norm(position - target))
     assert distance * np.tan(np.radians(30)) >= row / 2 + 300.0
     assert position[0] > 0 and position[2] > target[2]  # in front of the robots and above them
+
+
+def test_cli_plan_with_a_reference_records_the_plan_beside_its_baselines_and_the_recorded_motion(
+        split: tuple[MotionSet, MotionSet], data_root: Path, tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from fpca.kernel_set import KernelSet
+    from fpca.planning.baselines import baseline
+    from tests.service.recording.test_recording import rgba
+    from tests.support.paths import PROJECT_ROOT
+
+    train, test = split
+    trial = test[0]
+    n = int(np.median([t.n_frames for t in train]))
+    ks_dir = KernelSet.from_estimator(MotionKernels(n_harmonics=20, n_basis=30, n_frames=n)
+                                      .fit(length_normalise(train, n))).save(tmp_path / "ks")
+    task = reach_task(trial)
+    start, via, end = (",".join(repr(float(v)) for v in pose) for pose in task.poses)
+    bvh = next(data_root.rglob(f"{trial.name}.bvh*"))
+    rrd = tmp_path / "plan.rrd"
+    done = subprocess.run([sys.executable, "-m", "service.cli", "plan", str(ks_dir), "--class", STYLE,
+                           "--n-frames", str(trial.n_frames), "--frame-rate", str(trial.frame_rate),
+                           f"--start={start}", f"--via={task.frames[1]}:{via}", f"--end={end}", "--zero-velocity",
+                           "--reference", str(bvh), "--rerun", str(rrd), "--json"],
+                          cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr
+    store = RrdReader(rrd).store().stream().collect()
+    base = f"/plan/{STYLE}"
+    names = trial.dof_names
+    np.testing.assert_allclose(dof_series(store, base, "position", "real", names), trial.data, rtol=0, atol=1e-6)
+    quintic = baseline("quintic", list(task.frames), task.poses, trial.n_frames)
+    np.testing.assert_allclose(dof_series(store, base, "position", "quintic", names), quintic, rtol=0, atol=1e-9)
+    mean = KernelSet.load(ks_dir)[STYLE].mean_trajectory(np.linspace(0.0, 1.0, trial.n_frames))
+    np.testing.assert_allclose(dof_series(store, base, "position", "mean", names), mean, rtol=0, atol=1e-9)
+    promp = dof_series(store, base, "position", "promp", names)  # conditioned on the task's poses
+    np.testing.assert_allclose(promp[list(task.frames)], task.poses, rtol=0, atol=1e-3)
+    real_hand = hand_positions(trial)
+    assert real_hand is not None
+    np.testing.assert_allclose(strip_points(store, f"{base}/hand/real"), real_hand, rtol=0, atol=1e-4)
+    for method in ("plan", "quintic", "promp", "mean"):
+        assert strip_points(store, f"{base}/hand/{method}").shape == (trial.n_frames, 3)
+    paths = store.schema().entity_paths()
+    assert f"{base}/skeleton/real/bones" in paths and f"{base}/skeleton/plan/bones" in paths
+    labels = static_column(store, f"{base}/legend", "Points2D:labels")
+    colours = dict(zip(labels, static_column(store, f"{base}/legend", "Points2D:colors"), strict=True))
+    assert colours["real"] == rgba((0, 0, 0))  # the recorded motion: black
+    methods = [m for m in labels if m != "constraint target"]
+    assert len({colours[m] for m in methods}) == len(methods)  # every method its own colour
