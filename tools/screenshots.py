@@ -51,6 +51,7 @@ THUMBNAIL = (160, 100)  # (width, height) of the grey thumbnails captures are co
 # welcome-page capture, 8-27 for captures of recordings (measured on the 9 README screenshots, 2026-12-22).
 WELCOME_DISTANCE = 3.0
 LOADING_INK = 0.02  # the loading screen: under 2 % of the thumbnail darker than light grey (logo and one line)
+# and no top bar (empty plots of a loaded recording are as pale, but the top bar is there)
 
 
 class CaptureError(RuntimeError):
@@ -189,8 +190,9 @@ def capture_problem(png: Path) -> str | None:
         return f"{png} shows Rerun's welcome page, not the recording (grey distance {distance:.1f} < " \
                f"{WELCOME_DISTANCE} to {SIGNATURES / 'welcome.png'})"
     ink = float(np.mean(grey < 200))
-    if ink < LOADING_INK:
-        return f"{png} shows the viewer's loading screen (only {100 * ink:.1f} % of the page drawn)"
+    top_left = grey[:3, :8]  # where the viewer's top bar has its logo; blank on the loading screen
+    if ink < LOADING_INK and float(top_left.min()) > 200:
+        return f"{png} shows the viewer's loading screen (only {100 * ink:.1f} % of the page drawn, no top bar)"
     return None
 
 
@@ -346,10 +348,17 @@ def shoot_all(args: argparse.Namespace) -> int:
         files = record_everything(work, args.styles, args.repetitions, plans=not only_analysis)
     shots = {name: [files[name.split(":")[0]], rbl] for name, rbl in files.items() if ":" in name}
     shots |= {name: [files[name]] for name in ("evaluation", "plan", "cli_plan", "nao", "live") if name in files}
+    failed = []
     for name, inputs in shots.items():
         if args.only and name not in args.only:
             continue
-        shoot(inputs, out / f"rerun_{name.replace(':', '_').replace(' ', '_')}.png")
+        try:
+            shoot(inputs, out / f"rerun_{name.replace(':', '_').replace(' ', '_')}.png")
+        except CaptureError as exc:  # the other views are still worth shooting; the run fails at the end
+            print(f"error: {exc}", file=sys.stderr, flush=True)
+            failed.append(name)
+    if failed:
+        raise CaptureError(f"{len(failed)} view(s) never showed the recording: {', '.join(failed)}")
     return 0
 
 

@@ -45,6 +45,7 @@ from fpca.robot import NAO_JOINT_NAMES
 from service.recording.body import log_nao_bodies, log_trial_bodies, nao_eye, skeleton_of
 from service.recording.stream import (
     BLACK,
+    FRAME,
     OTHER_WIDTH,
     PHASE,
     PLAN_WIDTH,
@@ -398,7 +399,8 @@ def record_layout(layout: PlanLayout, path: str | Path | None = None, rec: rr.Re
 
 
 LIVE_PLANS_KEPT = 5
-LIVE_LOG = "/plans"  # TextLog on timeline ``plan``: one line per live plan (its title and how it was solved)
+LIVE_LOG = "/plans"  # TextLog on timeline ``plan``: one line per live plan (its title and how it was solved); also
+# at the start of ``t``, ``phase`` and ``frame``, so the whole history shows whichever timeline the plots are on
 
 
 class LivePlanHistory:
@@ -421,7 +423,9 @@ class LivePlanHistory:
         layout.log(stream)
         line = (f"{title}: {result.n_frames} frames at {result.frame_rate:g} Hz, objective {result.objective}, "
                 f"{result.method} in {1e3 * result.solve_time_s:.2f} ms, max residual {result.max_residual:.1e}")
-        stream.send_columns(LIVE_LOG, indexes=[rr.TimeColumn("plan", sequence=[self.count])],
+        at_start = [rr.TimeColumn(TIME, duration=[0.0]), rr.TimeColumn(PHASE, duration=[0.0]),
+                    rr.TimeColumn(FRAME, sequence=[0])]
+        stream.send_columns(LIVE_LOG, indexes=[rr.TimeColumn("plan", sequence=[self.count]), *at_start],
                             columns=rr.TextLog.columns(text=[line], level=[rr.TextLogLevel.INFO]))
         self.layouts.appendleft(layout)
         stream.send_blueprint(self.blueprint(), make_active=True, make_default=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import datafusion  # noqa: F401,E402  (rerun-sdk[catalog]: RrdReader reads the .rrd back)
 import numpy as np
@@ -363,3 +364,41 @@ def test_cli_plan_with_a_reference_records_the_plan_beside_its_baselines_and_the
     assert colours["real"] == rgba((0, 0, 0))  # the recorded motion: black
     methods = [m for m in labels if m != "constraint target"]
     assert len({colours[m] for m in methods}) == len(methods)  # every method its own colour
+
+
+def test_live_plan_history_titles_each_plan_keeps_the_last_ones_as_tabs_and_logs_all_on_every_timeline(
+        split: tuple[MotionSet, MotionSet], tmp_path: Path) -> None:
+    from datetime import UTC, datetime
+
+    from service.recording import LivePlanHistory
+
+    train, test = split
+    trial = test[0]
+    n = int(np.median([t.n_frames for t in train]))
+    kernels = MotionKernels(n_harmonics=20, n_basis=30, n_frames=n).fit(length_normalise(train, n)).classes_[STYLE]
+    result = Planner(kernels).plan(PlanRequest(trial.n_frames, reach_task(trial).constraints,
+                                               frame_rate=trial.frame_rate, score_bounds=False))
+    rec = make_recording("fpca-service", "live-history")
+    rec.set_log_time_enabled(False)
+    rec.save(tmp_path / "live.rrd")
+    history = LivePlanHistory(keep=2)
+    for i in range(3):
+        history.log(rec, result, f"default@1/{STYLE}", kernels, at=datetime(2026, 12, 22, 4, 0, i, tzinfo=UTC))
+    rec.flush()
+    rec.disconnect()
+    titles = [f"#{i} default@1/{STYLE} 04:00:0{i - 1} UTC" for i in (1, 2, 3)]
+    root: Any = history.blueprint().root_container  # the last 2 as tabs, newest first
+    assert [str(c.name) for c in root.contents[0].contents] == titles[:0:-1]
+    store = RrdReader(tmp_path / "live.rrd").store().stream().collect()
+    for title in titles:  # every plan keeps its entities: a history, not a replacement
+        base = "/plan/" + rerun.escape_entity_path_part(title)
+        np.testing.assert_allclose(frame_series(store, f"{base}/position/{trial.dof_names[0]}/plan")[:, 0],
+                                   result.trajectory[:, 0], rtol=0, atol=1e-12)
+        assert frame_series(store, f"{base}/position/{trial.dof_names[0]}/quintic").shape == (trial.n_frames, 1)
+    rows = store.reader(index="plan", contents="/plans").to_pandas().sort_values("plan")
+    texts = [v[0] for v in rows["/plans:TextLog:text"]]
+    assert rows["plan"].tolist() == [1, 2, 3]
+    assert all(t.startswith(f"{title}: ") for t, title in zip(texts, titles, strict=True))
+    for timeline in ("t", "frame"):  # and at the start of the plots' timelines, so it shows whichever is on
+        at = store.reader(index=timeline, contents="/plans").to_pandas()  # one row per time: the newest
+        assert len(at) == 1 and at.iloc[0]["/plans:TextLog:text"][0].startswith(f"{titles[-1]}: ")
