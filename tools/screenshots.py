@@ -315,6 +315,9 @@ def main() -> int:
     p.add_argument("--repetitions", type=int, default=5, help="seen-class recognition splits")
     p.add_argument("--only", nargs="+", help="shoot only these (analysis:data, evaluation, plan, nao, ...)")
     p.add_argument("--reuse", action="store_true", help="shoot the recordings already in --work")
+    p.add_argument("--limit-s", type=float, default=900.0,
+                   help="seconds to wait for each view to show the recording (the analysis needs long on a loaded "
+                        "machine)")
     p.add_argument("--check", nargs="+", type=Path, metavar="PNG",
                    help="only check these captures; exit 2 if any shows the welcome page or loading screen")
     args = p.parse_args()
@@ -353,7 +356,7 @@ def shoot_all(args: argparse.Namespace) -> int:
         if args.only and name not in args.only:
             continue
         try:
-            shoot(inputs, out / f"rerun_{name.replace(':', '_').replace(' ', '_')}.png")
+            shoot(inputs, out / f"rerun_{name.replace(':', '_').replace(' ', '_')}.png", limit_s=args.limit_s)
         except CaptureError as exc:  # the other views are still worth shooting; the run fails at the end
             print(f"error: {exc}", file=sys.stderr, flush=True)
             failed.append(name)
