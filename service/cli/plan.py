@@ -40,7 +40,6 @@ from service.plan_io import write_result
 from service.schemas import MAX_SAMPLES, KernelSetRef, PlanRequestIn, PlanResultOut, SamplesIn
 
 if TYPE_CHECKING:
-    import rerun as rr
 
     from fpca.io.arm import ArmSelection
     from service.recording import RecordingTarget
@@ -219,7 +218,7 @@ def run(opts: PlanOptions) -> int:
     if opts.out is not None:
         write_result(result, document, opts.out, opts.reference, opts.arm)
     if opts.rerun is not None:
-        _record(result, label, opts.rerun, opts.reference, json.loads(document).get("samples"))
+        _record(result, label, ks, opts.rerun, opts.reference, json.loads(document).get("samples"))
     if opts.json:
         print(document.decode())
     else:
@@ -276,27 +275,20 @@ def local_ref(ks: KernelSet, path: Path) -> KernelSetRef:
     return KernelSetRef(name=name or "local", digest=ks.digest, path=str(path))
 
 
-def _record(result: PlanResult, label: str, target: RecordingTarget, reference: Path | None,
+def _record(result: PlanResult, label: str, ks: KernelSet, target: RecordingTarget, reference: Path | None,
             samples: list[Any] | None = None) -> None:
-    """The plan per DOF with its velocities and constraints (and, with a reference BVH, the bodies moving; with
-    samples, their fan around the plan)."""
+    """The plan per DOF with its velocities and constraints beside quintic, ProMP and the class mean (and, with a
+    reference BVH, the recorded motion, its skeleton and the hand paths; with samples, their fan around the plan)."""
     import numpy as np
 
     from fpca.io.arm import read_arm_trial
-    from service.recording import PLAN_APPLICATION_ID
-    from service.recording.plans import PlanLayout
-    from service.recording.samples import log_samples
+    from service.recording import PLAN_APPLICATION_ID, plan_comparison
     from service.recording.stream import record_to
 
     trial = read_arm_trial(str(reference)) if reference is not None and reference.suffix != ".json" else None
-    layout = PlanLayout.of({"plan": result}, label, None, None, None, None, None, trial)
-
-    def write(rec: rr.RecordingStream) -> None:
-        layout.log(rec)
-        if samples is not None:
-            log_samples(rec, layout.base, np.asarray(samples), layout.names, layout.frame_rate)
-
-    record_to(target, PLAN_APPLICATION_ID, layout.blueprint(), write)
+    layout = plan_comparison(result, label, kernels=ks[label], trial=trial,
+                             samples=None if samples is None else np.asarray(samples))
+    record_to(target, PLAN_APPLICATION_ID, layout.blueprint(), layout.log)
     print(f"Rerun recording of the plan sent to {target.describe()}", file=sys.stderr)
 
 

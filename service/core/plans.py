@@ -14,6 +14,7 @@ import orjson
 
 from fpca.cache import DEFAULT_CACHE_BYTES
 from fpca.kernel_set import KernelSet
+from fpca.motion_kernels import ClassKernels
 from fpca.planning import ClassPlanner, PlanRequest, PlanResult
 from fpca.planning.cost import PlanCost, plan_cost
 from fpca.planning.sampling import SampleSet, sample_cost, sample_plan
@@ -29,8 +30,10 @@ PlannerOf = Callable[[KernelSet, str], ClassPlanner]
 
 
 class RecordPlan(Protocol):
-    def __call__(self, result: PlanResult, plan_id: str, samples: SampleSet | None = None) -> str:
-        """Record a plan (and its samples' fan) under its id; returns the URL of its stored recording."""
+    def __call__(self, result: PlanResult, plan_id: str, kernels: ClassKernels | None = None,
+                 samples: SampleSet | None = None) -> str:
+        """Record a plan beside its class's baselines (and its samples' fan) under its id; returns the URL of its
+        stored recording."""
 
 
 ObservePlan = Callable[[float], None]  # told each plan's solve time (seconds; metrics)
@@ -178,7 +181,7 @@ class Plans:
             self.kernel_sets.models.planner(prepared.kernel_set, label), prepared.request, result, prepared.samples)
         recording = None
         if prepared.record and self._record is not None:
-            recording = self._record(result, f"{row.name}@{row.version}/{label}", drawn)
+            recording = self._record(result, f"{row.name}@{row.version}/{label}", prepared.kernel_set[label], drawn)
         return with_samples(plan_document(result, label, ref_of(row), recording), drawn)
 
     def plan(self, name: str, version: str | int | None, body: Document | PlanRequestIn, *,

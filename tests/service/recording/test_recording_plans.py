@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import datafusion  # noqa: F401,E402  (rerun-sdk[catalog]: RrdReader reads the .rrd back)
 import numpy as np
@@ -314,3 +315,90 @@ def test_the_nao_camera_looks_at_the_middle_of_the_row_from_far_enough_to_see_ev
     distance = float(np.linalg.norm(position - target))
     assert distance * np.tan(np.radians(30)) >= row / 2 + 300.0
     assert position[0] > 0 and position[2] > target[2]  # in front of the robots and above them
+
+
+def test_cli_plan_with_a_reference_records_the_plan_beside_its_baselines_and_the_recorded_motion(
+        split: tuple[MotionSet, MotionSet], data_root: Path, tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    from fpca.kernel_set import KernelSet
+    from fpca.planning.baselines import baseline
+    from tests.service.recording.test_recording import rgba
+    from tests.support.paths import PROJECT_ROOT
+
+    train, test = split
+    trial = test[0]
+    n = int(np.median([t.n_frames for t in train]))
+    ks_dir = KernelSet.from_estimator(MotionKernels(n_harmonics=20, n_basis=30, n_frames=n)
+                                      .fit(length_normalise(train, n))).save(tmp_path / "ks")
+    task = reach_task(trial)
+    start, via, end = (",".join(repr(float(v)) for v in pose) for pose in task.poses)
+    bvh = next(data_root.rglob(f"{trial.name}.bvh*"))
+    rrd = tmp_path / "plan.rrd"
+    done = subprocess.run([sys.executable, "-m", "service.cli", "plan", str(ks_dir), "--class", STYLE,
+                           "--n-frames", str(trial.n_frames), "--frame-rate", str(trial.frame_rate),
+                           f"--start={start}", f"--via={task.frames[1]}:{via}", f"--end={end}", "--zero-velocity",
+                           "--reference", str(bvh), "--rerun", str(rrd), "--json"],
+                          cwd=PROJECT_ROOT, capture_output=True, text=True, timeout=300, check=False)
+    assert done.returncode == 0, done.stderr
+    store = RrdReader(rrd).store().stream().collect()
+    base = f"/plan/{STYLE}"
+    names = trial.dof_names
+    np.testing.assert_allclose(dof_series(store, base, "position", "real", names), trial.data, rtol=0, atol=1e-6)
+    quintic = baseline("quintic", list(task.frames), task.poses, trial.n_frames)
+    np.testing.assert_allclose(dof_series(store, base, "position", "quintic", names), quintic, rtol=0, atol=1e-9)
+    mean = KernelSet.load(ks_dir)[STYLE].mean_trajectory(np.linspace(0.0, 1.0, trial.n_frames))
+    np.testing.assert_allclose(dof_series(store, base, "position", "mean", names), mean, rtol=0, atol=1e-9)
+    promp = dof_series(store, base, "position", "promp", names)  # conditioned on the task's poses
+    np.testing.assert_allclose(promp[list(task.frames)], task.poses, rtol=0, atol=1e-3)
+    real_hand = hand_positions(trial)
+    assert real_hand is not None
+    np.testing.assert_allclose(strip_points(store, f"{base}/hand/real"), real_hand, rtol=0, atol=1e-4)
+    for method in ("plan", "quintic", "promp", "mean"):
+        assert strip_points(store, f"{base}/hand/{method}").shape == (trial.n_frames, 3)
+    paths = store.schema().entity_paths()
+    assert f"{base}/skeleton/real/bones" in paths and f"{base}/skeleton/plan/bones" in paths
+    labels = static_column(store, f"{base}/legend", "Points2D:labels")
+    colours = dict(zip(labels, static_column(store, f"{base}/legend", "Points2D:colors"), strict=True))
+    assert colours["real"] == rgba((0, 0, 0))  # the recorded motion: black
+    methods = [m for m in labels if m != "constraint target"]
+    assert len({colours[m] for m in methods}) == len(methods)  # every method its own colour
+
+
+def test_live_plan_history_titles_each_plan_keeps_the_last_ones_as_tabs_and_logs_all_on_every_timeline(
+        split: tuple[MotionSet, MotionSet], tmp_path: Path) -> None:
+    from datetime import UTC, datetime
+
+    from service.recording import LivePlanHistory
+
+    train, test = split
+    trial = test[0]
+    n = int(np.median([t.n_frames for t in train]))
+    kernels = MotionKernels(n_harmonics=20, n_basis=30, n_frames=n).fit(length_normalise(train, n)).classes_[STYLE]
+    result = Planner(kernels).plan(PlanRequest(trial.n_frames, reach_task(trial).constraints,
+                                               frame_rate=trial.frame_rate, score_bounds=False))
+    rec = make_recording("fpca-service", "live-history")
+    rec.set_log_time_enabled(False)
+    rec.save(tmp_path / "live.rrd")
+    history = LivePlanHistory(keep=2)
+    for i in range(3):
+        history.log(rec, result, f"default@1/{STYLE}", kernels, at=datetime(2026, 12, 22, 4, 0, i, tzinfo=UTC))
+    rec.flush()
+    rec.disconnect()
+    titles = [f"#{i} default@1/{STYLE} 04:00:0{i - 1} UTC" for i in (1, 2, 3)]
+    root: Any = history.blueprint().root_container  # the last 2 as tabs, newest first
+    assert [str(c.name) for c in root.contents[0].contents] == titles[:0:-1]
+    store = RrdReader(tmp_path / "live.rrd").store().stream().collect()
+    for title in titles:  # every plan keeps its entities: a history, not a replacement
+        base = "/plan/" + rerun.escape_entity_path_part(title)
+        np.testing.assert_allclose(frame_series(store, f"{base}/position/{trial.dof_names[0]}/plan")[:, 0],
+                                   result.trajectory[:, 0], rtol=0, atol=1e-12)
+        assert frame_series(store, f"{base}/position/{trial.dof_names[0]}/quintic").shape == (trial.n_frames, 1)
+    rows = store.reader(index="plan", contents="/plans").to_pandas().sort_values("plan")
+    texts = [v[0] for v in rows["/plans:TextLog:text"]]
+    assert rows["plan"].tolist() == [1, 2, 3]
+    assert all(t.startswith(f"{title}: ") for t, title in zip(texts, titles, strict=True))
+    for timeline in ("t", "frame"):  # and at the start of the plots' timelines, so it shows whichever is on
+        at = store.reader(index=timeline, contents="/plans").to_pandas()  # one row per time: the newest
+        assert len(at) == 1 and at.iloc[0]["/plans:TextLog:text"][0].startswith(f"{titles[-1]}: ")
