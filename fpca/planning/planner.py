@@ -67,6 +67,7 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 EQ_TOL = 1e-9  # equality residual accepted from the feasibility check (DOF units)
 MAX_LIMIT_ROUNDS = 8
+DIAGNOSIS_MAX_ROWS = 2000  # inequality rows the infeasibility diagnosis gives a slack each (else per limit, joint)
 
 
 @dataclass(frozen=True, eq=False)
@@ -682,12 +683,22 @@ class Planner:
             h_l, h_u = np.concatenate([lo, h_l]), np.concatenate([hi, h_u])
             names = [f"score bound of posture {k} harmonic {h}" for k in range(self.kernels.n_postures)
                      for h in range(self.kernels.n_harmonics)] + names
-        m = G.shape[0]
+        # a slack per row, or, past DIAGNOSIS_MAX_ROWS rows (a dense identity of m^2 would not fit the memory
+        # budget), one per limit and joint shared by its frames: E (rows, slacks) maps each row to its slack
+        if G.shape[0] <= DIAGNOSIS_MAX_ROWS:
+            E = np.eye(G.shape[0])
+        else:
+            groups = [name.split(" at frame ")[0] for name in names]
+            index = {g: i for i, g in enumerate(dict.fromkeys(groups))}
+            E = np.zeros((G.shape[0], len(index)))
+            E[np.arange(G.shape[0]), [index[g] for g in groups]] = 1.0
+            names = list(index)
+        m = E.shape[1]
         # variables [z, s (m)]: minimise the sum of slacks (+ a tiny ridge for uniqueness)
         P = np.zeros((n + m, n + m))
         P[np.diag_indices_from(P)] = 1e-8
         c = np.concatenate([np.zeros(n), np.ones(m)])
-        Gs = np.block([[G, -np.eye(m)], [-G, -np.eye(m)]])
+        Gs = np.block([[G, -E], [-G, -E]])
         hs_u = np.concatenate([h_u, -h_l])
         finite = np.isfinite(hs_u)
         solver = piqp.DenseSolver()

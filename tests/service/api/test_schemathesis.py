@@ -30,10 +30,10 @@ def test_schemathesis_finds_no_failure(tmp_path: Path, data_root: Path) -> None:
         run = subprocess.run(
             [sys.executable, "-m", "schemathesis.cli", "--config-file", str(CONFIG), "--no-color", "run",
              f"{svc.base_url}/openapi.json", "--checks", "all",
-             # every check but the 10 s response-time limit (no test depends on the machine's speed: a loaded
-             # machine took 14 s for an upload; a stuck request still fails by the request timeout below) and
-             # use_after_free, off in the config for the reason given there (`--checks all` turns it back on)
-             "--exclude-checks", "max_response_time,use_after_free", "--max-examples", "150", "--seed", "1",
+             # every check, without the default 10 s response-time limit (no test depends on the machine's speed:
+             # a loaded machine took 14 s for an upload; a stuck request still fails by the 60 s request timeout),
+             # and without use_after_free, off in the config for the reason given there (`--checks all` re-enables it)
+             "--max-response-time", "600", "--exclude-checks", "use_after_free", "--max-examples", "150", "--seed", "1",
              "--workers", "1", "-H", f"Authorization: Bearer {TOKEN}", "--request-timeout", "60"],
             capture_output=True, text=True, timeout=2400, cwd=PROJECT_ROOT,
             env={**os.environ, "SCHEMATHESIS_HOOKS": "tests.support.schemathesis_hooks",
