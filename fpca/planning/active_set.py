@@ -60,6 +60,9 @@ class InequalityRows:
     # design[design_row[i]] . (curves @ z)[joint i :: n_dof] (basis (n_designs, n_basis), curves (n_basis n_dof,
     # n)): n_basis per row and n_basis n_dof n per scan instead of n per row (G itself: tens of MB at 10^4 frames)
     factored: tuple[FloatArray, IntArray, FloatArray]
+    # (n_designs, 2): the columns [first, last) of each design row's nonzeros (a B-spline basis row has degree + 1
+    # of them): a row's value sums only those, in the same order, so it is the full sum's to the bit
+    spans: IntArray
 
     @classmethod
     def build(cls, H: FloatArray, A: FloatArray, G: FloatArray, *, offset: FloatArray, kinds: IntArray,
@@ -94,7 +97,19 @@ class InequalityRows:
                    factored=(read_only(np.zeros((0, 0))), read_only(np.zeros(0, dtype=np.intp)),
                              read_only(np.zeros((0, 0)))) if factored is None else
                    (read_only(np.ascontiguousarray(factored[0]), np.float64), read_only(factored[1], np.intp),
-                    read_only(np.ascontiguousarray(factored[2]), np.float64)))
+                    read_only(np.ascontiguousarray(factored[2]), np.float64)),
+                   spans=_spans(np.zeros((0, 0)) if factored is None else factored[0]))
+
+
+def _spans(design: FloatArray) -> IntArray:
+    """(n_rows, 2): the first column of each row's nonzeros and one past its last (0, 0 for a zero row)."""
+    if design.size == 0:
+        return read_only(np.zeros((design.shape[0], 2), dtype=np.intp), np.intp)
+    nonzero = np.asarray(design) != 0
+    any_nz = nonzero.any(axis=1)
+    first = np.where(any_nz, np.argmax(nonzero, axis=1), 0)
+    last = np.where(any_nz, design.shape[1] - np.argmax(nonzero[:, ::-1], axis=1), 0)
+    return read_only(np.stack([first, last], axis=1).astype(np.intp), np.intp)
 
 
 def _leading_identity_rows(G: FloatArray) -> int:
@@ -117,7 +132,8 @@ def dual_active_set(active: InequalityRows, b: FloatArray, lo: FloatArray, hi: F
     """
     ok, z, steps = _dual_active_set(active.G, active.HiG, active.HiA, active.S_e, active.AHG, active.row_scale,
                                     np.ascontiguousarray(b), lo, hi, MAX_ACTIVE_SET_ITERATIONS, LIMIT_TOL, DEPENDENT,
-                                    active.n_identity, active.factor, active.A, *active.factored, active.joints)
+                                    active.n_identity, active.factor, active.A, *active.factored, active.spans,
+                                    active.joints)
     return (z, int(steps)) if ok else None
 
 
@@ -341,8 +357,9 @@ def _meets_all(A: FloatArray, z: FloatArray, b: FloatArray, g: FloatArray, lo: F
 
 @numba.njit(cache=True, nogil=True)
 def _row_values(G: FloatArray, z: FloatArray, n_identity: int, design: FloatArray, design_row: IntArray,
-                curves: FloatArray, joints: IntArray) -> FloatArray:  # pragma: no cover - compiled
-    """G z, shape (m_i,): the identity rows read off z, the others as products when ``design`` has rows."""
+                curves: FloatArray, spans: IntArray, joints: IntArray) -> FloatArray:  # pragma: no cover - compiled
+    """G z, shape (m_i,): the identity rows read off z, the others as products when ``design`` has rows (each
+    over its row's nonzero ``spans`` only)."""
     m_i = G.shape[0]
     g = np.empty(m_i)
     g[:n_identity] = z[:n_identity]
@@ -354,10 +371,10 @@ def _row_values(G: FloatArray, z: FloatArray, n_identity: int, design: FloatArra
     c = curves @ z  # (n_basis n_dof,)
     n_dof = c.size // design.shape[1]
     for i in range(n_identity, m_i):
-        row, d = design[design_row[i]], joints[i]
+        r, d = design_row[i], joints[i]
         acc = 0.0
-        for q in range(row.size):
-            acc += row[q] * c[q * n_dof + d]
+        for q in range(spans[r, 0], spans[r, 1]):
+            acc += design[r, q] * c[q * n_dof + d]
         g[i] = acc
     return g
 
@@ -366,7 +383,7 @@ def _row_values(G: FloatArray, z: FloatArray, n_identity: int, design: FloatArra
 def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: FloatArray, AHG: FloatArray,
                      row_scale: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray, max_steps: int, tol: float,
                      dependent: float, n_identity: int, factor: FloatArray, A: FloatArray, design: FloatArray,
-                     design_row: IntArray, curves: FloatArray, joints: IntArray
+                     design_row: IntArray, curves: FloatArray, spans: IntArray, joints: IntArray
                      ) -> tuple[bool, FloatArray, int]:  # pragma: no cover - compiled
     """See :func:`dual_active_set`; returns (converged, z, steps)."""
     n, m_i, m_e = G.shape[1], G.shape[0], b.size
@@ -387,7 +404,7 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
     z = _combine(Qt, m_e, _solve(L, m_e, b))
     steps = 0
     while steps < max_steps:
-        g = _row_values(G, z, n_identity, design, design_row, curves, joints)
+        g = _row_values(G, z, n_identity, design, design_row, curves, spans, joints)
         p, worst = -1, tol
         for i in range(m_i):
             e = max(lo[i] - g[i], g[i] - hi[i])
@@ -396,7 +413,7 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
         if p < 0:
             lam = _solve(L, m_e + k, _bounds_of(rows, signs, k, lo, hi, b))
             z = _combine(Qt, m_e + k, lam)
-            g = _row_values(G, z, n_identity, design, design_row, curves, joints)
+            g = _row_values(G, z, n_identity, design, design_row, curves, spans, joints)
             if not _meets_all(A, z, b, g, lo, hi, tol):  # an ill-conditioned working set's solve
                 return fail
             return True, z, steps

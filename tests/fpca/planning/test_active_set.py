@@ -53,6 +53,33 @@ def test_inequality_rows_are_read_only_and_the_kernel_runs_without_the_gil() -> 
     rows = InequalityRows.build(np.eye(3), np.ones((1, 3)), G, offset=np.zeros(4), kinds=kinds, joints=kinds,
                                 frames=np.arange(4), names=("a", "b", "c", "d"))
     arrays = [v for v in vars(rows).values() if isinstance(v, np.ndarray)]
-    assert len(arrays) == 12 and not any(a.flags.writeable for a in arrays)
+    assert len(arrays) == 13 and not any(a.flags.writeable for a in arrays)
     assert G.flags.writeable and kinds.flags.writeable
     assert _dual_active_set.targetoptions["nogil"]
+
+
+def test_limit_rows_sum_only_their_nonzero_span_and_match_the_full_product_to_the_bit() -> None:
+    """A limit row's value is summed over its design row's nonzero columns only (a B-spline row has degree + 1):
+    the same terms in the same order as the full product, so the same float."""
+    from scipy.interpolate import BSpline
+
+    from fpca.planning.active_set import _row_values, _spans
+
+    knots = np.concatenate([np.zeros(3), np.linspace(0, 1, 9), np.ones(3)])
+    design = np.asarray(BSpline(knots, np.eye(11), 3, extrapolate=False)(np.linspace(0, 1, 40)))
+    spans = _spans(design)
+    assert np.all(spans[:, 1] - spans[:, 0] <= 4)
+    nonzero = np.flatnonzero(design[17])
+    assert (spans[17, 0], spans[17, 1]) == (nonzero[0], nonzero[-1] + 1)
+    rng = np.random.default_rng(0)
+    n_dof, n = 2, 5
+    curves = rng.normal(size=(11 * n_dof, n))
+    rows = np.repeat(np.arange(40), n_dof)
+    joints = np.tile(np.arange(n_dof), 40)
+    z = rng.normal(size=n)
+    c = curves @ z
+    full = np.array([sum(design[r, q] * c[q * n_dof + d] for q in range(11))
+                     for r, d in zip(rows, joints, strict=True)])
+    got = _row_values(np.zeros((rows.size, n)), z, 0, design, rows.astype(np.intp), curves, spans,
+                      joints.astype(np.intp))
+    assert np.array_equal(got, full)
