@@ -137,6 +137,15 @@ def _array_bytes(a: FloatArray) -> int:
     return int(a.nbytes)
 
 
+def _active_set_bytes(rows: InequalityRows) -> int:
+    """What inequality rows hold: their arrays (each buffer once) and their names, weighed without walking the
+    names one object at a time (a row per frame and joint: 10^4 names at 2,400 frames took ~30 ms to walk)."""
+    arrays = [v for v in vars(rows).values() if isinstance(v, np.ndarray)] + list(rows.factored)
+    bases = {id(a if a.base is None else a.base): (a if a.base is None else a.base) for a in arrays}
+    return sum(int(b.nbytes) for b in bases.values() if isinstance(b, np.ndarray)) + \
+        sum(map(len, rows.names)) + 64 * (len(rows.names) + 1)
+
+
 class Planner:
     """Plans humanlike trajectories for one motion class.
 
@@ -203,7 +212,7 @@ class Planner:
         self._gains: LRU[tuple[FloatArray, float]] = LRU(size_of=lambda g: g[0].nbytes + 64)
         self._hessians: LRU[FloatArray] = LRU(size_of=_array_bytes)
         self._factors: LRU[FloatArray] = LRU(size_of=_array_bytes)
-        self._active_sets: LRU[InequalityRows] = LRU()
+        self._active_sets: LRU[InequalityRows] = LRU(size_of=_active_set_bytes)
 
     # ------------------------------------------------------------------ precomputation
     def grid(self, n_frames: int, warp: Warp | None = None) -> _Grid:

@@ -477,3 +477,22 @@ def test_velocity_limits_are_met_by_the_active_set_on_every_frame(planner: Plann
     assert result.method == "active-set"
     assert np.all(np.abs(result.velocities) <= vmax + 1e-7)
     assert np.any(np.isclose(np.abs(result.velocities), vmax, atol=1e-6))  # a limit is active
+
+
+def test_limit_rows_are_weighed_like_the_generic_cache_weighing(planner: Planner, kernels: ClassKernels) -> None:
+    """The active-set cache weighs its rows without walking their 10^4 names: the same bytes as
+    :func:`fpca.cache.nbytes_of` to within a few percent (it counts each buffer once too)."""
+    from fpca.cache import nbytes_of
+    from fpca.planning.planner import _active_set_bytes
+
+    _, x, _ = _sampled(kernels, 120, seed=3)
+    limits = np.column_stack([x.min(axis=0) - 1e-3, x.max(axis=0) + 1e-3])
+    request = PlanRequest(120, free_request_constraints(x, np.zeros(4)), frame_rate=30.0, joint_limits=limits,
+                          score_bounds=True)
+    frames = planner.frames(120)
+    T = request.duration_s(kernels.duration)
+    structure, _ = planner._structure(frames, request, T)
+    H = planner.hessian(frames, request)
+    rows = planner._active_set_of(frames, planner.grid(120), structure, H, request, T)
+    assert len(rows.names) > 400
+    assert _active_set_bytes(rows) == pytest.approx(nbytes_of(rows), rel=0.05)
