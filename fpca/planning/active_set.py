@@ -7,6 +7,9 @@ computed from the Hessian's Cholesky factor when the row enters the working set 
 rows per frame and joint; precomputing all of them cost ``rows x n_var^2`` per structure). The iterations are compiled
 with numba: each step is a few small dot products and one small Cholesky solve, so interpreted NumPy spent
 most of its time in call overhead (measured ~60 us a step, against a few us compiled).
+Each step rescans only the rows that were near their bounds (within NEAR of their span) at the last scan of
+every row; every row is scanned again whenever those are all met, so the optimum is confirmed on every row (a
+plan with joint limits at 2,400 frames has ~10^4 rows and takes ~10 steps: 2-3 full scans instead of 10).
 
 Thread safety: an :class:`InequalityRows` is immutable (read-only arrays), so one instance serves concurrent
 plans. The compiled kernel keeps no state between calls: every work array (the working set's factor, its rows
@@ -379,6 +382,60 @@ def _row_values(G: FloatArray, z: FloatArray, n_identity: int, design: FloatArra
     return g
 
 
+NEAR = 0.25  # a row is rescanned every step while within this share of its bounds' span of them
+
+
+@numba.njit(cache=True, nogil=True)
+def _near_rows(g: FloatArray, lo: FloatArray, hi: FloatArray, out: NDArray[np.int64]
+               ) -> int:  # pragma: no cover - compiled
+    """Write into ``out`` the rows within NEAR of their bounds' span of a bound (or past one); their count. Every
+    violated row is among them."""
+    n = 0
+    for i in range(g.size):
+        e = max(lo[i] - g[i], g[i] - hi[i])
+        width = hi[i] - lo[i]
+        if (e > -NEAR * width) if np.isfinite(width) else np.isfinite(e):
+            out[n] = i
+            n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def _most_violated(g: FloatArray, lo: FloatArray, hi: FloatArray, in_ws: NDArray[np.bool_],
+                   rows: NDArray[np.int64], n_rows: int, tol: float) -> int:  # pragma: no cover - compiled
+    """The most violated of ``rows[:n_rows]`` outside the working set (by more than ``tol``; the first of equals);
+    -1 if none."""
+    p, worst = -1, tol
+    for j in range(n_rows):
+        i = rows[j]
+        e = max(lo[i] - g[i], g[i] - hi[i])
+        if e > worst and not in_ws[i]:
+            p, worst = i, e
+    return p
+
+
+@numba.njit(cache=True, nogil=True)
+def _update_rows(g: FloatArray, rows: NDArray[np.int64], n_rows: int, G: FloatArray, z: FloatArray,
+                 n_identity: int, design: FloatArray, design_row: IntArray, curves: FloatArray, spans: IntArray,
+                 joints: IntArray) -> None:  # pragma: no cover - compiled
+    """g[rows[:n_rows]] = their values at z, each computed as :func:`_row_values` computes it (the same floats)."""
+    factored = design.shape[0] > 0
+    c = curves @ z if factored else np.zeros(0)
+    n_dof = c.size // design.shape[1] if factored else 0
+    for j in range(n_rows):
+        i = rows[j]
+        if i < n_identity:
+            g[i] = z[i]
+        elif not factored:
+            g[i] = np.dot(G[i], z)
+        else:
+            r, d = design_row[i], joints[i]
+            acc = 0.0
+            for q in range(spans[r, 0], spans[r, 1]):
+                acc += design[r, q] * c[q * n_dof + d]
+            g[i] = acc
+
+
 @numba.njit(cache=True, nogil=True)
 def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: FloatArray, AHG: FloatArray,
                      row_scale: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray, max_steps: int, tol: float,
@@ -403,13 +460,18 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
         return fail
     z = _combine(Qt, m_e, _solve(L, m_e, b))
     steps = 0
+    near = np.empty(m_i, dtype=np.int64)  # rows near or past their bounds at the last scan of every row
+    n_near = -1  # none yet: scan every row
+    g = np.empty(m_i)
     while steps < max_steps:
-        g = _row_values(G, z, n_identity, design, design_row, curves, spans, joints)
-        p, worst = -1, tol
-        for i in range(m_i):
-            e = max(lo[i] - g[i], g[i] - hi[i])
-            if e > worst and not in_ws[i]:
-                p, worst = i, e
+        p = -1
+        if n_near >= 0:  # the rows near their bounds first; every row only once these are all met
+            _update_rows(g, near, n_near, G, z, n_identity, design, design_row, curves, spans, joints)
+            p = _most_violated(g, lo, hi, in_ws, near, n_near, tol)
+        if p < 0:
+            g = _row_values(G, z, n_identity, design, design_row, curves, spans, joints)
+            n_near = _near_rows(g, lo, hi, near)
+            p = _most_violated(g, lo, hi, in_ws, near, n_near, tol)
         if p < 0:
             lam = _solve(L, m_e + k, _bounds_of(rows, signs, k, lo, hi, b))
             z = _combine(Qt, m_e + k, lam)

@@ -83,3 +83,16 @@ def test_limit_rows_sum_only_their_nonzero_span_and_match_the_full_product_to_th
     got = _row_values(np.zeros((rows.size, n)), z, 0, design, rows.astype(np.intp), curves, spans,
                       joints.astype(np.intp))
     assert np.array_equal(got, full)
+
+
+def test_a_row_far_from_its_bounds_that_a_step_violates_is_still_met() -> None:
+    """Rows are rescanned every step only near their bounds; one far from them when scanned (here z0 + z1, 0.2 of
+    its 0.7 span inside) that the step onto z0 >= 1 pushes past its bound is found by the scan of every row
+    that confirms the optimum: min |z|^2 with z0 >= 1, z0 + z1 <= 0.5 is (1, -0.5)."""
+    G = np.array([[1.0, 0.0], [1.0, 1.0]])
+    kinds = np.ones(2, dtype=np.intp)
+    rows = InequalityRows.build(np.eye(2), np.zeros((0, 2)), G, offset=np.zeros(2), kinds=kinds, joints=kinds,
+                                frames=np.arange(2), names=("a", "b"))
+    solved = dual_active_set(rows, np.zeros(0), np.array([1.0, -0.2]), np.array([2.0, 0.5]), 2)
+    assert solved is not None
+    np.testing.assert_allclose(solved[0], [1.0, -0.5], atol=1e-12)
