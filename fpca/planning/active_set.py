@@ -382,7 +382,7 @@ def _row_values(G: FloatArray, z: FloatArray, n_identity: int, design: FloatArra
     return g
 
 
-NEAR = 0.25  # a row is rescanned every step while within this share of its bounds' span of them
+NEAR = 0.05  # a row is rescanned every step while within this share of its bounds' span of them
 
 
 @numba.njit(cache=True, nogil=True)
