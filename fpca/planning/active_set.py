@@ -7,6 +7,9 @@ computed from the Hessian's Cholesky factor when the row enters the working set 
 rows per frame and joint; precomputing all of them cost ``rows x n_var^2`` per structure). The iterations are compiled
 with numba: each step is a few small dot products and one small Cholesky solve, so interpreted NumPy spent
 most of its time in call overhead (measured ~60 us a step, against a few us compiled).
+Each step rescans only the rows that were near their bounds (within NEAR of their span) at the last scan of
+every row; every row is scanned again whenever those are all met, so the optimum is confirmed on every row (a
+plan with joint limits at 2,400 frames has ~10^4 rows and takes ~10 steps: 2-3 full scans instead of 10).
 
 Thread safety: an :class:`InequalityRows` is immutable (read-only arrays), so one instance serves concurrent
 plans. The compiled kernel keeps no state between calls: every work array (the working set's factor, its rows
@@ -60,6 +63,9 @@ class InequalityRows:
     # design[design_row[i]] . (curves @ z)[joint i :: n_dof] (basis (n_designs, n_basis), curves (n_basis n_dof,
     # n)): n_basis per row and n_basis n_dof n per scan instead of n per row (G itself: tens of MB at 10^4 frames)
     factored: tuple[FloatArray, IntArray, FloatArray]
+    # (n_designs, 2): the columns [first, last) of each design row's nonzeros (a B-spline basis row has degree + 1
+    # of them): a row's value sums only those, in the same order, so it is the full sum's to the bit
+    spans: IntArray
 
     @classmethod
     def build(cls, H: FloatArray, A: FloatArray, G: FloatArray, *, offset: FloatArray, kinds: IntArray,
@@ -94,7 +100,19 @@ class InequalityRows:
                    factored=(read_only(np.zeros((0, 0))), read_only(np.zeros(0, dtype=np.intp)),
                              read_only(np.zeros((0, 0)))) if factored is None else
                    (read_only(np.ascontiguousarray(factored[0]), np.float64), read_only(factored[1], np.intp),
-                    read_only(np.ascontiguousarray(factored[2]), np.float64)))
+                    read_only(np.ascontiguousarray(factored[2]), np.float64)),
+                   spans=_spans(np.zeros((0, 0)) if factored is None else factored[0]))
+
+
+def _spans(design: FloatArray) -> IntArray:
+    """(n_rows, 2): the first column of each row's nonzeros and one past its last (0, 0 for a zero row)."""
+    if design.size == 0:
+        return read_only(np.zeros((design.shape[0], 2), dtype=np.intp), np.intp)
+    nonzero = np.asarray(design) != 0
+    any_nz = nonzero.any(axis=1)
+    first = np.where(any_nz, np.argmax(nonzero, axis=1), 0)
+    last = np.where(any_nz, design.shape[1] - np.argmax(nonzero[:, ::-1], axis=1), 0)
+    return read_only(np.stack([first, last], axis=1).astype(np.intp), np.intp)
 
 
 def _leading_identity_rows(G: FloatArray) -> int:
@@ -117,7 +135,8 @@ def dual_active_set(active: InequalityRows, b: FloatArray, lo: FloatArray, hi: F
     """
     ok, z, steps = _dual_active_set(active.G, active.HiG, active.HiA, active.S_e, active.AHG, active.row_scale,
                                     np.ascontiguousarray(b), lo, hi, MAX_ACTIVE_SET_ITERATIONS, LIMIT_TOL, DEPENDENT,
-                                    active.n_identity, active.factor, active.A, *active.factored, active.joints)
+                                    active.n_identity, active.factor, active.A, *active.factored, active.spans,
+                                    active.joints)
     return (z, int(steps)) if ok else None
 
 
@@ -341,8 +360,9 @@ def _meets_all(A: FloatArray, z: FloatArray, b: FloatArray, g: FloatArray, lo: F
 
 @numba.njit(cache=True, nogil=True)
 def _row_values(G: FloatArray, z: FloatArray, n_identity: int, design: FloatArray, design_row: IntArray,
-                curves: FloatArray, joints: IntArray) -> FloatArray:  # pragma: no cover - compiled
-    """G z, shape (m_i,): the identity rows read off z, the others as products when ``design`` has rows."""
+                curves: FloatArray, spans: IntArray, joints: IntArray) -> FloatArray:  # pragma: no cover - compiled
+    """G z, shape (m_i,): the identity rows read off z, the others as products when ``design`` has rows (each
+    over its row's nonzero ``spans`` only)."""
     m_i = G.shape[0]
     g = np.empty(m_i)
     g[:n_identity] = z[:n_identity]
@@ -354,19 +374,73 @@ def _row_values(G: FloatArray, z: FloatArray, n_identity: int, design: FloatArra
     c = curves @ z  # (n_basis n_dof,)
     n_dof = c.size // design.shape[1]
     for i in range(n_identity, m_i):
-        row, d = design[design_row[i]], joints[i]
+        r, d = design_row[i], joints[i]
         acc = 0.0
-        for q in range(row.size):
-            acc += row[q] * c[q * n_dof + d]
+        for q in range(spans[r, 0], spans[r, 1]):
+            acc += design[r, q] * c[q * n_dof + d]
         g[i] = acc
     return g
+
+
+NEAR = 0.05  # a row is rescanned every step while within this share of its bounds' span of them
+
+
+@numba.njit(cache=True, nogil=True)
+def _near_rows(g: FloatArray, lo: FloatArray, hi: FloatArray, out: NDArray[np.int64]
+               ) -> int:  # pragma: no cover - compiled
+    """Write into ``out`` the rows within NEAR of their bounds' span of a bound (or past one); their count. Every
+    violated row is among them."""
+    n = 0
+    for i in range(g.size):
+        e = max(lo[i] - g[i], g[i] - hi[i])
+        width = hi[i] - lo[i]
+        if (e > -NEAR * width) if np.isfinite(width) else np.isfinite(e):
+            out[n] = i
+            n += 1
+    return n
+
+
+@numba.njit(cache=True, nogil=True)
+def _most_violated(g: FloatArray, lo: FloatArray, hi: FloatArray, in_ws: NDArray[np.bool_],
+                   rows: NDArray[np.int64], n_rows: int, tol: float) -> int:  # pragma: no cover - compiled
+    """The most violated of ``rows[:n_rows]`` outside the working set (by more than ``tol``; the first of equals);
+    -1 if none."""
+    p, worst = -1, tol
+    for j in range(n_rows):
+        i = rows[j]
+        e = max(lo[i] - g[i], g[i] - hi[i])
+        if e > worst and not in_ws[i]:
+            p, worst = i, e
+    return p
+
+
+@numba.njit(cache=True, nogil=True)
+def _update_rows(g: FloatArray, rows: NDArray[np.int64], n_rows: int, G: FloatArray, z: FloatArray,
+                 n_identity: int, design: FloatArray, design_row: IntArray, curves: FloatArray, spans: IntArray,
+                 joints: IntArray) -> None:  # pragma: no cover - compiled
+    """g[rows[:n_rows]] = their values at z, each computed as :func:`_row_values` computes it (the same floats)."""
+    factored = design.shape[0] > 0
+    c = curves @ z if factored else np.zeros(0)
+    n_dof = c.size // design.shape[1] if factored else 0
+    for j in range(n_rows):
+        i = rows[j]
+        if i < n_identity:
+            g[i] = z[i]
+        elif not factored:
+            g[i] = np.dot(G[i], z)
+        else:
+            r, d = design_row[i], joints[i]
+            acc = 0.0
+            for q in range(spans[r, 0], spans[r, 1]):
+                acc += design[r, q] * c[q * n_dof + d]
+            g[i] = acc
 
 
 @numba.njit(cache=True, nogil=True)
 def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: FloatArray, AHG: FloatArray,
                      row_scale: FloatArray, b: FloatArray, lo: FloatArray, hi: FloatArray, max_steps: int, tol: float,
                      dependent: float, n_identity: int, factor: FloatArray, A: FloatArray, design: FloatArray,
-                     design_row: IntArray, curves: FloatArray, joints: IntArray
+                     design_row: IntArray, curves: FloatArray, spans: IntArray, joints: IntArray
                      ) -> tuple[bool, FloatArray, int]:  # pragma: no cover - compiled
     """See :func:`dual_active_set`; returns (converged, z, steps)."""
     n, m_i, m_e = G.shape[1], G.shape[0], b.size
@@ -386,17 +460,22 @@ def _dual_active_set(G: FloatArray, HiG: FloatArray, HiA: FloatArray, S_e: Float
         return fail
     z = _combine(Qt, m_e, _solve(L, m_e, b))
     steps = 0
+    near = np.empty(m_i, dtype=np.int64)  # rows near or past their bounds at the last scan of every row
+    n_near = -1  # none yet: scan every row
+    g = np.empty(m_i)
     while steps < max_steps:
-        g = _row_values(G, z, n_identity, design, design_row, curves, joints)
-        p, worst = -1, tol
-        for i in range(m_i):
-            e = max(lo[i] - g[i], g[i] - hi[i])
-            if e > worst and not in_ws[i]:
-                p, worst = i, e
+        p = -1
+        if n_near >= 0:  # the rows near their bounds first; every row only once these are all met
+            _update_rows(g, near, n_near, G, z, n_identity, design, design_row, curves, spans, joints)
+            p = _most_violated(g, lo, hi, in_ws, near, n_near, tol)
+        if p < 0:
+            g = _row_values(G, z, n_identity, design, design_row, curves, spans, joints)
+            n_near = _near_rows(g, lo, hi, near)
+            p = _most_violated(g, lo, hi, in_ws, near, n_near, tol)
         if p < 0:
             lam = _solve(L, m_e + k, _bounds_of(rows, signs, k, lo, hi, b))
             z = _combine(Qt, m_e + k, lam)
-            g = _row_values(G, z, n_identity, design, design_row, curves, joints)
+            g = _row_values(G, z, n_identity, design, design_row, curves, spans, joints)
             if not _meets_all(A, z, b, g, lo, hi, tol):  # an ill-conditioned working set's solve
                 return fail
             return True, z, steps
