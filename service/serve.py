@@ -11,6 +11,7 @@ Open connections are bounded as well (:func:`max_connections`): past the bound u
 from __future__ import annotations
 
 import asyncio
+import json
 import logging
 import resource
 import sys
@@ -71,6 +72,14 @@ class TimedProtocol(HttpToolsProtocol):
     def on_message_begin(self) -> None:
         super().on_message_begin()
         self._arm_header_timer()
+
+    def send_400_response(self, msg: str) -> None:
+        """A request the parser refused (e.g. a request line past 64 KB) gets the wire's JSON error body, not
+        uvicorn's plain text (the documented content type of every error)."""
+        body = json.dumps({"code": "malformed_request", "message": f"the request could not be parsed: {msg}"}).encode()
+        self.transport.write(b"HTTP/1.1 400 Bad Request\r\ncontent-type: application/json\r\nconnection: close\r\n"
+                             b"content-length: %d\r\n\r\n%s" % (len(body), body))
+        self.transport.close()
 
     def on_headers_complete(self) -> None:
         if self._header_timer is not None:

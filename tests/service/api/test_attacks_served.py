@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import gzip
+import json
 import socket
 import threading
 import time
@@ -240,3 +241,17 @@ def test_ready_only_once_the_default_kernel_set_can_be_planned(tmp_path: Path, d
     print(f"\nnot ready for {sum(s == 503 for s, _, _ in seen)} of {len(seen)} polls; first: {seen[0]}")
     assert all(version == 200 for status, version, _ in seen if status == 200)  # ready: default is there
     assert seen[0][0] == 503 and "building kernel set 'default'" in seen[0][2], seen[0]  # (a build takes seconds)
+
+
+def test_a_request_line_the_parser_refuses_gets_a_json_error(served: ServiceProcess) -> None:
+    """A path past the HTTP parser's 64 KB limit: 400 with the wire's error body (uvicorn's own answer was
+    text/plain, which schemathesis found undocumented), and the service keeps serving."""
+    with contextlib.closing(socket.create_connection(("127.0.0.1", served.port), timeout=WAIT_S)) as conn:
+        conn.sendall(f"GET /v1/datasets/x/trials/{'%C3%9D' * 12_000}/trial.mcap HTTP/1.1\r\nhost: x\r\n\r\n".encode())
+        answer = b""
+        while chunk := conn.recv(65536):
+            answer += chunk
+    head, _, body = answer.partition(b"\r\n\r\n")
+    assert head.startswith(b"HTTP/1.1 400") and b"content-type: application/json" in head, answer[:300]
+    assert json.loads(body)["code"] == "malformed_request"
+    assert http_json(f"{served.base_url}/v1/health")[0] == 200
