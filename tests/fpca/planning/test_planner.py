@@ -28,22 +28,6 @@ EQ_TOL = 1e-8  # every equality constraint, in rad, rad/s, rad/s^2
 LIMIT_TOL = 1e-9  # joint limits on every frame, rad
 
 
-@pytest.fixture(scope="module")
-def trials(data_root: Path) -> np.ndarray:
-    """The 67 real 'normal' raises at 75 frames, (n_trials, 75, 4) rad."""
-    ms = load_bandai(data_root, "raise-up-right-hand", styles=("normal",))
-    return np.stack([t.data for t in length_normalise(ms, 75)])
-
-
-@pytest.fixture(scope="module")
-def kernels(data_root: Path) -> ClassKernels:
-    ms = load_bandai(data_root, "raise-up-right-hand", styles=("normal",))
-    return MotionKernels(n_harmonics=20, n_basis=30, n_frames=75).fit(length_normalise(ms, 75)).classes_["normal"]
-
-
-@pytest.fixture(scope="module")
-def planner(kernels: ClassKernels) -> Planner:
-    return Planner(kernels)
 
 
 def _sampled(kernels: ClassKernels, n_frames: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -4,14 +4,10 @@ conditional covariance); the same seed gives the same samples; the energy score 
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
-from fpca.datasets.bandai import load_bandai
 from fpca.errors import InputError
-from fpca.motion_kernels import ClassKernels, MotionKernels
 from fpca.planning import ClassPlanner, PlanRequest, position, velocity
 from fpca.planning.constraints import Constraint
 from fpca.planning.cost import plan_cost
@@ -19,28 +15,11 @@ from fpca.planning.evaluation import energy_score, trajectory_norm
 from fpca.planning.planner import Planner
 from fpca.planning.prior import score_prior
 from fpca.planning.sampling import PlanSampler, sample_cost, sample_plan, sampler_for, trajectories
-from fpca.preprocess import length_normalise
 
 EQ_TOL = 1e-9  # rad, rad/s
 LIMIT_TOL = 1e-9
 
 
-@pytest.fixture(scope="module")
-def trials(data_root: Path) -> np.ndarray:
-    """The real 'normal' raises at 75 frames, (n_trials, 75, 4) rad."""
-    ms = load_bandai(data_root, "raise-up-right-hand", styles=("normal",))
-    return np.stack([t.data for t in length_normalise(ms, 75)])
-
-
-@pytest.fixture(scope="module")
-def kernels(data_root: Path) -> ClassKernels:
-    ms = load_bandai(data_root, "raise-up-right-hand", styles=("normal",))
-    return MotionKernels(n_harmonics=20, n_basis=30, n_frames=75).fit(length_normalise(ms, 75)).classes_["normal"]
-
-
-@pytest.fixture(scope="module")
-def planner(kernels: ClassKernels) -> Planner:
-    return Planner(kernels)
 
 
 @pytest.fixture(scope="module")
