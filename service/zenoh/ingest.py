@@ -89,7 +89,7 @@ class IngestNode:
         next_flush = next_expire = time.monotonic()
         stopping = False
         while not stopping:
-            wait = max(0.0, min(next_flush, next_expire) - time.monotonic())
+            wait = idle_wait(next_flush, next_expire, time.monotonic())
             try:
                 item = self._queue.get(timeout=wait)
             except queue.Empty:
@@ -141,3 +141,9 @@ class IngestNode:
         self._queue.put(_STOP)
         self._worker.join(timeout=30)
         self._remove_sink()
+
+
+def idle_wait(next_flush: float, next_expire: float, now: float) -> float:
+    """Seconds the idle worker may wait for a message: until the earlier of the next flush and the next expiry
+    check (monotonic seconds), 0 when one is due already."""
+    return max(0.0, min(next_flush, next_expire) - now)

@@ -82,8 +82,6 @@ class Replicator:
         self._log_lock = threading.Lock()
         self._next_reject_log = 0.0
         self._unlogged = 0
-        self.copied = 0
-        self.rejected = 0
         self.primary: str | None = None  # the node id of the last primary-signed message
 
     def start(self) -> None:
@@ -107,7 +105,6 @@ class Replicator:
         """Ignore a message: count it (``message``: announcement | reply) and log it, at most once a second."""
         now = time.monotonic()
         with self._log_lock:
-            self.rejected += 1
             if now < self._next_reject_log:
                 self._unlogged += 1
                 say = None
@@ -238,7 +235,6 @@ class Replicator:
         self.kernel_sets.models.kernel_set(meta.digest, lambda: kernel_set)
         row = self.store.version(name, version)
         assert row is not None
-        self.copied += 1
         log.info("copied %s@%s (digest %s)", name, version, meta.digest[:12])
         self.kernel_sets.announce(row)
         return 1

@@ -146,6 +146,54 @@ def test_a_stream_start_must_carry_the_token(client: TestClient) -> None:
     streams.close("test over")
 
 
+STREAM_START = {"dof_names": ["a", "b"], "units": ["rad", "rad"], "frame_rate": 50.0, "token": "s3cret"}
+
+
+def streamed(client: TestClient, dataset: str, trial: str, messages: list[dict[str, Any]],
+             close: str | None = None) -> tuple[list[dict[str, Any]], Any]:
+    """The error events of a start then ``messages`` on one trial key (handled by a TrialStreams as the Zenoh
+    node's worker does), and the trial's stored row afterwards (after ``close(close)`` when given)."""
+    recorder = client.app.state.service.ingest  # type: ignore[attr-defined]
+    events: list[tuple[str, dict[str, Any]]] = []
+    remove = recorder.add_sink(lambda key, payload: events.append((key, json.loads(payload))))
+    streams = TrialStreams(recorder, timeout_s=10, max_message_bytes=10_000)
+    try:
+        for doc in [{"start": STREAM_START}, *messages]:
+            streams.message(dataset, trial, json.dumps(doc).encode(), False, 0.0)
+        if close is not None:
+            streams.close(close)
+            assert streams.open == {}
+    finally:
+        remove()
+    errors = [body for key, body in events if key == f"fpca/v1/events/errors/{dataset}/{trial}"]
+    return errors, recorder.storage.trial(dataset, trial)
+
+
+@pytest.mark.parametrize(("trial", "message", "field", "says"), [
+    # a frames message missing a field is named as such, not as an unknown message
+    ("no-seq", {"values": [0.1, 0.2]}, "values", "a frames message has exactly seq and values, got ['values']"),
+    ("no-values", {"seq": 0}, "values", "a frames message has exactly seq and values, got ['seq']"),
+    ("seq-negative", {"seq": -1, "values": [0.1, 0.2]}, "seq", "seq must be a whole number from 0 to 2^63 - 1, "
+                                                               "got -1"),
+    ("seq-2-63", {"seq": 2**63, "values": [0.1, 0.2]}, "seq", "seq must be a whole number from 0 to 2^63 - 1, "
+                                                              "got a whole number beyond 2^63 - 1"),
+    ("row-not-a-list", {"seq": 0, "values": [[], 5]}, "values[1]", "frame seq 1: None values where frame seq 0 "
+                                                                   "has 0"),
+])
+def test_a_bad_frames_message_is_reported_naming_its_field_and_stops_the_trial(
+        client: TestClient, trial: str, message: dict[str, Any], field: str, says: str) -> None:
+    errors, row = streamed(client, "bad-frames", trial, [message])
+    assert [(e["code"], e["field"], e["message"]) for e in errors] == [("invalid_request", field, says)]
+    assert (row.state, row.reason, row.n_frames) == ("incomplete", says, 0)
+
+
+def test_a_stopping_node_ends_its_open_trials_incomplete_with_the_frames_that_arrived(client: TestClient) -> None:
+    errors, row = streamed(client, "stopping", "open", [{"seq": 0, "values": [[0.1, 0.2], [0.3, 0.4]]}],
+                           close="the node stops")
+    assert errors == []
+    assert (row.state, row.reason, row.n_frames) == ("incomplete", "the node stops", 2)
+
+
 def test_binary_frames_have_the_documented_layout() -> None:
     frames = np.array([[0.1, -2.5, np.pi], [1e-300, 3.0, -0.0]])
     by_hand = b"FPF1" + struct.pack("<IIIQ", 2, 3, 0, 41) + struct.pack("<6d", *frames.reshape(-1))

@@ -19,6 +19,7 @@ import pytest
 
 from service.core.service import build_service
 from service.settings import Settings
+from service.zenoh.ingest import EXPIRE_INTERVAL_S, FLUSH_INTERVAL_S, idle_wait
 from service.zenoh.streams import TrialStreams
 from tests.support.ingest_rig import Rig
 from tests.support.service_process import ServiceProcess, http_json, start
@@ -114,3 +115,12 @@ def test_an_unforeseen_failure_is_a_500_error_event_and_stops_the_trial(tmp_path
         assert ("ds", "t") not in streams.open
     finally:
         svc.close()
+
+
+def test_the_idle_ingest_worker_waits_only_until_its_next_flush_or_expiry_check() -> None:
+    """Buffered frames are written within one flush interval of arriving, however long the worker was idle: it
+    never sleeps past the earlier of its next flush and expiry check (monotonic clock values of a long uptime)."""
+    now = 86_400.0 * 30
+    assert idle_wait(now + FLUSH_INTERVAL_S, now + EXPIRE_INTERVAL_S, now) == pytest.approx(FLUSH_INTERVAL_S)
+    assert idle_wait(now + 0.9, now + 0.2, now) == pytest.approx(0.2)
+    assert idle_wait(now - 1.0, now + 0.2, now) == 0.0  # a flush overdue: no wait
