@@ -20,7 +20,8 @@ import sys
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from types import SimpleNamespace
+from typing import Any, cast
 
 import pytest
 import zenoh
@@ -29,7 +30,9 @@ from clients import FpcaClient
 from fpca.datasets.bandai import load_bandai
 from fpca.errors import InputError
 from fpca.kernel_build import build_kernel_set
+from service.schemas import KernelSetRef
 from service.settings import Settings
+from service.zenoh.replication import Replicator, Wanted
 from service.zenoh.trust import Signatures, Untrusted, announcement_statement, reply_statement, require_key
 from service.zenoh_config import zenoh_config
 from tests.support.paths import PROJECT_ROOT
@@ -125,6 +128,48 @@ def test_fpca_serve_as_a_mirror_without_the_key_does_not_start(tmp_path: Path) -
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "needs FPCA_REPLICATION_KEY" in lines[0], done.stderr[-2000:]  # one line, no traceback
     assert not (tmp_path / "home").exists()  # refused before the store is opened
+
+
+class _Bytes:
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+
+    def to_bytes(self) -> bytes:
+        return self.data
+
+
+@dataclass
+class _Announcement:
+    """What ``Replicator._on_announcement`` reads of a zenoh.Sample."""
+
+    key_expr: str
+    payload: _Bytes
+    attachment: _Bytes | None
+
+
+def announcement(signer: Signatures, name: str, version: int, digest: str) -> Any:
+    body = KernelSetRef(name=name, version=version, digest=digest).model_dump_json().encode()
+    return _Announcement(f"fpca/v1/events/kernel-sets/{name}", _Bytes(body),
+                         _Bytes(signer.sign_announcement(name, version, digest)))
+
+
+def test_a_mirror_queues_every_other_replicas_announcement_and_skips_only_its_own() -> None:
+    """Node ids that sort before and after the mirror's own are all heard; the primary's carries its digest and
+    node (and makes it the known primary), a mirror's only the version (the primary's metadata decides)."""
+    rejected_messages: list[str] = []
+    mirror = Signatures(KEY, "node-m", "mirror")
+    replicator = Replicator(cast(Any, SimpleNamespace(store=None)), cast(Any, None), mirror,
+                            rejected=rejected_messages.append)
+    for signer, version in ((Signatures(KEY, "node-z", "primary"), 2), (Signatures(KEY, "node-a", "primary"), 3),
+                            (Signatures(KEY, "node-b", "mirror"), 4), (Signatures(KEY, "node-y", "mirror"), 5),
+                            (mirror, 6)):
+        replicator._on_announcement(announcement(signer, "default", version, DIGEST))
+    queued = []
+    while not replicator._todo.empty():
+        queued.append(replicator._todo.get_nowait())
+    assert queued == [Wanted("default", 2, DIGEST, "node-z"), Wanted("default", 3, DIGEST, "node-a"),
+                      Wanted("default", 4), Wanted("default", 5)]
+    assert replicator.primary == "node-a" and rejected_messages == []
 
 
 # ------------------------------------------------------------------------------------------ on loopback
