@@ -32,6 +32,7 @@ from fpca.errors import InputError
 from fpca.kernel_build import build_kernel_set
 from service.schemas import KernelSetRef
 from service.settings import Settings
+from service.store import Store
 from service.zenoh.replication import Replicator, Wanted
 from service.zenoh.trust import Signatures, Untrusted, announcement_statement, reply_statement, require_key
 from service.zenoh_config import zenoh_config
@@ -170,6 +171,25 @@ def test_a_mirror_queues_every_other_replicas_announcement_and_skips_only_its_ow
     assert queued == [Wanted("default", 2, DIGEST, "node-z"), Wanted("default", 3, DIGEST, "node-a"),
                       Wanted("default", 4), Wanted("default", 5)]
     assert replicator.primary == "node-a" and rejected_messages == []
+
+
+def test_copying_a_version_held_already_copies_nothing_and_keeps_the_held_bytes(
+        tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """``copy`` counts 0 for a version the mirror holds, whatever digest was announced for it (versions never
+    change), and asks no replica for anything (the session is never touched)."""
+    store = Store(tmp_path)
+    blob = store.put_blob(b"held kernel set", "kernel-set")
+    assert store.insert_version("default", 1, DIGEST, blob, {"dataset": "test"}, {}, "2026-12-22T00:00:00Z")
+    replicator = Replicator(cast(Any, SimpleNamespace(store=store)), cast(Any, None),
+                            Signatures(KEY, "node-m", "mirror"))
+    assert replicator.copy(Wanted("default", 1, DIGEST, "node-a")) == 0
+    assert replicator.copy(Wanted("default", 1)) == 0
+    with caplog.at_level("ERROR", logger="fpca.replication"):
+        assert replicator.copy(Wanted("default", 1, "cd" * 32, "node-a")) == 0
+    assert "keeping the held one" in caplog.text
+    held = store.version("default", 1)
+    assert held is not None and held.digest == DIGEST and store.get_blob(held.blob) == b"held kernel set"
+    store.close()
 
 
 # ------------------------------------------------------------------------------------------ on loopback
