@@ -61,7 +61,8 @@ def test_plan_command_writes_json_csv_and_bvh(data_root: Path, tmp_path: Path,
 @pytest.mark.parametrize("extra, message", [
     (["--start", "0,0,0"], "--start: 3 values for 4 joints"),
     (["--via", "x:0,0,0,0"], "expected FRAME:v1,v2"),
-    (["--class", "clumsy"], "unknown motion class 'clumsy'"),
+    # worded for the flag: the kernel set's reason, without its own "field 'class'" (the flag says where)
+    (["--class", "clumsy"], "error: --class: unknown motion class 'clumsy'; known: ['normal']\n"),
 ])
 def test_plan_command_errors_name_the_argument(data_root: Path, tmp_path: Path, extra: list[str], message: str,
                                                capsys: pytest.CaptureFixture[str]) -> None:
