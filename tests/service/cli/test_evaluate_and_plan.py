@@ -13,6 +13,8 @@ import pytest
 from fpca.datasets.bandai import load_bandai
 from fpca.io.bvh import read_bvh
 from service.cli import main
+from service.cli.plan import plan_summary
+from service.schemas import KernelSetRef, PlanResultOut
 
 
 def test_evaluate_json_has_the_documented_layout(data_root: Path, tmp_path: Path,
@@ -48,6 +50,11 @@ def test_plan_command_writes_json_csv_and_bvh(data_root: Path, tmp_path: Path,
     assert main([*base, "--out", str(tmp_path / "plan.json")]) == 0
     doc = json.loads((tmp_path / "plan.json").read_text())
     assert doc["max_residual"] <= 1e-8 and len(doc["trajectory"]) == trial.n_frames
+    result = PlanResultOut.model_validate(doc)  # the summary names a file's kernel set by name, a stored one @version
+    assert f"for 'normal' on {result.kernel_set.name} at 30 Hz (" in plan_summary(result, None)
+    stored = result.model_copy(update={"kernel_set": KernelSetRef(name="default", version=3,
+                                                                  digest=result.kernel_set.digest)})
+    assert "for 'normal' on default@3 at 30 Hz (" in plan_summary(stored, None)
     assert main([*base, "--out", str(tmp_path / "plan.csv")]) == 0
     rows = (tmp_path / "plan.csv").read_text().splitlines()
     assert rows[0].startswith("time,shoulder_x_right") and len(rows) == trial.n_frames + 1
