@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fpca.fda_report import fda_report
 from fpca.kernel_set import KernelSet
 from service.cli import main
 from service.cli.plan import PlanOptions, request_from_flags
@@ -58,6 +59,9 @@ def test_fda_json_has_the_documented_fields(data_root: Path, capsys: pytest.Capt
     assert np.array(result["scores"]).shape == (20, 3) and len(result["mean"]) == 31
     assert 0.5 < result["explained_variance_ratio"][0] < 1.0
     assert result["eigenvalues"] == sorted(result["eigenvalues"], reverse=True)
+    # the options as documented: cubic B-splines (order 4) unless --order says otherwise
+    assert result == json.loads(json.dumps(fda_report(csv, domain=(0.0, 0.3), n_basis=25, order=4, lam=1e-6,
+                                                      gcv=False, components=3, grid=31)))
 
 
 @pytest.mark.parametrize("argv, message", [
@@ -221,7 +225,14 @@ def test_fda_finds_a_path_relative_to_the_data_root(data_root: Path, tmp_path: P
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("FPCA_DATA", str(data_root))
     code = main(["fda", "fda/pinch_N.csv", "--domain", "0", "0.3", "--n-basis", "25", "--gcv", "--components", "2"])
-    assert code == 0 and "20 curves" in capsys.readouterr().out
+    csv = data_root / "fda" / "pinch_N.csv"  # the CLI names the file it found
+    expected = fda_report(str(csv), domain=(0.0, 0.3), n_basis=25, order=4, lam=None,
+                          gcv=True, components=2, grid=101)
+    first, second = expected["explained_variance_ratio"]
+    assert code == 0 and capsys.readouterr().out == (
+        f"{csv}: 20 curves, lambda {expected['lam']:.4g}; explained variance {100 * first:.2f}%, "
+        f"{100 * second:.2f}%\n")
+    assert 50 < 100 * first < 100 and 0 < 100 * second < 100 - 100 * first  # percentages of the total variance
 
 
 @pytest.fixture()
