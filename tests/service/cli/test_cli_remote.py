@@ -7,9 +7,14 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
+import pytest
+
+from clients import FpcaClient
 from fpca.datasets.bandai import list_bandai
 from fpca.kernel_set import KernelSet
+from service.cli.remote import RemoteError, _pull
 from tests.support.paths import PROJECT_ROOT
 from tests.support.service_process import ServiceProcess
 
@@ -51,3 +56,17 @@ def test_build_from_files_then_store_check(served_kernel_set: ServiceProcess, da
     assert built.stdout.startswith("cli@1 "), built.stdout
     checked = fpca("store", "check", "--data-dir", str(served_kernel_set.home))
     assert checked.returncode == 0 and "0 problem(s)" in checked.stdout, checked.stdout + checked.stderr
+
+
+def test_pull_refuses_kernels_whose_digest_is_not_the_one_the_service_states(served_kernel_set: ServiceProcess,
+                                                                             tmp_path: Path) -> None:
+    """A download that does not hash to the version's stated digest is an error and nothing is saved."""
+    with FpcaClient(served_kernel_set.base_url) as real:
+        stated = real.version("default@1")
+        assert _pull(real, "default@1", tmp_path / "good") == 0  # the honest service: saved
+        lying = SimpleNamespace(version=lambda ref: stated.model_copy(update={"digest": "0" * 64}),
+                                download=real.download)
+        with pytest.raises(RemoteError, match=r"^default@1: downloaded kernels have digest "
+                                              rf"{stated.digest[:12]}, the service says 000000000000$"):
+            _pull(lying, "default@1", tmp_path / "k")
+    assert KernelSet.load(tmp_path / "good").digest == stated.digest and not (tmp_path / "k").exists()
