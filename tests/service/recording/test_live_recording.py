@@ -178,3 +178,31 @@ def test_plan_remote_with_rerun_is_refused_with_the_way_to_record(tmp_path: Path
                            "--rerun", str(tmp_path / "p.rrd")], cwd=PROJECT_ROOT, capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 2 and '"record": true' in done.stderr
+
+
+def test_fpca_view_stops_the_viewers_process_group_on_ctrl_c_and_leaves_an_ended_one_alone(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Ctrl-C ends the viewer it started (SIGTERM to its process group: no orphan left serving); a viewer that ended
+    by itself gives its exit status and nothing is signalled."""
+    from service.cli.view import ViewOptions, run
+
+    popen = subprocess.Popen  # service.cli.view's subprocess is this module: patched below for the test's duration
+    started: list[subprocess.Popen[bytes]] = []
+
+    class InterruptedWait(subprocess.Popen[bytes]):
+        def wait(self, timeout: float | None = None) -> int:
+            if timeout is not None:  # run's own wait for the stopped viewer
+                return int(super().wait(timeout))
+            started.append(self)
+            raise KeyboardInterrupt  # Ctrl-C while run waits for the viewer
+
+    monkeypatch.setattr(ViewOptions, "command", lambda self: [sys.executable, "-c", "import time; time.sleep(60)"])
+    monkeypatch.setattr("service.cli.view.subprocess.Popen", InterruptedWait)
+    assert run(ViewOptions()) == 130
+    assert popen.wait(started[0], timeout=30) == -signal.SIGTERM
+
+    killed: list[int] = []
+    monkeypatch.setattr("service.cli.view.os.killpg", lambda pid, sig: killed.append(pid))
+    monkeypatch.setattr(ViewOptions, "command", lambda self: [sys.executable, "-c", "raise SystemExit(3)"])
+    monkeypatch.setattr("service.cli.view.subprocess.Popen", popen)
+    assert run(ViewOptions()) == 3 and killed == []
