@@ -139,12 +139,22 @@ def run_module(module: str, targets: dict[str, list[str]], settings: Settings, a
         chosen.sort(key=lambda w: (str(w.mutations[0].module_path), w.mutations[0].start_pos))
         print(f"[{module}] {len(chosen)} of {len(items)} mutants over {len(targets)} files", flush=True)
     baselines: dict[tuple[str, ...], float] = {}
-    budgets = {}
-    for f, tests in targets.items():
-        if any(str(w.mutations[0].module_path) == f for w in chosen):
-            if tuple(tests) not in baselines:
-                baselines[tuple(tests)] = baseline_seconds(tests)
-            budgets[f] = settings["timeout_factor"] * baselines[tuple(tests)] + settings["timeout_slack_s"]
+    failing: dict[tuple[str, ...], RuntimeError] = {}
+
+    def budget(f: str) -> float:
+        """The timeout of a mutant of ``f``: from one unmutated run of its tests, made when first needed (so a
+        module's time budget, which it counts in, is not spent on the tests of files whose mutants never run)."""
+        tests = tuple(targets[f])
+        if tests in failing:
+            raise failing[tests]
+        if tests not in baselines:
+            try:
+                baselines[tests] = baseline_seconds(list(tests))
+            except RuntimeError as exc:
+                failing[tests] = exc
+                raise
+        return settings["timeout_factor"] * baselines[tests] + settings["timeout_slack_s"]
+
     results = {k: v for k, v in previous.items()} if args.rerun_survivors else {}
     deadline = time.monotonic() + args.max_minutes * 60
     for i, w in enumerate(chosen):
@@ -159,8 +169,12 @@ def run_module(module: str, targets: dict[str, list[str]], settings: Settings, a
                   "(kept from the last run)", flush=True)
             continue
         t0 = time.perf_counter()
-        result = mutate_and_test(w.mutations, test_command(targets[str(spec.module_path)]),
-                                 budgets[str(spec.module_path)])
+        try:
+            timeout = budget(str(spec.module_path))
+        except RuntimeError as exc:  # this file's tests fail unmutated: its mutants cannot be judged
+            print(f"[{module}] {i + 1}/{len(chosen)} not run: {exc}", flush=True)
+            continue
+        result = mutate_and_test(w.mutations, test_command(targets[str(spec.module_path)]), timeout)
         m = Mutant(file=str(spec.module_path), line=spec.start_pos[0], definition=spec.definition_name or "",
                    operator=spec.operator_name, occurrence=spec.occurrence, outcome=outcome_of(result),
                    diff=result.diff or "", seconds=round(time.perf_counter() - t0, 1))
