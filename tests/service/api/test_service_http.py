@@ -21,6 +21,8 @@ from fpca.datasets.bandai import list_bandai, load_bandai
 from fpca.kernel_build import build_kernel_set
 from fpca.kernel_set import KernelSet
 from service.app import create_app
+from service.core.errors import ServiceError
+from service.core.kernel_sets import KernelSets
 from service.settings import Settings
 
 PLAN = "/v1/kernel-sets/raise/versions/latest/plan"
@@ -116,6 +118,34 @@ def test_unknown_kernel_set_and_version_are_404(client: TestClient, kernel_set: 
     assert r.status_code == 404 and error_of(r)["field"] == "version" and "no version 7" in r.json()["message"]
     assert client.get("/v1/kernel-sets/raise/versions/latest").json()["digest"] == kernel_set.digest
     assert client.get("/v1/nowhere").status_code == 404 and error_of(client.get("/v1/nowhere"))["code"] == "not_found"
+
+
+def test_an_invalid_body_names_its_first_problem_and_counts_the_others(client: TestClient,
+                                                                         kernel_set: KernelSet) -> None:
+    one, two = {"n_frames": "many"}, {"n_frames": "many", "frame_rate": "fast"}
+    for wrong, more in ((one, ""), (two, " (and 1 more problem)"), ({**two, "objective": 3}, " (and 2 more problems)")):
+        r = client.post(PLAN, json={**task(kernel_set), **wrong})
+        body = error_of(r)
+        assert (r.status_code, body["code"], body["field"]) == (422, "invalid_request", "n_frames"), r.text
+        assert body["message"].startswith("n_frames: ") and body["message"].endswith(f'got "many"{more}'), body
+
+
+def test_a_version_number_beyond_the_stores_integers_is_not_found_before_the_store_is_asked() -> None:
+    """HTTP paths hold at most 9 digits; a Zenoh key has no limit, so the core refuses a number SQLite cannot hold
+    (2^63 and above) as 404 itself, and passes every smaller one to the store."""
+    for number in (1, 7, 2**62, 2**63 - 1):
+        assert KernelSets._number("raise", str(number)) == number == KernelSets._number("raise", number)
+    for number in (2**63, 2**64, 10**30):
+        with pytest.raises(ServiceError) as caught:
+            KernelSets._number("raise", str(number))
+        assert (caught.value.status, caught.value.body.field) == (404, "version")
+        assert caught.value.body.message == f"kernel set 'raise' has no version {str(number)[:20]}..."
+
+
+def test_cancelling_a_job_where_no_jobs_run_is_404_naming_the_job(client: TestClient) -> None:
+    r = client.delete("/v1/jobs/0123456789abcdef", headers=AUTH)
+    assert r.status_code == 404 and error_of(r)["field"] == "job", r.text
+    assert r.json()["message"] == "no job '0123456789abcdef'"
 
 
 def test_malformed_json_is_400_and_oversized_bodies_413(client: TestClient) -> None:
