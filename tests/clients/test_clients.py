@@ -396,3 +396,23 @@ def test_subscriptions_close_and_the_client_closes_cleanly(served_default: Servi
     assert time.perf_counter() - start < 30
     err = _raises(lambda: peer.plan("default", REQUEST))
     assert err.code == "unavailable"
+
+
+def test_job_events_skip_keep_alive_comments_and_end_at_the_terminal_state() -> None:
+    """The SSE stream as the service writes it: a keep-alive comment (``: ...``) between events is skipped, other
+    events are ignored, and the stream ends after the first terminal state (later lines are not read)."""
+    def job(state: str, progress: float) -> str:
+        return json.dumps({"id": "0123456789abcdef", "kind": "build", "state": state, "stage": "fpca",
+                           "progress": progress, "created_at": "2026-12-22T00:00:00Z",
+                           "updated_at": "2026-12-22T00:00:01Z"})
+
+    stream = (f"event: job\ndata: {job('running', 0.25)}\n\n: keep-alive\n\nevent: progress\ndata: ignored\n\n"
+              f": keep-alive\nevent: job\ndata: {job('succeeded', 1.0)}\n\nevent: job\ndata: {job('failed', 1.0)}\n\n")
+
+    def answer(request: httpx.Request) -> httpx.Response:
+        assert request.url.path == "/v1/jobs/0123456789abcdef/events"
+        return httpx.Response(200, text=stream, headers={"content-type": "text/event-stream"})
+
+    with FpcaClient("http://fpca.test", transport=httpx.MockTransport(answer)) as api:
+        seen = list(api.events("0123456789abcdef"))
+    assert [(j.state, j.progress) for j in seen] == [("running", 0.25), ("succeeded", 1.0)]

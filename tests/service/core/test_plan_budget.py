@@ -7,10 +7,12 @@ from __future__ import annotations
 import json
 import os
 import signal
+import threading
+import time
 from collections.abc import Iterator
 from concurrent.futures import Future
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import pytest
 
@@ -162,3 +164,29 @@ def test_errors_name_the_store_and_the_data_root_by_their_settings_on_every_tran
     assert clean.body.message == "no room for a blob in FPCA_HOME/blobs (reading FPCA_DATA/bandai/x.bvh)"
     assert (clean.status, clean.body.code, clean.body.field) == (507, "storage_full", "body")
     assert str(tmp_path) not in clean.json_bytes(with_status=True).decode()
+
+
+def test_the_costly_lane_runs_one_plan_at_a_time(monkeypatch: pytest.MonkeyPatch, kernel_set: KernelSet) -> None:
+    """The worker process has one pipe, so costly plans go to it one after another: a second plan submitted while
+    the first is in the worker does not start until the first is done (``_plan`` stands in for the exchange)."""
+    from service.core.plan_worker import PlanWorker
+
+    worker = PlanWorker(cache_bytes=1, deadline_s=60.0)
+    inside, overlap, first_in = [0], [False], threading.Event()
+
+    def exchange(kernel_set: KernelSet, label: str, request: Any) -> str:
+        inside[0] += 1
+        overlap[0] |= inside[0] > 1
+        if label == "first":
+            first_in.set()
+            time.sleep(1.0)  # a second lane thread, if there were one, would enter meanwhile
+        inside[0] -= 1
+        return label
+
+    monkeypatch.setattr(worker, "_plan", exchange)
+    first = worker.submit(kernel_set, "first", cast(Any, None), lambda plan: plan)
+    assert first_in.wait(60)
+    second = worker.submit(kernel_set, "second", cast(Any, None), lambda plan: plan)
+    assert (first.result(60), second.result(60)) == ("first", "second")
+    assert not overlap[0]
+    worker.close()
