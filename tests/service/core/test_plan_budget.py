@@ -187,6 +187,21 @@ def test_the_costly_lane_runs_one_plan_at_a_time(monkeypatch: pytest.MonkeyPatch
     first = worker.submit(kernel_set, "first", cast(Any, None), lambda plan: plan)
     assert first_in.wait(60)
     second = worker.submit(kernel_set, "second", cast(Any, None), lambda plan: plan)
-    assert (first.result(60), second.result(60)) == ("first", "second")
+    assert [first.result(60), second.result(60)] == cast(Any, ["first", "second"])
     assert not overlap[0]
+    worker.close()
+
+
+def test_a_worker_that_does_not_start_in_time_is_a_503_and_is_not_kept(monkeypatch: pytest.MonkeyPatch) -> None:
+    """No "ready" within the start timeout (here 0 s: a new interpreter cannot be ready at once): the plan is a
+    503 to retry, the process is stopped and the next plan starts a new one."""
+    from service.core import plan_worker
+
+    monkeypatch.setattr(plan_worker, "START_TIMEOUT_S", 0.0)
+    worker = plan_worker.PlanWorker(cache_bytes=1, deadline_s=60.0)
+    with pytest.raises(ServiceError) as caught:
+        worker._ready()
+    assert (caught.value.status, caught.value.body.code) == (503, "unavailable")
+    assert caught.value.body.message == "the costly-plan worker did not start; retry the plan"
+    assert worker._process is None and worker._conn is None
     worker.close()
