@@ -151,6 +151,22 @@ def test_a_costly_plan_gives_the_same_document_as_in_process(service: Service, d
     assert on_worker == in_process
 
 
+def test_a_costly_plan_refused_by_the_worker_is_the_same_error_as_in_process(service: Service,
+                                                                              data_root: Path) -> None:
+    """An infeasible costly plan: the worker's refusal comes back as the ServiceError the in-process planner
+    raises (status, code, message, field, constraint), not as a broken reply."""
+    body = json.dumps(stretched(thesis_task(data_root), 2000, joint_limits=[[-0.01, 0.01]] * 4)).encode()
+    outcome = service.plans.answer("default", "latest", body)
+    assert isinstance(outcome, Future)  # a costly plan: computed on the worker
+    with pytest.raises(ServiceError) as worker_refusal:
+        outcome.result(timeout=300)
+    with pytest.raises(ServiceError) as in_process_refusal:
+        service.plans.plan("default", "latest", body)
+    on_worker, in_process = worker_refusal.value, in_process_refusal.value
+    assert on_worker.status == 422 and on_worker.body.code == "infeasible"
+    assert (on_worker.status, on_worker.body) == (in_process.status, in_process.body)
+
+
 def answered_bytes(outcome: bytes | Future[bytes]) -> bytes:
     return outcome if isinstance(outcome, bytes) else outcome.result(timeout=300)
 
