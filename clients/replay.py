@@ -19,10 +19,11 @@ from __future__ import annotations
 import gzip
 import json
 import threading
-import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from time import monotonic, sleep
+from time import time as wall_time
 from typing import Any
 
 import numpy as np
@@ -128,16 +129,16 @@ class Replayer:
             publisher.put(json.dumps({"start": trial.start(token, classify_with)}).encode(),
                           encoding=zenoh.Encoding.APPLICATION_JSON)
             period = 1.0 / (trial.frame_rate * rate)
-            t0 = time.monotonic()
+            t0 = monotonic()
             for first in range(0, len(trial.frames), frames_per_message):
                 if stop is not None and stop.is_set():
                     return done
-                last = first + frames_per_message
-                delay = t0 + (last - 1) * period - time.monotonic()  # a message goes when its last frame is due
+                last = min(first + frames_per_message, len(trial.frames))  # the chunk's end (the last may be short)
+                delay = t0 + (last - 1) * period - monotonic()  # a message goes when its last frame is due
                 if delay > 0:
-                    time.sleep(delay)
+                    sleep(delay)
                 chunk = trial.frames[first:last]
-                done.sent_at.extend([time.time()] * len(chunk))
+                done.sent_at.extend([wall_time()] * len(chunk))
                 if binary:
                     publisher.put(encode_frames(first, chunk), encoding=zenoh.Encoding(FRAMES_ENCODING))
                 else:

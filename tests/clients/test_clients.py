@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 
 from clients import FpcaApiError, FpcaClient, FpcaZenohClient
+from clients.retry import RetryPolicy
 from clients.examples.robot_replan import thesis_task
 from fpca.kernel_set import KernelSet
 from service.schemas import JobOut, KernelSetRef, PlanRequestIn, PlanResultOut
@@ -416,3 +417,28 @@ def test_job_events_skip_keep_alive_comments_and_end_at_the_terminal_state() -> 
     with FpcaClient("http://fpca.test", transport=httpx.MockTransport(answer)) as api:
         seen = list(api.events("0123456789abcdef"))
     assert [(j.state, j.progress) for j in seen] == [("running", 0.25), ("succeeded", 1.0)]
+
+
+def _job_json(state: str) -> str:
+    return json.dumps({"id": "0123456789abcdef", "kind": "build", "state": state, "stage": "fpca", "progress": 1.0,
+                       "created_at": "2026-12-22T00:00:00Z", "updated_at": "2026-12-22T00:00:01Z"})
+
+
+def test_wait_keeps_looking_while_the_service_cannot_be_reached_then_returns_its_answer() -> None:
+    """wait() through a restart: the event stream and the job's state both unreachable (connection refused, no
+    retries inside a call), then the service is back and the job reads ``interrupted``: that is returned."""
+    calls: list[str] = []
+
+    def answer(request: httpx.Request) -> httpx.Response:
+        calls.append(request.url.path.rsplit("/", 1)[1])
+        if len(calls) <= 4:  # down: events, job, events, job
+            raise httpx.ConnectError("connection refused", request=request)
+        if request.url.path.endswith("/events"):
+            return httpx.Response(200, text=f"event: job\ndata: {_job_json('interrupted')}\n\n",
+                                  headers={"content-type": "text/event-stream"})
+        return httpx.Response(200, text=_job_json("interrupted"), headers={"content-type": "application/json"})
+
+    with FpcaClient("http://fpca.test", transport=httpx.MockTransport(answer), retry=RetryPolicy(attempts=1)) as api:
+        last = api.wait("0123456789abcdef", timeout=120)
+    assert last.state == "interrupted"
+    assert calls[:5] == ["events", "0123456789abcdef", "events", "0123456789abcdef", "events"]

@@ -12,7 +12,8 @@ import subprocess
 import sys
 import urllib.request
 from pathlib import Path
-from typing import Any
+from types import SimpleNamespace
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -134,3 +135,32 @@ def test_replayed_trials_are_stored_bit_identical_classified_built_and_seen_live
         assert np.array_equal(df["frame"].to_numpy()[-len(values):], np.arange(len(values)))
         assert np.array_equal(values, read_bvh(path).frames)
     assert f"/ingest/{DATASET}/{trial_name(raises[0])}/skeleton" in store.schema().entity_paths()
+
+
+def test_a_replayed_message_goes_when_its_last_frame_is_due(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Pacing on a fake clock (no Zenoh, no waiting): at 10 Hz x rate 2 with 3 frames a message, the messages of
+    frames 0-2, 3-5, 6 go at 0.10, 0.25 and 0.30 s (frame k is due at k / 20 s), each sent as it is due."""
+    from clients import replay
+
+    clock = [1000.0]
+    sent: list[tuple[float, bytes]] = []
+    waits: list[float] = []
+
+    def sleep(seconds: float) -> None:
+        waits.append(seconds)
+        clock[0] += seconds
+
+    publisher = SimpleNamespace(put=lambda payload, encoding: sent.append((clock[0] - 1000.0, payload)),
+                                undeclare=lambda: None)
+    session = SimpleNamespace(liveliness=lambda: SimpleNamespace(declare_token=lambda key: publisher),
+                              declare_publisher=lambda key, **options: publisher)
+    monkeypatch.setattr(replay, "monotonic", lambda: clock[0])  # this module's clock only
+    monkeypatch.setattr(replay, "sleep", sleep)
+    replayer = object.__new__(replay.Replayer)
+    replayer.session = cast(Any, session)
+    trial = replay.ReplayTrial("t", np.arange(14.0).reshape(7, 2), ("a", "b"), ("rad", "rad"), 10.0)
+    done = replayer.replay(trial, "paced", rate=2.0, frames_per_message=3)
+    frames_at = [(round(t, 9), json.loads(p)) for t, p in sent]
+    assert [t for t, doc in frames_at if "seq" in doc] == [0.1, 0.25, 0.3]
+    assert [doc["seq"] for _, doc in frames_at if "seq" in doc] == [0, 3, 6]
+    assert done.n_frames == 7 and "end" in frames_at[-1][1] and len(waits) == 3
