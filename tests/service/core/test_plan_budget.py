@@ -12,6 +12,7 @@ import time
 from collections.abc import Iterator
 from concurrent.futures import Future
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any, cast
 
 import pytest
@@ -221,3 +222,38 @@ def test_a_worker_that_does_not_start_in_time_is_a_503_and_is_not_kept(monkeypat
     assert caught.value.body.message == "the costly-plan worker did not start; retry the plan"
     assert worker._process is None and worker._conn is None
     worker.close()
+
+
+def test_a_body_over_64_kib_is_parsed_on_the_lane_and_a_smaller_one_inline(service: Service,
+                                                                          data_root: Path) -> None:
+    """The same small, cheap plan padded (JSON whitespace) to exactly 64 KiB is answered now, on the caller's
+    thread; one byte more and it is parsed on the lane (a future). Both give the same plan."""
+    task = json.dumps(thesis_task(data_root))
+    answered_bytes(service.plans.answer("default", "latest", task.encode()))  # the planner is warm, the lane free
+    at_limit = (task[:-1] + " " * (64 * 1024 - len(task)) + "}").encode()
+    assert len(at_limit) == 64 * 1024
+    inline = service.plans.answer("default", "latest", at_limit)
+    on_lane = service.plans.answer("default", "latest", at_limit[:-1] + b" }")
+    assert isinstance(inline, bytes) and isinstance(on_lane, Future)
+    plans = [json.loads(doc) for doc in (inline, answered_bytes(on_lane))]
+    for doc in plans:
+        doc.pop("solve_time_s")
+    assert plans[0] == plans[1]
+
+
+def test_a_plan_that_runs_out_of_memory_in_the_worker_is_a_422_too_costly() -> None:
+    from service.core import plan_worker
+
+    class Exhausted:
+        def kernel_set(self, digest: str, load: Any) -> None:
+            return None
+
+        def planner(self, kernel_set: Any, label: str) -> Any:
+            return SimpleNamespace(plan=lambda request: bytearray(2**62))  # no machine has 4 EiB: MemoryError
+
+    with pytest.raises(ServiceError) as caught:
+        plan_worker._result_of(plan_worker._answer(cast(Any, Exhausted()), "0" * 64, None, "normal",
+                                                   cast(Any, None)))
+    assert (caught.value.status, caught.value.body.code, caught.value.body.field,
+            caught.value.body.constraint) == (422, "too_costly", "body", "cache_bytes")
+    assert caught.value.body.message == "the plan needs more memory than the worker has"
