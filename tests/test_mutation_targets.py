@@ -3,6 +3,7 @@ and every test file it names exists (``make mutation`` is not CI: this keeps its
 
 from __future__ import annotations
 
+import sys
 import tomllib
 from pathlib import Path
 
@@ -22,3 +23,25 @@ def test_every_service_client_and_registration_module_is_a_mutation_target_with_
     assert missing == []
     assert set(config["settings"]["samples"]) <= set(config["modules"])
     assert all(Path(f).suffix == ".py" and (PROJECT_ROOT / f).is_file() for f in listed)
+
+
+def test_a_killed_mutant_is_found_again_after_its_line_moved_only_where_that_is_unambiguous() -> None:
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("mutation_run", PROJECT_ROOT / "tools" / "mutation" / "run.py")
+    assert spec is not None and spec.loader is not None
+    run = importlib.util.module_from_spec(spec)
+    sys.modules["mutation_run"] = run  # (its dataclasses look their module up)
+    try:
+        spec.loader.exec_module(run)
+    finally:
+        del sys.modules["mutation_run"]
+
+    def mutant(line: int, occurrence: int, old: str) -> object:
+        return run.Mutant(file="f.py", line=line, definition="", operator="core/NumberReplacer",
+                          occurrence=occurrence, outcome="killed", diff=f"--- a\n+++ b\n-{old}\n+{old}!", seconds=1.0)
+
+    assert run.removed_line("--- a/f.py\n+++ b/f.py\n@@ -3 +3 @@\n-    x = 1\n+    x = 2\n") == "x = 1"
+    previous = [mutant(10, 0, "    x = 1"), mutant(20, 1, "    y = 2 + 3"), mutant(20, 2, "    y = 2 + 3")]
+    moved = run.moved_mutants(previous)
+    assert set(moved) == {("f.py", "core/NumberReplacer", "x = 1")}  # two mutants of one line: not matched

@@ -156,6 +156,7 @@ def run_module(module: str, targets: dict[str, list[str]], settings: Settings, a
         return settings["timeout_factor"] * baselines[tests] + settings["timeout_slack_s"]
 
     results = {k: v for k, v in previous.items()} if args.rerun_survivors else {}
+    moved = moved_mutants(list(previous.values()))
     deadline = time.monotonic() + args.max_minutes * 60
     for i, w in enumerate(chosen):
         if time.monotonic() > deadline:
@@ -163,8 +164,15 @@ def run_module(module: str, targets: dict[str, list[str]], settings: Settings, a
             break
         spec = w.mutations[0]
         known = previous.get(key_of(w))
-        if args.keep_killed and known is not None and known.outcome in KILLED and known.line == spec.start_pos[0]:
-            results[key_of(w)] = known  # killed before, at the same line, by tests that have only grown since
+        if known is not None and known.line != spec.start_pos[0]:
+            known = None  # the sources moved: that key is another mutant now
+        site = site_of(w, items) if known is None else None
+        known = known or (moved.get(site) if site is not None else None)
+        if args.keep_killed and known is not None and known.outcome in KILLED:
+            # killed before (at the same line, or the same mutation of the same text that moved), by tests that
+            # have only grown since
+            known = Mutant(**{**asdict(known), "line": spec.start_pos[0], "occurrence": spec.occurrence})
+            results[key_of(w)] = known
             print(f"[{module}] {i + 1}/{len(chosen)} {known.outcome:8s} {known.file}:{known.line} {known.operator} "
                   "(kept from the last run)", flush=True)
             continue
@@ -185,6 +193,40 @@ def run_module(module: str, targets: dict[str, list[str]], settings: Settings, a
     ordered = sorted(results.values(), key=lambda m: (m.file, m.line, m.operator, m.occurrence))
     (OUT / f"{module}.json").write_text(json.dumps([asdict(m) for m in ordered], indent=1))
     return ordered
+
+
+Site = tuple[str, str, str]  # file, operator, the text of the line it mutates
+
+
+def removed_line(diff: str) -> str:
+    """The source line a mutant's diff replaces (stripped)."""
+    return next((line[1:].strip() for line in diff.splitlines() if line.startswith("-") and
+                 not line.startswith("---")), "")
+
+
+def moved_mutants(previous: list[Mutant]) -> dict[Site, Mutant]:
+    """The last run's mutants by site (what they change, not where), for the sites that had one mutant: a mutant
+    found at another line now is the same mutation of the same text when its site is one of these and is unique
+    in the current source too (:func:`site_of`)."""
+    counts: dict[Site, int] = {}
+    by_site: dict[Site, Mutant] = {}
+    for m in previous:
+        site = (m.file, m.operator, removed_line(m.diff))
+        counts[site] = counts.get(site, 0) + 1
+        by_site[site] = m
+    return {site: m for site, m in by_site.items() if counts[site] == 1}
+
+
+def site_of(w: WorkItem, items: list[WorkItem]) -> Site | None:
+    """A work item's site, from the current source; None when its line has more than one mutant of its operator
+    or its text is on more than one line of the file (then "the same mutation" is ambiguous)."""
+    spec = w.mutations[0]
+    path = str(spec.module_path)
+    lines = [line.strip() for line in Path(path).read_text().splitlines()]
+    text = lines[spec.start_pos[0] - 1]
+    same_line = sum(1 for o in items if str(o.mutations[0].module_path) == path and o.mutations[0].operator_name ==
+                    spec.operator_name and o.mutations[0].start_pos[0] == spec.start_pos[0])
+    return (path, spec.operator_name, text) if same_line == 1 and lines.count(text) == 1 else None
 
 
 def key_of(w: WorkItem) -> tuple[str, str, int]:
