@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import threading
 import time
@@ -95,6 +96,11 @@ def test_a_plan_needing_more_memory_than_the_cache_budget_is_refused(tmp_path: P
                 "joint_limits": [[-3.0, 3.0]] * 4, "velocity_limits": [5.0] * 4, "limit_stride": 1}
         error = refusal(svc, body)
         assert (error.status, error.body.code, error.body.constraint) == (422, "too_costly", "cache_bytes")
+        found = re.match(r"this plan would need (\d+) MiB; a plan may use at most (\d+) MiB \(FPCA_CACHE_BYTES\)",
+                         error.body.message)
+        assert found is not None, error.body.message
+        assert 1500 < int(found[1]) < 4000  # the 2.6 GB seen, in MiB
+        assert int(found[2]) == round(svc.settings.cache_bytes / 2**20)
     finally:
         svc.close()
 
