@@ -43,6 +43,7 @@ def test_every_operation_has_a_summary_and_examples(openapi: dict[str, Any]) -> 
     ops = operations(openapi)
     assert len(ops) >= 22
     missing = []
+    checked: list[tuple[str, str]] = []
     for path, method, op in ops:
         where = f"{method.upper()} {path}"
         generated = op["operationId"].split("_v1")[0].split("_metrics")[0].replace("_", " ").title()
@@ -52,11 +53,13 @@ def test_every_operation_has_a_summary_and_examples(openapi: dict[str, Any]) -> 
         contents = [("request", mt, c) for mt, c in op.get("requestBody", {}).get("content", {}).items()]
         contents += [(status, mt, c) for status, r in op["responses"].items() for mt, c in r.get("content", {}).items()]
         missing += [f"{where} {status} {mt}" for status, mt, c in contents if "example" not in c]
-        for status, mt, c in contents:
-            if status.startswith(("4", "5")) and mt == "application/json" and c["schema"].get("$ref", "").endswith(
-                    "ErrorBody"):
-                schemas.ErrorBody.model_validate(c["example"])
+        for status, mt, c in contents:  # each JSON example is a document of its own model (a 503 Ready is a Ready)
+            ref = c.get("schema", {}).get("$ref", "")
+            if mt == "application/json" and ref.startswith("#/components/schemas/") and "example" in c:
+                getattr(schemas, ref.rsplit("/", 1)[1]).model_validate(c["example"])
+                checked.append((status, ref.rsplit("/", 1)[1]))
     assert not missing, missing
+    assert ("503", "Ready") in checked and ("404", "ErrorBody") in checked and ("200", "PlanResultOut") in checked
     assert "HTTPValidationError" not in str(openapi)  # every error is an ErrorBody, 422s too
 
 

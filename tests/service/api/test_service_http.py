@@ -148,6 +148,17 @@ def test_cancelling_a_job_where_no_jobs_run_is_404_naming_the_job(client: TestCl
     assert r.json()["message"] == "no job '0123456789abcdef'"
 
 
+def test_a_recording_is_served_by_its_sha_and_an_unknown_one_is_404(client: TestClient) -> None:
+    app_store = client.app.state.service.store  # type: ignore[attr-defined]
+    sha = app_store.put_blob(b"a stored recording", "recording")
+    r = client.get(f"/v1/recordings/{sha}")
+    assert (r.status_code, r.content, r.headers["content-type"]) == (200, b"a stored recording",
+                                                                    "application/octet-stream")
+    r = client.get(f"/v1/recordings/{'0' * 64}")
+    assert r.status_code == 404 and error_of(r) == {"code": "not_found", "message": "no recording 000000000000",
+                                                    "field": "sha"}, r.text
+
+
 def test_malformed_json_is_400_and_oversized_bodies_413(client: TestClient) -> None:
     r = client.post(PLAN, content=b'{"n_frames": 80,', headers={"content-type": "application/json"})
     assert r.status_code == 400 and error_of(r)["code"] == "malformed_json"
