@@ -31,6 +31,9 @@ def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, z
     settings = settings or Settings()
     if not settings.node_id:
         settings = settings.model_copy(update={"node_id": uuid.uuid4().hex[:12]})
+    zenoh_on = settings.zenoh_enabled if zenoh_enabled is None else zenoh_enabled
+    if not zenoh_on and settings.zenoh_enabled:  # the settings say what runs (readiness reads them)
+        settings = settings.model_copy(update={"zenoh_listen": "none"})
     metrics = Metrics()
 
     @asynccontextmanager
@@ -39,7 +42,7 @@ def create_app(settings: Settings | None = None, *, jobs_enabled: bool = True, z
         app.state.service = svc
         node = ros2 = None
         try:
-            if settings.zenoh_enabled if zenoh_enabled is None else zenoh_enabled:
+            if zenoh_on:
                 node = ZenohNode(svc, metrics)
                 node.open()
             if settings.ros2:  # the ROS 2 node /fpca over rmw_zenoh (FPCA_ROS2=on; docs/ros2.md)

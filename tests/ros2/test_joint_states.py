@@ -151,6 +151,11 @@ def test_a_missing_joint_or_a_bad_start_is_refused_or_reported(graph: Graph, sdk
                                                    "nframes": 3}})
     assert bad["error"]["field"] == "start.nframes"
     assert _record(graph, dataset, "t0", {"end": True})["error"]["status"] == 409  # nothing recording
+    for doc in ({}, {"start": {"topic": "/x"}, "end": True}, {"stop": True}):  # neither a start nor an end
+        assert {k: v for k, v in _record(graph, dataset, "t0", doc)["error"].items() if k != "message"} == {
+            "status": 422, "code": "invalid_request", "field": "body"}, doc
+    wildcard = _record(graph, dataset, "*", {"end": True})["error"]  # one trial's key, never a pattern
+    assert (wildcard["status"], wildcard["field"]) == (404, "key"), wildcard
     events, got = _trial_events(graph, dataset)
     publisher = ROS2Publisher("/bad/joint_states", messages.JOINT_STATE, router_port=graph.router_port)
     try:

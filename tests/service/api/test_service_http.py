@@ -212,7 +212,9 @@ def test_uploads_store_real_recordings_and_refuse_what_is_not_one(client: TestCl
 
 def test_health_ready_metrics_and_openapi(client: TestClient, kernel_set: KernelSet) -> None:
     assert client.get("/v1/health").json()["status"] == "ok"
-    assert client.get("/v1/ready").json()["store"] is True
+    ready = client.get("/v1/ready")  # Zenoh is off in this app (create_app's flag): fine, not a problem
+    assert ready.status_code == 200 and ready.json() == {"ready": True, "store": True, "zenoh": True,
+                                                         "role": "primary", "detail": ""}, ready.text
     client.post(PLAN, json=task(kernel_set))
     text = client.get("/metrics").text
     solved = re.search(r"^fpca_plan_solve_seconds_count (\S+)$", text, flags=re.M)
