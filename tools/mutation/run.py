@@ -130,9 +130,10 @@ def run_module(module: str, targets: dict[str, list[str]], settings: Settings, a
     previous = {(m["file"], m["operator"], m["occurrence"]): Mutant(**m) for m in load_results(module)}
     items = enumerate_mutants(module, list(targets), exclude)
     if args.rerun_survivors:
-        chosen = [w for w in items if (previous.get(key_of(w)) or Mutant("", 0, "", "", 0, "killed", "", 0)).outcome
-                  == "survived"]
-        print(f"[{module}] re-testing {len(chosen)} survivors of the last run", flush=True)
+        survivors = [m for m in previous.values() if m.outcome == "survived"]
+        chosen = [w for w in items if same_mutant(w, items, survivors) is not None]
+        print(f"[{module}] re-testing {len(chosen)} of the last run's {len(survivors)} survivors (the others are "
+              "gone from the sources)", flush=True)
     else:
         n = args.sample or settings.get("samples", {}).get(module, settings["sample_per_module"])
         chosen = random.Random(f"{settings['seed']}:{module}").sample(items, min(n, len(items)))
@@ -156,6 +157,11 @@ def run_module(module: str, targets: dict[str, list[str]], settings: Settings, a
         return settings["timeout_factor"] * baselines[tests] + settings["timeout_slack_s"]
 
     results = {k: v for k, v in previous.items()} if args.rerun_survivors else {}
+    if args.rerun_survivors:  # a survivor whose key moved is replaced by its re-test under the new key
+        for w in chosen:
+            old = same_mutant(w, items, [m for m in previous.values() if m.outcome == "survived"])
+            if old is not None:
+                results.pop((old.file, old.operator, old.occurrence), None)
     moved = moved_mutants(list(previous.values()))
     deadline = time.monotonic() + args.max_minutes * 60
     for i, w in enumerate(chosen):
@@ -227,6 +233,18 @@ def site_of(w: WorkItem, items: list[WorkItem]) -> Site | None:
     same_line = sum(1 for o in items if str(o.mutations[0].module_path) == path and o.mutations[0].operator_name ==
                     spec.operator_name and o.mutations[0].start_pos[0] == spec.start_pos[0])
     return (path, spec.operator_name, text) if same_line == 1 and lines.count(text) == 1 else None
+
+
+def same_mutant(w: WorkItem, items: list[WorkItem], previous: list[Mutant]) -> Mutant | None:
+    """The mutant of ``previous`` that ``w`` is: the same key at the same line, else the same site (its line
+    moved, :func:`moved_mutants`)."""
+    spec = w.mutations[0]
+    for m in previous:
+        if (m.file, m.operator, m.occurrence, m.line) == (str(spec.module_path), spec.operator_name,
+                                                          spec.occurrence, spec.start_pos[0]):
+            return m
+    site = site_of(w, items)
+    return moved_mutants(previous).get(site) if site is not None else None
 
 
 def key_of(w: WorkItem) -> tuple[str, str, int]:
