@@ -77,3 +77,15 @@ def test_the_documentation_pages_load_only_local_assets(client: TestClient, page
 def test_the_swagger_page_names_the_openapi_document(client: TestClient) -> None:
     html = client.get("/docs").text
     assert "/openapi.json" in html and '"validatorUrl": null' in html.replace("'", '"')
+
+
+def test_every_operation_on_a_named_resource_documents_its_404(openapi: dict[str, Any]) -> None:
+    """A path parameter names something that may not exist: its 404 is in the documentation (the one exception
+    creates what it names: posting a trial creates its ingest dataset)."""
+    creates = {("post", "/v1/datasets/{dataset}/trials")}
+    undocumented = [(method, path) for path, method, op in operations(openapi)
+                    if any(p["in"] == "path" for p in op.get("parameters", [])) and "404" not in op["responses"]
+                    and (method, path) not in creates]
+    assert undocumented == []
+    seal = openapi["paths"]["/v1/datasets/{dataset}/seal"]["post"]["responses"]
+    assert {"200", "401", "403", "404", "409"} <= set(seal)
