@@ -13,6 +13,7 @@ import pytest
 
 from fpca.errors import InputError
 from fpca.io.arm import ArmJoints
+from service.dataset_files import DatasetError, safe_name
 from tests.support.paths import RIGS_DIR as RIGS
 
 
@@ -116,3 +117,16 @@ def test_a_check_past_its_deadline_or_memory_is_stopped_and_names_the_file(tmp_p
     monkeypatch.setattr(files, "CHECK_MEMORY_BYTES", 2 << 30)
     with _upload_folder(settings, [("long.bvh.gz", big)]) as folder:
         files.check_isolated(folder)  # the same file, within both bounds
+
+
+@pytest.mark.parametrize(("name", "says"), [
+    ("a" * 100 + "/..", "not a file name: " + repr(("a" * 100 + "/..")[:80])),  # the name shown cut at 80
+    ("", "not a file name: ''"),
+    ("x/\x07bell.bvh", "file name " + repr("\x07bell.bvh") + " holds control characters"),
+    ("d/" + "é" * 101, f"file name {'é' * 40!r}... is 101 characters long; at most 200 bytes (UTF-8)"),
+])
+def test_an_upload_name_no_file_can_have_is_refused_naming_it(name: str, says: str) -> None:
+    with pytest.raises(DatasetError) as caught:
+        safe_name(name)
+    assert (caught.value.status, caught.value.field, str(caught.value)) == (422, "files", says)
+    assert safe_name("../up/" + "é" * 100) == "é" * 100  # 200 bytes: the longest name kept, its directories not
