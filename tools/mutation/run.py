@@ -57,7 +57,7 @@ class Mutant:
     definition: str
     operator: str
     occurrence: int
-    outcome: str  # killed | survived | timeout | no-test | error
+    outcome: str  # killed | survived | timeout | no-test | error | removed (a survivor whose code was deleted)
     diff: str
     seconds: float
     equivalent: str = ""  # the reason, when listed in equivalent.toml
@@ -158,10 +158,15 @@ def run_module(module: str, targets: dict[str, list[str]], settings: Settings, a
 
     results = {k: v for k, v in previous.items()} if args.rerun_survivors else {}
     if args.rerun_survivors:  # a survivor whose key moved is replaced by its re-test under the new key
+        matched = []
         for w in chosen:
             old = same_mutant(w, items, [m for m in previous.values() if m.outcome == "survived"])
             if old is not None:
+                matched.append(old)
                 results.pop((old.file, old.operator, old.occurrence), None)
+        for key, m in list(results.items()):  # a survivor no current mutant is: its code was deleted
+            if m.outcome == "survived" and m not in matched:
+                results[key] = Mutant(**{**asdict(m), "outcome": "removed"})
     moved = moved_mutants(list(previous.values()))
     deadline = time.monotonic() + args.max_minutes * 60
     for i, w in enumerate(chosen):
@@ -259,7 +264,7 @@ def load_results(module: str) -> list[dict[str, Any]]:
 
 def score(mutants: list[Mutant]) -> tuple[int, int, int, int, float]:
     """(run, killed, equivalent, surviving non-equivalent, score in %)."""
-    run = [m for m in mutants if m.outcome != "no-test"]
+    run = [m for m in mutants if m.outcome not in ("no-test", "removed")]  # removed: its code was deleted
     killed = sum(m.outcome in KILLED for m in run)
     equivalent = sum(m.outcome == "survived" and bool(m.equivalent) for m in run)
     survived = sum(m.outcome == "survived" and not m.equivalent for m in run)
