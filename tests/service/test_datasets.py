@@ -13,7 +13,7 @@ import pytest
 
 from fpca.errors import InputError
 from fpca.io.arm import ArmJoints
-from service.dataset_files import DatasetError, safe_name
+from service.dataset_files import DatasetError, is_server_side, safe_name
 from tests.support.paths import RIGS_DIR as RIGS
 
 
@@ -130,3 +130,10 @@ def test_an_upload_name_no_file_can_have_is_refused_naming_it(name: str, says: s
         safe_name(name)
     assert (caught.value.status, caught.value.field, str(caught.value)) == (422, "files", says)
     assert safe_name("../up/" + "é" * 100) == "é" * 100  # 200 bytes: the longest name kept, its directories not
+
+
+@pytest.mark.parametrize(("spec", "server_side"), [
+    ("bandai-namco-2", True), ("bandai-namco-2/raise-up-right-hand", True), ("west", True), ("west/a/b", True),
+    ("3f2a9c1d5e7b", False), ("bandai-namco-2x/raise", False), ("my/bandai-namco-2", False)])
+def test_a_dataset_reference_is_server_side_by_its_first_segment(spec: str, server_side: bool) -> None:
+    assert is_server_side(spec) is server_side
