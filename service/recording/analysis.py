@@ -6,6 +6,7 @@ Entity tree (timelines: ``frame`` and ``phase`` on the common grid; raw curves o
                                               (stage: raw, segmented, normalised, aligned [DTW only]); series
                                               ``trial/dof``, coloured by DOF; raw and segmented NaN-padded
     /analysis/data/legend                     the DOF colours
+    /analysis/data/axes                       TextDocument: what the x axes show at each stage
     /analysis/data/outliers                   TextDocument: every flagged trial with its reasons
     /analysis/outliers                        TextLog on timeline ``trial`` (kept for tools that scrub trials)
     /analysis/pca/variance                    labelled bars: variance ratio of every principal posture (+ /values)
@@ -164,6 +165,10 @@ def log_data(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSe
                          members[0].frame_rate if stage in ("raw", "segmented") and members else rate)
     log_legend(rec, f"{ROOT}/data/legend", [f"{d} ({u})" for d, u in zip(dof, prepared.units, strict=True)],
                [colour(j) for j in range(len(dof))])
+    note = (f"**x: seconds.** Raw and segmented trials at their own length; length-normalised"
+            f"{' and DTW-aligned' if 'aligned' in stages else ''} trials on the common {n_frames} frames"
+            + (f" at {rate:g} Hz." if rate else "."))
+    rec.log(f"{ROOT}/data/axes", rr.TextDocument(note, media_type=rr.MediaType.MARKDOWN), static=True)
 
 
 def _segmented(raw: Trial, prepared: Trial) -> Trial:
@@ -217,11 +222,21 @@ def log_principal_postures(rec: rr.RecordingStream, report: AnalysisReport) -> N
     log_labelled_bars(rec, f"{ROOT}/pca/variance", ratios, posture_names(ratios.size), "{:.1%}",
                       [colour(k) for k in range(ratios.size)])
     pooled = report.kernels.pooled_
+    short, _ = shared_suffix_dropped(pooled.dof_names)
     for k, loading in enumerate(pooled.postures):
-        log_labelled_bars(rec, f"{ROOT}/pca/postures/posture_{k}", loading, pooled.dof_names, "{:+.2f}",
+        log_labelled_bars(rec, f"{ROOT}/pca/postures/posture_{k}", loading, short, "{:+.2f}",
                           [colour(j) for j in range(len(pooled.dof_names))])
     rec.log(f"{ROOT}/pca/postures", rr.TextDocument(_loadings_table(pooled, ratios),
                                                     media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+def shared_suffix_dropped(names: Sequence[str]) -> tuple[list[str], str]:
+    """The names without the ``_word`` they all end with (``shoulder_x_right`` -> ``shoulder_x``: bar labels that fit
+    under their bars), and that word ("" when they share none or it would leave a name empty)."""
+    tails = {n.rsplit("_", 1)[-1] for n in names if "_" in n}
+    if len(names) < 2 or len(tails) != 1 or not all("_" in n for n in names):
+        return list(names), ""
+    return [n.rsplit("_", 1)[0] for n in names], tails.pop()
 
 
 def _loadings_table(kernels: ClassKernels, ratios: FloatArray) -> str:
@@ -446,18 +461,19 @@ def _data_tab(report: AnalysisReport, prepared: MotionSet, raw: MotionSet | None
                                                      name=f"{c}: {STAGE_TITLES[s]}, {unit} over s",
                                                      plot_legend=_no_legend()) for s in stages), name=c)
                  for c in prepared.classes]
-    note = (f"x: seconds; raw and segmented at their own length, length-normalised and DTW-aligned on "
-            f"{report.kernels.n_frames_} frames")
-    side = rrb.Vertical(legend_view(f"{ROOT}/data/legend", prepared.n_dof, f"DOF colours ({note})"),
-                        rrb.TextDocumentView(origin=f"{ROOT}/data/outliers", name="outliers"), row_shares=[1, 3])
+    side = rrb.Vertical(legend_view(f"{ROOT}/data/legend", prepared.n_dof, "DOF colours"),
+                        rrb.TextDocumentView(origin=f"{ROOT}/data/axes", name="x axes"),
+                        rrb.TextDocumentView(origin=f"{ROOT}/data/outliers", name="outliers"), row_shares=[2, 1, 5])
     return rrb.Horizontal(rrb.Tabs(*per_class), side, column_shares=[5, 1], name="data")
 
 
 def _postures_tab(report: AnalysisReport, skeleton: bool) -> rrb.Container:
     pooled = report.kernels.pooled_
     ratios = np.array([row.variance_ratio for row in report.posture_table])
+    suffix = shared_suffix_dropped(pooled.dof_names)[1]
+    over = f"the DOF (all *_{suffix})" if suffix else "the DOF"
     loadings = [bars_view(f"{ROOT}/pca/postures/posture_{k}", len(pooled.dof_names), pooled.postures[k],
-                          f"posture {k + 1}: loadings over the DOF") for k in range(pooled.n_postures)]
+                          f"posture {k + 1}: loadings over {over}") for k in range(pooled.n_postures)]
     left = rrb.Vertical(bars_view(f"{ROOT}/pca/variance", ratios.size, ratios, "variance by principal posture"),
                         rrb.Grid(*loadings, grid_columns=2), row_shares=[1, 2])
     right: list[rrb.View] = [rrb.TextDocumentView(origin=f"{ROOT}/pca/postures", name="loadings")]
@@ -520,18 +536,18 @@ def _clusters_tab(report: AnalysisReport) -> rrb.Container:
     cloud = rrb.VisualBounds2D(x_range=[low[0] - 0.05 * span[0], high[0] + 0.05 * span[0]],
                                y_range=[low[1] - 0.05 * span[1], high[1] + 0.05 * span[1]])
     classes = list(dict.fromkeys(report.kernels.labels_))
-    views: list[rrb.View] = [rrb.Spatial2DView(origin=f"{base}/by_class", name="by class: P1 fPC 1 (right), "
-                                               "fPC 2 (up)", visual_bounds=cloud),
+    views: list[rrb.View] = [rrb.Spatial2DView(origin=f"{base}/by_class", name="class: P1 fPC 1 (x), 2 (y)",
+                                               visual_bounds=cloud),
                              rrb.Spatial3DView(origin=f"{ROOT}/scores", name="by class: P1 fPC 1-3")]
     keys: list[rrb.View] = [legend_view(f"{base}/legend/classes", len(classes), "classes")]
     side: list[rrb.View] = []
     if report.hierarchy is not None:
         ks = list(report.hierarchy.ks)
-        views.append(rrb.Spatial2DView(origin=f"{base}/kmeans", name="k-means groups at the 'k' timeline's k",
+        views.append(rrb.Spatial2DView(origin=f"{base}/kmeans", name="k-means (k: time panel)",
                                        visual_bounds=cloud))
         views += [rrb.Spatial2DView(origin=f"{base}/k_{k}", name=f"k-means, k = {k}", visual_bounds=cloud)
                   for k in ks]
-        keys.append(legend_view(f"{base}/legend/groups", max(ks), "k-means groups"))
+        keys.append(legend_view(f"{base}/legend/groups", max(ks), "groups"))
         side.append(rrb.TextDocumentView(origin=f"{base}/taxonomy", name="k-means taxonomy (k to k + 1)"))
     grid = rrb.Grid(*views, grid_columns=4)
     column = rrb.Vertical(rrb.Horizontal(*keys), *side, row_shares=[1, 2][: 1 + len(side)])

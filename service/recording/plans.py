@@ -446,7 +446,7 @@ class LivePlanHistory:
         tabs = rrb.Tabs(*(layout.container() for layout in self.layouts), active_tab=0)
         log = rrb.TextLogView(origin=LIVE_LOG, name=f"every live plan (timeline 'plan'; last {self.layouts.maxlen} "
                                                     "as tabs above)")
-        return rrb.Blueprint(rrb.Vertical(tabs, log, row_shares=[8, 1]), *_panels(self.layouts[0].timeline),
+        return rrb.Blueprint(rrb.Vertical(tabs, log, row_shares=[3, 1]), *_panels(self.layouts[0].timeline),
                              collapse_panels=False)
 
 

@@ -33,15 +33,16 @@ PALETTE: tuple[Colour, ...] = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (2
 GREY: Colour = (128, 128, 128)  # readable on the viewer's light and dark themes
 BLACK: Colour = (0, 0, 0)  # the recorded motion: thick black on the viewer's (light) plot background
 # One colour per method, the same in every recording (evaluation, CLI and demo plans, live plans); the recorded
-# motion is thick black. Chosen apart in hue and dark enough on white (no olive, no light grey).
+# motion is thick black. Chosen apart in hue and dark enough on white (no olive, no light grey; ProMP magenta, not
+# a gold beside map's orange).
 METHOD_COLOURS: dict[str, Colour] = {
     "plan": (31, 119, 180), "optimal": (31, 119, 180), "map": (255, 127, 14), "mix": (44, 160, 44),
     "warp": (148, 103, 189), "warp_timed": (0, 139, 139), "quintic": (214, 39, 40), "cubic": (227, 119, 194),
-    "linear": (140, 86, 75), "mean": (110, 110, 110), "promp": (200, 150, 0), "velocity": (31, 119, 180),
+    "linear": (140, 86, 75), "mean": (110, 110, 110), "promp": (204, 0, 204), "velocity": (31, 119, 180),
     "real": BLACK}
 REAL_WIDTH, PLAN_WIDTH, OTHER_WIDTH = 4.0, 3.0, 1.5  # px: recorded, the plan shown first, the rest
 LEGEND_STEP_X, LEGEND_STEP_Y = 2.0, 1.0  # legend entries apart, in the legend view's units
-BAR_STEP = 2.5  # bar centres apart, in bar widths (1.0): room for the labels beside them
+BAR_STEP = 3.5  # bar centres apart, in bar widths (1.0): room for the labels under them (2.5 overlapped at 4 DOF)
 
 
 def colour(index: int) -> Colour:
@@ -233,6 +234,6 @@ def bars_view(entity: str, n: int, values: FloatArray, name: str) -> rrb.Spatial
     top, bottom = float(-max(values.max(), 0.0) * scale), float(-min(values.min(), 0.0) * scale)
     pad = 0.2 * n * BAR_STEP  # room for the labels, most of it below (labels sit under their boxes)
     bounds = rrb.VisualBounds2D(x_range=[-0.8 * BAR_STEP, BAR_STEP * (n - 0.2)], y_range=[top - 0.5 * pad,
-                                                                                          bottom + 1.2 * pad])
+                                                                                          bottom + 1.8 * pad])
     return rrb.Spatial2DView(origin=entity, contents=["$origin", "$origin/fill", "$origin/zero"], name=name,
                              visual_bounds=bounds)

@@ -73,6 +73,7 @@ def test_recording_has_an_entity_per_step_class_and_posture(
     n_postures = report.kernels.pooled_.n_postures
     expected = {"/analysis/pca/variance", "/analysis/pca/postures", "/analysis/scores", "/analysis/recovery_error",
                 "/analysis/outliers", "/analysis/data/outliers", "/analysis/recognition", "/analysis/data/legend",
+                "/analysis/data/axes",
                 "/analysis/clusters/by_class", "/analysis/clusters/kmeans", "/analysis/clusters/taxonomy"}
     expected |= {f"/analysis/data/{stage}/{c}" for c in prepared.classes
                  for stage in ("raw", "segmented", "normalised")}
@@ -143,6 +144,8 @@ def test_trials_at_each_stage_are_one_wide_entity_per_class(
     assert isinstance(cut, tuple)
     segmented = frame_series(store, "/analysis/data/segmented/elderly")
     np.testing.assert_allclose(segmented[: cut[1] - cut[0], 4:8], second.data[cut[0]:cut[1]], rtol=0, atol=1e-12)
+    axes = static_column(store, "/analysis/data/axes", "TextDocument:text")[0]  # what the x axes show, once
+    assert "seconds" in axes and f"{analysed[0].kernels.n_frames_} frames" in axes and "DTW" not in axes
 
 
 def test_raw_curves_are_on_the_seconds_timeline_and_normalised_ones_on_phase(store: ChunkStore) -> None:
@@ -205,8 +208,23 @@ def test_posture_variance_is_labelled_by_posture_and_loadings_by_dof(
     assert labels[0] == f"posture 1: {report.posture_table[0].variance_ratio:.1%}"
     loading = report.kernels.pooled_.postures[0]
     labels = static_column(store, "/analysis/pca/postures/posture_0", "Boxes2D:labels")
-    names = [d.replace("_", " ") for d in report.kernels.pooled_.dof_names]
+    dof = report.kernels.pooled_.dof_names
+    assert all(d.endswith("_right") for d in dof)  # the shared side is said once, in the view's title
+    names = [d.removesuffix("_right").replace("_", " ") for d in dof]
     assert labels == [f"{d}: {v:+.2f}" for d, v in zip(names, loading, strict=True)]
+    root: Any = analysis_blueprint(report, *analysed[1:]).root_container
+    titles = [str(v.name) for v in views_of(next(t for t in root.contents if t.name == "principal postures"))]
+    assert "posture 1: loadings over the DOF (all *_right)" in titles
+
+
+def test_shared_suffix_dropped_only_when_every_name_has_it() -> None:
+    from service.recording.analysis import shared_suffix_dropped
+
+    assert shared_suffix_dropped(["shoulder_x_right", "elbow_flexion_right"]) == (["shoulder_x", "elbow_flexion"],
+                                                                                  "right")
+    assert shared_suffix_dropped(["shoulder_x_right", "elbow_left"]) == (["shoulder_x_right", "elbow_left"], "")
+    assert shared_suffix_dropped(["hip", "knee_right"]) == (["hip", "knee_right"], "")
+    assert shared_suffix_dropped(["knee_right"]) == (["knee_right"], "")
 
 
 def test_bar_charts_hold_the_variance_ratios_and_recovery_error(
@@ -343,6 +361,7 @@ def test_kmeans_on_the_k_timeline_is_in_the_layout_and_the_stages_are_named_per_
         assert names == [f"{tab.name}: {s}, rad over s" for s in
                          ("raw (as recorded)", "segmented (the movement)", "length-normalised")]
     assert str(analysis_blueprint(report, prepared, raw).time_panel.timeline) == "t"  # x axes in seconds
+    assert [str(v.name) for v in views_of(data.contents[1])] == ["DOF colours", "x axes", "outliers"]
     on_k = analysis_blueprint(report, prepared, raw, active_tab="clusters", timeline="k")
     assert str(on_k.time_panel.timeline) == "k"
 

@@ -402,3 +402,20 @@ def test_live_plan_history_titles_each_plan_keeps_the_last_ones_as_tabs_and_logs
     for timeline in ("t", "frame"):  # and at the start of the plots' timelines, so it shows whichever is on
         at = store.reader(index=timeline, contents="/plans").to_pandas()  # one row per time: the newest
         assert len(at) == 1 and at.iloc[0]["/plans:TextLog:text"][0].startswith(f"{titles[-1]}: ")
+
+
+def test_every_method_has_a_colour_of_its_own_and_promp_is_not_maps_orange() -> None:
+    import colorsys
+
+    from service.recording.stream import BLACK, METHOD_COLOURS
+
+    plan_aliases = {"plan", "optimal", "velocity"}  # one curve under three names: the plan
+    own = {m: c for m, c in METHOD_COLOURS.items() if m not in plan_aliases - {"plan"}}
+    assert len(set(own.values())) == len(own), "two methods share a colour"
+    assert METHOD_COLOURS["real"] == BLACK  # the recorded motion: thick black
+
+    def hue(c: tuple[int, int, int]) -> float:
+        return 360 * colorsys.rgb_to_hsv(*(v / 255 for v in c))[0]
+
+    apart = abs(hue(METHOD_COLOURS["promp"]) - hue(METHOD_COLOURS["map"]))
+    assert min(apart, 360 - apart) >= 60  # the gold ProMP looked like map's orange (issue 21)
