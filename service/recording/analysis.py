@@ -71,6 +71,7 @@ POOLED = "pooled"
 HARMONICS_SHOWN = 5
 SPREAD = 2.0  # harmonics drawn as mean +/- 2 sqrt(lambda) xi: two standard deviations of the score
 RECOVERY_HARMONICS = (1, 2, 5)
+RECOVERED_TRIAL = 0  # the trial the motion kernels tab recovers (its name goes in the key's title)
 MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR = GREY, (255, 127, 14), (31, 119, 180)
 STAGES = ("raw", "segmented", "normalised", "aligned")
 STAGE_TITLES = {"raw": "raw (as recorded)", "segmented": "segmented (the movement)",
@@ -283,7 +284,7 @@ def log_motion_kernels(rec: rr.RecordingStream, kernels: ClassKernels, grid: Flo
 
 
 def log_recovery(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSet | None = None,
-                 trial: int = 0, rate: float | None = None) -> None:
+                 trial: int = RECOVERED_TRIAL, rate: float | None = None) -> None:
     """One trial (thick black, under the rest, when ``prepared`` holds it) and its recovery with 1, 2, 5 and all
     harmonics per posture, per DOF (thesis fig. 5.1); their colour key; and the mean RMS recovery error (DOF units)
     for 0..n harmonics."""
@@ -306,7 +307,7 @@ def log_recovery(rec: rr.RecordingStream, report: AnalysisReport, prepared: Moti
     key = [f"{n} fPC{'s' if n > 1 else ''}" for n in counts]
     key_colours = [colour(i + 1) for i in range(len(counts))]
     if original is not None:
-        key, key_colours = [f"recorded trial {name}", *key], [BLACK, *key_colours]
+        key, key_colours = ["recorded trial", *key], [BLACK, *key_colours]  # its name: the key's title
     log_legend(rec, f"{ROOT}/kernels/legend", key, key_colours, columns=len(key))
     error = report.recovery_error
     rec.log(f"{ROOT}/recovery_error", rr.BarChart(error, abscissa=np.arange(error.size)), static=True)
@@ -518,7 +519,8 @@ def _kernels_tab(report: AnalysisReport, prepared: MotionSet | None) -> rrb.Cont
                                 name=f"{d} ({u}): recovered with 1, 2, 5, all fPCs", plot_legend=_no_legend())
              for d, u in zip(pooled.dof_names, pooled.units, strict=True)]
     n_keys = len([n for n in RECOVERY_HARMONICS if n < pooled.n_harmonics]) + 1 + (prepared is not None)
-    key = legend_view(f"{ROOT}/kernels/legend", n_keys, "key (x: s of the common length)", n_keys)
+    trial = f"recorded trial: {report.kernels.trial_names_[RECOVERED_TRIAL]}; " if prepared is not None else ""
+    key = legend_view(f"{ROOT}/kernels/legend", n_keys, f"key ({trial}x: s of the common length)", n_keys)
     return rrb.Vertical(key, rrb.Grid(*views, grid_columns=2),
                         rrb.BarChartView(origin=f"{ROOT}/recovery_error",
                                          name=f"mean RMS recovery error ({unit}) by fPCs per posture",
@@ -555,16 +557,16 @@ def _clusters_tab(report: AnalysisReport) -> rrb.Container:
 
 
 def _recognition_tab(report: AnalysisReport) -> rrb.Container:
-    """The accuracy table on top; per features a sub-tab with the protocols' matrices one above the other (full
-    class names fit), each with its note."""
+    """The accuracy table on top; per features a sub-tab with the protocols' matrices side by side, each with its
+    note (one above the other cut the last rows of a 7-class matrix)."""
     summary = rrb.TextDocumentView(origin=f"{ROOT}/recognition", contents=["$origin"], name="recognition")
-    per_features = [rrb.Vertical(*(rrb.TextDocumentView(origin=protocol_entity(f, r.protocol), contents=["$origin"],
+    per_features = [rrb.Horizontal(*(rrb.TextDocumentView(origin=protocol_entity(f, r.protocol), contents=["$origin"],
                                                         name=f"{f}: {r.protocol.replace('_', ' ')}")
-                                   for r in results), name=f)
+                                     for r in results), name=f)
                     for f, results in report.recognition.items() if results]
     if not per_features:
         return rrb.Vertical(summary, name="recognition")
-    return rrb.Vertical(summary, rrb.Tabs(*per_features), row_shares=[1, 5], name="recognition")
+    return rrb.Vertical(summary, rrb.Tabs(*per_features), row_shares=[1, 4], name="recognition")
 
 
 __all__ = ["APPLICATION_ID", "ROOT", "analysis_blueprint", "harmonic_bands", "log_analysis", "record_analysis",
