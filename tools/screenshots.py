@@ -13,8 +13,9 @@ captures until the page shows the recording and has settled. Stops every process
 A capture of Rerun's welcome page (what the viewer shows for 30-60 s under the software rasterizer before the
 recording appears) or of its loading screen is never saved as a screenshot: :func:`capture_problem` compares each
 capture with a stored welcome-page signature (``tools/screenshot_signatures/welcome.png``, a 160 x 100 grey
-thumbnail) and checks for the loading screen's near-empty page; the tool exits 2 with the reason when the
-viewer never got past them.
+thumbnail), checks for the loading screen's near-empty page and for a page without the time panel (the recording's
+static parts drawn, its curves not yet arrived); the tool exits 2 with the reason when the viewer never got past
+them.
 """
 
 from __future__ import annotations
@@ -52,6 +53,10 @@ THUMBNAIL = (160, 100)  # (width, height) of the grey thumbnails captures are co
 WELCOME_DISTANCE = 3.0
 LOADING_INK = 0.02  # the loading screen: under 2 % of the thumbnail darker than light grey (logo and one line)
 # and no top bar (empty plots of a loaded recording are as pale, but the top bar is there)
+# The time panel's play button, bottom left, is drawn once data on a timeline has arrived: before that the views show
+# the recording's static parts only (keys, texts) and empty plots that look settled (two README captures were).
+# In the thumbnail its 3 x 6 corner is at most 115 grey with the panel, 250-255 without (measured 2026-12-22).
+TIME_PANEL_INK = 200
 
 
 class CaptureError(RuntimeError):
@@ -144,8 +149,8 @@ class Chromium:
 
 def shoot(files: list[Path], png: Path, settle_s: float = 20.0, limit_s: float = 900.0) -> Path:
     """A screenshot of the web viewer showing ``files`` (an .rrd, optionally an .rbl that picks the layout): the
-    page is captured every few seconds until it shows the recording (:func:`rendered`) and two captures
-    ``settle_s`` apart are the same size to 1 % (the last curves and bodies drawn), for at most ``limit_s``."""
+    page is captured every ``settle_s / 2`` seconds until it shows the recording (:func:`rendered`) and three
+    captures in a row are the same size to 1 % (the last curves and bodies drawn), for at most ``limit_s``."""
     png.parent.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(prefix="fpca-shot-") as tmp, served(files, Path(tmp) / "config") as url:
         browser = Chromium(Path(tmp) / "profile")
@@ -155,13 +160,14 @@ def shoot(files: list[Path], png: Path, settle_s: float = 20.0, limit_s: float =
             width, height = map(int, WINDOW.split(","))
             browser.call("Emulation.setDeviceMetricsOverride",
                          {"width": width, "height": height, "deviceScaleFactor": 1, "mobile": False}, session)
-            start, last = time.monotonic(), 0
+            start, last, steady = time.monotonic(), 0, 0
             while time.monotonic() - start < limit_s:
                 time.sleep(settle_s / 2)
                 data = browser.call("Page.captureScreenshot", {"format": "png"}, session)["data"]
                 png.write_bytes(base64.b64decode(data))
                 size, shows = png.stat().st_size, rendered(png)
-                if shows and abs(size - last) <= 0.01 * size:
+                steady = steady + 1 if shows and abs(size - last) <= 0.01 * size else 0
+                if steady >= 2:
                     print(f"  {png} ({size // 1024} KB after {time.monotonic() - start:.0f} s)", flush=True)
                     return png
                 last = size if shows else 0
@@ -181,7 +187,8 @@ def thumbnail(png: Path) -> Any:
 
 
 def capture_problem(png: Path) -> str | None:
-    """Why the capture is not a picture of the recording (the welcome page, the loading screen), or None."""
+    """Why the capture is not a picture of the recording (the welcome page, the loading screen, the recording
+    before its data on the timelines arrived), or None."""
     grey = thumbnail(png)
     below_top_bar = slice(4, None)  # the top bar (about 40 of 1000 px) is the same on every page
     welcome = thumbnail(SIGNATURES / "welcome.png")
@@ -193,6 +200,9 @@ def capture_problem(png: Path) -> str | None:
     top_left = grey[:3, :8]  # where the viewer's top bar has its logo; blank on the loading screen
     if ink < LOADING_INK and float(top_left.min()) > 200:
         return f"{png} shows the viewer's loading screen (only {100 * ink:.1f} % of the page drawn, no top bar)"
+    if float(grey[-3:, :6].min()) > TIME_PANEL_INK:
+        return f"{png} shows the recording before its data on the timelines arrived (no time panel: keys and texts " \
+               f"only, the plots empty)"
     return None
 
 

@@ -13,6 +13,9 @@ from PIL import Image
 HERE = Path(__file__).parent
 WELCOME = HERE / "rerun_welcome_capture.png"  # the web viewer's welcome page, 1600 x 1000 capture scaled to 400 x 250
 RECORDING = HERE / "rerun_recording_capture.png"  # an evaluation trial as the viewer shows it, scaled the same way
+# the waves' data tab captured before its curves arrived (keys and texts drawn, plots empty, no time panel); the tool
+# had saved it as a screenshot
+PARTIAL = HERE / "rerun_partial_capture.png"
 TOOL = Path(__file__).resolve().parents[2] / "tools" / "screenshots.py"
 
 
@@ -60,3 +63,9 @@ def test_a_near_empty_page_is_the_loading_screen(tmp_path: Path) -> None:
     done = check(png)
     assert done.returncode == 2
     assert "loading screen" in done.stderr
+
+
+def test_a_capture_before_the_curves_arrived_fails_the_tool() -> None:
+    done = check(PARTIAL)
+    assert done.returncode == 2
+    assert "before its data on the timelines arrived" in done.stderr
