@@ -211,8 +211,7 @@ def log_labelled_bars(rec: rr.RecordingStream, entity: str, values: FloatArray, 
     for readers of the file."""
     values = np.asarray(values, dtype=np.float64)
     n = values.size
-    scale = 0.6 * n * BAR_STEP / max(float(np.abs(values).max()), 1e-12)  # about as tall as 0.6 x its width
-    heights = values * scale
+    heights = values * _bar_scale(values, n)
     centres = np.column_stack([BAR_STEP * np.arange(n, dtype=np.float64), -heights / 2])  # 2D views point y down
     half = np.column_stack([np.full(n, 0.5), np.maximum(np.abs(heights) / 2, 1e-3)])
     text = [f"{lab.replace('_', ' ')}: {value_format.format(v)}" for lab, v in zip(labels, values, strict=True)]
@@ -227,10 +226,16 @@ def log_labelled_bars(rec: rr.RecordingStream, entity: str, values: FloatArray, 
     rec.log(f"{entity}/values", rr.BarChart(values), static=True)
 
 
+def _bar_scale(values: FloatArray, n: int) -> float:
+    """Bar height per unit of value: the tallest bar 0.3 x the chart's width, so the chart is wider than tall and
+    fills a view's width (at 0.6 it was letterboxed to half a view and the labels under the bars overlapped)."""
+    return 0.3 * n * BAR_STEP / max(float(np.abs(values).max()), 1e-12)
+
+
 def bars_view(entity: str, n: int, values: FloatArray, name: str) -> rrb.Spatial2DView:
     """The 2D view that frames :func:`log_labelled_bars`' chart."""
     values = np.asarray(values, dtype=np.float64)
-    scale = 0.6 * n * BAR_STEP / max(float(np.abs(values).max()), 1e-12)
+    scale = _bar_scale(values, n)
     top, bottom = float(-max(values.max(), 0.0) * scale), float(-min(values.min(), 0.0) * scale)
     pad = 0.2 * n * BAR_STEP  # room for the labels, most of it below (labels sit under their boxes)
     bounds = rrb.VisualBounds2D(x_range=[-0.8 * BAR_STEP, BAR_STEP * (n - 0.2)], y_range=[top - 0.5 * pad,
