@@ -79,7 +79,8 @@ STAGE_TITLES = {"raw": "raw (as recorded)", "segmented": "segmented (the movemen
 # k-means groups get colours of their own (Dark2), so "blue" never means a class in one view and a group in the next
 GROUP_PALETTE: tuple[tuple[int, int, int], ...] = ((27, 158, 119), (217, 95, 2), (117, 112, 179), (231, 41, 138),
                                                   (102, 166, 30), (230, 171, 2), (166, 118, 29), (60, 60, 60))
-FPCA_KEY = ("mean", "mean + 2 sqrt(lambda) harmonic", "mean - 2 sqrt(lambda) harmonic")
+FPCA_KEY = ("mean", "mean + 2 sd x harmonic", "mean - 2 sd x harmonic")  # sd = sqrt(lambda), the score's
+FPCA_KEY_STEP = 8.0  # the key's entries apart (legend units): one short row over six plots; at 2.0 they overlapped
 
 
 def record_analysis(report: AnalysisReport, motion_set_after_preprocess: MotionSet | None = None, *,
@@ -125,7 +126,8 @@ def log_analysis(stream: rr.RecordingStream, report: AnalysisReport, prepared: M
     log_motion_kernels(stream, report.kernels.pooled_, report.kernels.grid_, POOLED, rate)
     for label, kernels in report.kernels.classes_.items():
         log_motion_kernels(stream, kernels, report.kernels.grid_, label, rate)
-    log_legend(stream, f"{ROOT}/fpca/legend", FPCA_KEY, [MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR], columns=3)
+    log_legend(stream, f"{ROOT}/fpca/legend", FPCA_KEY, [MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR], columns=3,
+               step_x=FPCA_KEY_STEP)
     log_recovery(stream, report, prepared, rate=rate)
     log_scores(stream, report)
     log_clusters(stream, report)
@@ -494,8 +496,9 @@ def _fpca_tab(report: AnalysisReport) -> rrb.Container:
     for g in groups:
         kernels = report.kernels.pooled_ if g == POOLED else report.kernels.classes_[g]
         base = f"{ROOT}/fpca/{rr.escape_entity_path_part(g)}"
-        rows: list[rrb.Container | rrb.View] = [legend_view(f"{ROOT}/fpca/legend", 3, "key (x: normalised time as "
-                                                            "s of the common length)", 3)]
+        rows: list[rrb.Container | rrb.View] = [legend_view(f"{ROOT}/fpca/legend", 3, "key (sd: sqrt(lambda), the "
+                                                            "score's; x: normalised time as s of the common length)",
+                                                            3, FPCA_KEY_STEP)]
         for k, pk in enumerate(kernels.posture_kernels):
             bands = harmonic_bands(kernels, grid, k)
             low, high = float(bands.min()), float(bands.max())
@@ -508,7 +511,7 @@ def _fpca_tab(report: AnalysisReport) -> rrb.Container:
             views.append(rrb.BarChartView(origin=f"{base}/posture_{k}/variance", name=f"P{k + 1} variance by fPC",
                                           plot_legend=_no_legend()))
             rows.append(rrb.Horizontal(*views))
-        per_group.append(rrb.Vertical(*rows, row_shares=[0.5] + [2.0] * (len(rows) - 1), name=g))
+        per_group.append(rrb.Vertical(*rows, row_shares=[0.7] + [2.0] * (len(rows) - 1), name=g))
     return rrb.Tabs(*per_group, name="functional PCA")
 
 

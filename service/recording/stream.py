@@ -185,21 +185,23 @@ def time_columns(frames: Sequence[int] | np.ndarray, n_frames: int,
 
 
 def log_legend(rec: rr.RecordingStream, entity: str, names: Sequence[str], colours: Sequence[Colour],
-               columns: int = 1) -> None:
-    """A legend drawn as coloured, labelled dots in ``columns`` columns (for a small 2D view beside the plots):
-    the plots themselves keep no legend, so nothing covers the curves."""
+               columns: int = 1, step_x: float = LEGEND_STEP_X) -> None:
+    """A legend drawn as coloured, labelled dots in ``columns`` columns ``step_x`` apart (for a small 2D view beside
+    the plots; a wide, short key row needs a larger step): the plots themselves keep no legend, so nothing covers
+    the curves."""
     n = len(names)
     i = np.arange(n)
-    positions = np.column_stack([LEGEND_STEP_X * (i % columns), LEGEND_STEP_Y * (i // columns)]).astype(np.float64)
+    positions = np.column_stack([step_x * (i % columns), LEGEND_STEP_Y * (i // columns)]).astype(np.float64)
     rec.log(entity, rr.Points2D(positions, radii=0.12, colors=list(colours), labels=list(names), show_labels=True),
             static=True)
 
 
-def legend_view(entity: str, n: int, name: str = "legend", columns: int = 1) -> rrb.Spatial2DView:
-    """The 2D view framing :func:`log_legend`'s grid (labels are centred under their dots)."""
+def legend_view(entity: str, n: int, name: str = "legend", columns: int = 1,
+                step_x: float = LEGEND_STEP_X) -> rrb.Spatial2DView:
+    """The 2D view framing :func:`log_legend`'s grid (labels are centred under their dots; the same ``step_x``)."""
     rows = -(-n // columns)
     return rrb.Spatial2DView(origin=entity, name=name, visual_bounds=rrb.VisualBounds2D(
-        x_range=[-LEGEND_STEP_X * 0.6, LEGEND_STEP_X * (columns - 0.4)],
+        x_range=[-step_x * 0.6, step_x * (columns - 0.4)],
         y_range=[-0.4 * LEGEND_STEP_Y, LEGEND_STEP_Y * (rows - 0.2)]))
 
 
