@@ -74,8 +74,8 @@ RECOVERY_HARMONICS = (1, 2, 5)
 RECOVERED_TRIAL = 0  # the trial the motion kernels tab recovers (its name goes in the key's title)
 MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR = GREY, (255, 127, 14), (31, 119, 180)
 STAGES = ("raw", "segmented", "normalised", "aligned")
-STAGE_TITLES = {"raw": "raw (as recorded)", "segmented": "segmented (the movement)",
-                "normalised": "length-normalised", "aligned": "DTW-aligned"}
+STAGE_TITLES = {"raw": "raw (as recorded)", "segmented": "segmented", "normalised": "length-normalised",
+                "aligned": "DTW-aligned"}  # short: four side by side in a 1600 px window (the class is the sub-tab)
 # k-means groups get colours of their own (Dark2), so "blue" never means a class in one view and a group in the next
 GROUP_PALETTE: tuple[tuple[int, int, int], ...] = ((27, 158, 119), (217, 95, 2), (117, 112, 179), (231, 41, 138),
                                                   (102, 166, 30), (230, 171, 2), (166, 118, 29), (60, 60, 60))
@@ -115,8 +115,14 @@ def log_analysis(stream: rr.RecordingStream, report: AnalysisReport, prepared: M
     on ``t`` too (seconds at the recordings' frame rate over the common length) when the trials as read share one
     rate."""
     rate = frame_rate_of(raw) or frame_rate_of(prepared)  # normalising changes each trial's own rate
+    aligned = None  # the trials the kernels were learned from: DTW-aligned with --dtw (as fpca.analysis.analyze)
     if prepared is not None:
-        log_data(stream, report, prepared, raw, rate)
+        n_frames = report.kernels.n_frames_
+        if any(t.n_frames != n_frames for t in prepared):
+            prepared = length_normalise(prepared, n_frames)
+        if report.config.dtw:
+            aligned = align_by_class(prepared, window=report.config.dtw_window)
+        log_data(stream, report, prepared, raw, rate, aligned)
     log_outliers(stream, report)
     log_principal_postures(stream, report)
     if prepared is not None:
@@ -128,7 +134,7 @@ def log_analysis(stream: rr.RecordingStream, report: AnalysisReport, prepared: M
         log_motion_kernels(stream, kernels, report.kernels.grid_, label, rate)
     log_legend(stream, f"{ROOT}/fpca/legend", FPCA_KEY, [MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR], columns=3,
                step_x=FPCA_KEY_STEP)
-    log_recovery(stream, report, prepared, rate=rate)
+    log_recovery(stream, report, aligned if aligned is not None else prepared, rate=rate)
     log_scores(stream, report)
     log_clusters(stream, report)
     log_recognition(stream, report)
@@ -144,12 +150,11 @@ def frame_rate_of(trials: MotionSet | None) -> float | None:
 
 
 def log_data(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSet, raw: MotionSet | None,
-             rate: float | None = None) -> None:
+             rate: float | None = None, aligned: MotionSet | None = None) -> None:
     """The trials at every preprocessing stage, one wide entity per class and stage, coloured by DOF (all stages
-    on ``t``: raw and segmented at their own length, the rest on the common length at ``rate``)."""
+    on ``t``: raw and segmented at their own length, the rest on the common length at ``rate``). ``prepared`` is on
+    the report's frame grid; ``aligned``, its DTW alignment, when the analysis aligned."""
     n_frames = report.kernels.n_frames_
-    if any(t.n_frames != n_frames for t in prepared):
-        prepared = length_normalise(prepared, n_frames)
     stages: dict[str, Sequence[Trial]] = {}
     if raw is not None:
         by_name = {t.name: t for t in raw}
@@ -158,8 +163,8 @@ def log_data(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSe
             stages["raw"] = [o for o in originals if o is not None]
             stages["segmented"] = [_segmented(o, t) for o, t in zip(stages["raw"], prepared, strict=True)]
     stages["normalised"] = list(prepared)
-    if report.config.dtw:
-        stages["aligned"] = list(align_by_class(prepared, window=report.config.dtw_window))
+    if aligned is not None:
+        stages["aligned"] = list(aligned)
     dof = prepared.dof_names
     for stage, trials in stages.items():
         for label in prepared.classes:
@@ -287,9 +292,9 @@ def log_motion_kernels(rec: rr.RecordingStream, kernels: ClassKernels, grid: Flo
 
 def log_recovery(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSet | None = None,
                  trial: int = RECOVERED_TRIAL, rate: float | None = None) -> None:
-    """One trial (thick black, under the rest, when ``prepared`` holds it) and its recovery with 1, 2, 5 and all
-    harmonics per posture, per DOF (thesis fig. 5.1); their colour key; and the mean RMS recovery error (DOF units)
-    for 0..n harmonics."""
+    """One trial (thick black, under the rest, when ``prepared`` holds it: the trials the kernels were learned from,
+    DTW-aligned when the analysis aligned) and its recovery with 1, 2, 5 and all harmonics per posture, per DOF
+    (thesis fig. 5.1); their colour key; and the mean RMS recovery error (DOF units) for 0..n harmonics."""
     kernels = report.kernels
     pooled, grid = kernels.pooled_, kernels.grid_
     counts = [n for n in RECOVERY_HARMONICS if n < pooled.n_harmonics] + [pooled.n_harmonics]
@@ -461,7 +466,7 @@ def _data_tab(report: AnalysisReport, prepared: MotionSet, raw: MotionSet | None
                                                                                  else [])
     unit = _units(prepared.units)
     per_class = [rrb.Horizontal(*(rrb.TimeSeriesView(origin=f"{ROOT}/data/{s}/{rr.escape_entity_path_part(c)}",
-                                                     name=f"{c}: {STAGE_TITLES[s]}, {unit} over s",
+                                                     name=f"{STAGE_TITLES[s]}, {unit}",
                                                      plot_legend=_no_legend()) for s in stages), name=c)
                  for c in prepared.classes]
     side = rrb.Vertical(legend_view(f"{ROOT}/data/legend", prepared.n_dof, "DOF colours"),

@@ -361,8 +361,7 @@ def test_kmeans_on_the_k_timeline_is_in_the_layout_and_the_stages_are_named_per_
     assert [str(c.name) for c in per_class.contents] == list(prepared.classes)  # one sub-tab per class
     for tab in per_class.contents:
         names = [str(v.name) for v in views_of(tab)]
-        assert names == [f"{tab.name}: {s}, rad over s" for s in
-                         ("raw (as recorded)", "segmented (the movement)", "length-normalised")]
+        assert names == [f"{s}, rad" for s in ("raw (as recorded)", "segmented", "length-normalised")]
     assert str(analysis_blueprint(report, prepared, raw).time_panel.timeline) == "t"  # x axes in seconds
     assert [str(v.name) for v in views_of(data.contents[1])] == ["DOF colours", "x axes", "outliers"]
     on_k = analysis_blueprint(report, prepared, raw, active_tab="clusters", timeline="k")
@@ -379,3 +378,27 @@ def test_unseen_class_matrices_say_why_their_diagonal_is_empty(
             text = static_column(store, protocol_entity(features, r.protocol), "TextDocument:text")[0]
             assert ("diagonal is empty by construction" in text) == (r.protocol == "unseen_class")
             assert all(str(c) in text for c in r.classes)  # full class names
+
+
+def test_with_dtw_the_recovered_trial_is_drawn_aligned_as_the_kernels_learned_it(data_root: Path,
+                                                                                 tmp_path: Path) -> None:
+    from fpca.preprocess import align_by_class
+
+    ms = load_bandai(data_root, "wave-right-hand", styles=("normal", "elderly"))
+    config = AnalysisConfig(repetitions=2, dtw=True)
+    report, prepared = analyze(ms, config), preprocess(ms, config)
+    rec = make_recording(recording_id="test-dtw")
+    rec.set_log_time_enabled(False)
+    rrd = record_analysis(report, prepared, raw=ms, path=tmp_path / "dtw.rrd", rec=rec)
+    assert rrd is not None
+    store = RrdReader(rrd).store().stream().collect()
+    name = report.kernels.trial_names_[0]
+    aligned = next(t for t in align_by_class(prepared, window=config.dtw_window) if t.name == name)
+    unaligned = next(t for t in prepared if t.name == name)
+    for j, dof in enumerate(prepared.dof_names):
+        drawn = frame_series(store, f"/analysis/kernels/recovery/{dof}")[:, 0]  # the recorded trial, thick black
+        np.testing.assert_allclose(drawn, aligned.data[:, j], rtol=0, atol=1e-12)
+    assert not np.allclose(aligned.data, unaligned.data)  # the case the layout drew the unaligned trial in
+    np.testing.assert_allclose(frame_series(store, "/analysis/data/aligned/normal"),
+                               np.concatenate([t.data for t in align_by_class(prepared, window=config.dtw_window)
+                                               if t.label == "normal"], axis=1), rtol=0, atol=1e-12)
