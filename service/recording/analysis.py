@@ -565,12 +565,12 @@ def _clusters_tab(report: AnalysisReport) -> rrb.Container:
 
 
 def _recognition_tab(report: AnalysisReport) -> rrb.Container:
-    """The accuracy table on top; per features a sub-tab with the protocols' matrices side by side, each with its
-    note (one above the other cut the last rows of a 7-class matrix)."""
+    """The accuracy table on top; per features a sub-tab with the protocols' matrices in a 2-column grid, each with
+    its note (one above the other cut the last rows of a 7-class matrix; three side by side its last column)."""
     summary = rrb.TextDocumentView(origin=f"{ROOT}/recognition", contents=["$origin"], name="recognition")
-    per_features = [rrb.Horizontal(*(rrb.TextDocumentView(origin=protocol_entity(f, r.protocol), contents=["$origin"],
-                                                        name=f"{f}: {r.protocol.replace('_', ' ')}")
-                                     for r in results), name=f)
+    per_features = [rrb.Grid(*(rrb.TextDocumentView(origin=protocol_entity(f, r.protocol), contents=["$origin"],
+                                                    name=f"{f}: {r.protocol.replace('_', ' ')}")
+                               for r in results), grid_columns=2, name=f)
                     for f, results in report.recognition.items() if results]
     if not per_features:
         return rrb.Vertical(summary, name="recognition")
