@@ -6,6 +6,7 @@ Entity tree (timelines: ``frame`` and ``phase`` on the common grid; raw curves o
                                               (stage: raw, segmented, normalised, aligned [DTW only]); series
                                               ``trial/dof``, coloured by DOF; raw and segmented NaN-padded
     /analysis/data/legend                     the DOF colours
+    /analysis/data/axes                       TextDocument: what the x axes show at each stage
     /analysis/data/outliers                   TextDocument: every flagged trial with its reasons
     /analysis/outliers                        TextLog on timeline ``trial`` (kept for tools that scrub trials)
     /analysis/pca/variance                    labelled bars: variance ratio of every principal posture (+ /values)
@@ -70,14 +71,16 @@ POOLED = "pooled"
 HARMONICS_SHOWN = 5
 SPREAD = 2.0  # harmonics drawn as mean +/- 2 sqrt(lambda) xi: two standard deviations of the score
 RECOVERY_HARMONICS = (1, 2, 5)
+RECOVERED_TRIAL = 0  # the trial the motion kernels tab recovers (its name goes in the key's title)
 MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR = GREY, (255, 127, 14), (31, 119, 180)
 STAGES = ("raw", "segmented", "normalised", "aligned")
-STAGE_TITLES = {"raw": "raw (as recorded)", "segmented": "segmented (the movement)",
-                "normalised": "length-normalised", "aligned": "DTW-aligned"}
+STAGE_TITLES = {"raw": "raw (as recorded)", "segmented": "segmented", "normalised": "length-normalised",
+                "aligned": "DTW-aligned"}  # short: four side by side in a 1600 px window (the class is the sub-tab)
 # k-means groups get colours of their own (Dark2), so "blue" never means a class in one view and a group in the next
 GROUP_PALETTE: tuple[tuple[int, int, int], ...] = ((27, 158, 119), (217, 95, 2), (117, 112, 179), (231, 41, 138),
                                                   (102, 166, 30), (230, 171, 2), (166, 118, 29), (60, 60, 60))
-FPCA_KEY = ("mean", "mean + 2 sqrt(lambda) harmonic", "mean - 2 sqrt(lambda) harmonic")
+FPCA_KEY = ("mean", "mean + 2 sd x harmonic", "mean - 2 sd x harmonic")  # sd = sqrt(lambda), the score's
+FPCA_KEY_STEP = 8.0  # the key's entries apart (legend units): one short row over six plots; at 2.0 they overlapped
 
 
 def record_analysis(report: AnalysisReport, motion_set_after_preprocess: MotionSet | None = None, *,
@@ -112,8 +115,14 @@ def log_analysis(stream: rr.RecordingStream, report: AnalysisReport, prepared: M
     on ``t`` too (seconds at the recordings' frame rate over the common length) when the trials as read share one
     rate."""
     rate = frame_rate_of(raw) or frame_rate_of(prepared)  # normalising changes each trial's own rate
+    aligned = None  # the trials the kernels were learned from: DTW-aligned with --dtw (as fpca.analysis.analyze)
     if prepared is not None:
-        log_data(stream, report, prepared, raw, rate)
+        n_frames = report.kernels.n_frames_
+        if any(t.n_frames != n_frames for t in prepared):
+            prepared = length_normalise(prepared, n_frames)
+        if report.config.dtw:
+            aligned = align_by_class(prepared, window=report.config.dtw_window)
+        log_data(stream, report, prepared, raw, rate, aligned)
     log_outliers(stream, report)
     log_principal_postures(stream, report)
     if prepared is not None:
@@ -123,8 +132,9 @@ def log_analysis(stream: rr.RecordingStream, report: AnalysisReport, prepared: M
     log_motion_kernels(stream, report.kernels.pooled_, report.kernels.grid_, POOLED, rate)
     for label, kernels in report.kernels.classes_.items():
         log_motion_kernels(stream, kernels, report.kernels.grid_, label, rate)
-    log_legend(stream, f"{ROOT}/fpca/legend", FPCA_KEY, [MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR], columns=3)
-    log_recovery(stream, report, prepared, rate=rate)
+    log_legend(stream, f"{ROOT}/fpca/legend", FPCA_KEY, [MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR], columns=3,
+               step_x=FPCA_KEY_STEP)
+    log_recovery(stream, report, aligned if aligned is not None else prepared, rate=rate)
     log_scores(stream, report)
     log_clusters(stream, report)
     log_recognition(stream, report)
@@ -140,12 +150,11 @@ def frame_rate_of(trials: MotionSet | None) -> float | None:
 
 
 def log_data(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSet, raw: MotionSet | None,
-             rate: float | None = None) -> None:
+             rate: float | None = None, aligned: MotionSet | None = None) -> None:
     """The trials at every preprocessing stage, one wide entity per class and stage, coloured by DOF (all stages
-    on ``t``: raw and segmented at their own length, the rest on the common length at ``rate``)."""
+    on ``t``: raw and segmented at their own length, the rest on the common length at ``rate``). ``prepared`` is on
+    the report's frame grid; ``aligned``, its DTW alignment, when the analysis aligned."""
     n_frames = report.kernels.n_frames_
-    if any(t.n_frames != n_frames for t in prepared):
-        prepared = length_normalise(prepared, n_frames)
     stages: dict[str, Sequence[Trial]] = {}
     if raw is not None:
         by_name = {t.name: t for t in raw}
@@ -154,8 +163,8 @@ def log_data(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSe
             stages["raw"] = [o for o in originals if o is not None]
             stages["segmented"] = [_segmented(o, t) for o, t in zip(stages["raw"], prepared, strict=True)]
     stages["normalised"] = list(prepared)
-    if report.config.dtw:
-        stages["aligned"] = list(align_by_class(prepared, window=report.config.dtw_window))
+    if aligned is not None:
+        stages["aligned"] = list(aligned)
     dof = prepared.dof_names
     for stage, trials in stages.items():
         for label in prepared.classes:
@@ -164,6 +173,10 @@ def log_data(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSe
                          members[0].frame_rate if stage in ("raw", "segmented") and members else rate)
     log_legend(rec, f"{ROOT}/data/legend", [f"{d} ({u})" for d, u in zip(dof, prepared.units, strict=True)],
                [colour(j) for j in range(len(dof))])
+    note = (f"**x: seconds.** Raw and segmented trials at their own length; length-normalised"
+            f"{' and DTW-aligned' if 'aligned' in stages else ''} trials on the common {n_frames} frames"
+            + (f" at {rate:g} Hz." if rate else "."))
+    rec.log(f"{ROOT}/data/axes", rr.TextDocument(note, media_type=rr.MediaType.MARKDOWN), static=True)
 
 
 def _segmented(raw: Trial, prepared: Trial) -> Trial:
@@ -217,11 +230,21 @@ def log_principal_postures(rec: rr.RecordingStream, report: AnalysisReport) -> N
     log_labelled_bars(rec, f"{ROOT}/pca/variance", ratios, posture_names(ratios.size), "{:.1%}",
                       [colour(k) for k in range(ratios.size)])
     pooled = report.kernels.pooled_
+    short, _ = shared_suffix_dropped(pooled.dof_names)
     for k, loading in enumerate(pooled.postures):
-        log_labelled_bars(rec, f"{ROOT}/pca/postures/posture_{k}", loading, pooled.dof_names, "{:+.2f}",
+        log_labelled_bars(rec, f"{ROOT}/pca/postures/posture_{k}", loading, short, "{:+.2f}",
                           [colour(j) for j in range(len(pooled.dof_names))])
     rec.log(f"{ROOT}/pca/postures", rr.TextDocument(_loadings_table(pooled, ratios),
                                                     media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+def shared_suffix_dropped(names: Sequence[str]) -> tuple[list[str], str]:
+    """The names without the ``_word`` they all end with (``shoulder_x_right`` -> ``shoulder_x``: bar labels that fit
+    under their bars), and that word ("" when they share none or it would leave a name empty)."""
+    tails = {n.rsplit("_", 1)[-1] for n in names if "_" in n}
+    if len(names) < 2 or len(tails) != 1 or not all("_" in n for n in names):
+        return list(names), ""
+    return [n.rsplit("_", 1)[0] for n in names], tails.pop()
 
 
 def _loadings_table(kernels: ClassKernels, ratios: FloatArray) -> str:
@@ -268,10 +291,10 @@ def log_motion_kernels(rec: rr.RecordingStream, kernels: ClassKernels, grid: Flo
 
 
 def log_recovery(rec: rr.RecordingStream, report: AnalysisReport, prepared: MotionSet | None = None,
-                 trial: int = 0, rate: float | None = None) -> None:
-    """One trial (thick black, under the rest, when ``prepared`` holds it) and its recovery with 1, 2, 5 and all
-    harmonics per posture, per DOF (thesis fig. 5.1); their colour key; and the mean RMS recovery error (DOF units)
-    for 0..n harmonics."""
+                 trial: int = RECOVERED_TRIAL, rate: float | None = None) -> None:
+    """One trial (thick black, under the rest, when ``prepared`` holds it: the trials the kernels were learned from,
+    DTW-aligned when the analysis aligned) and its recovery with 1, 2, 5 and all harmonics per posture, per DOF
+    (thesis fig. 5.1); their colour key; and the mean RMS recovery error (DOF units) for 0..n harmonics."""
     kernels = report.kernels
     pooled, grid = kernels.pooled_, kernels.grid_
     counts = [n for n in RECOVERY_HARMONICS if n < pooled.n_harmonics] + [pooled.n_harmonics]
@@ -291,7 +314,7 @@ def log_recovery(rec: rr.RecordingStream, report: AnalysisReport, prepared: Moti
     key = [f"{n} fPC{'s' if n > 1 else ''}" for n in counts]
     key_colours = [colour(i + 1) for i in range(len(counts))]
     if original is not None:
-        key, key_colours = [f"recorded trial {name}", *key], [BLACK, *key_colours]
+        key, key_colours = ["recorded trial", *key], [BLACK, *key_colours]  # its name: the key's title
     log_legend(rec, f"{ROOT}/kernels/legend", key, key_colours, columns=len(key))
     error = report.recovery_error
     rec.log(f"{ROOT}/recovery_error", rr.BarChart(error, abscissa=np.arange(error.size)), static=True)
@@ -443,21 +466,22 @@ def _data_tab(report: AnalysisReport, prepared: MotionSet, raw: MotionSet | None
                                                                                  else [])
     unit = _units(prepared.units)
     per_class = [rrb.Horizontal(*(rrb.TimeSeriesView(origin=f"{ROOT}/data/{s}/{rr.escape_entity_path_part(c)}",
-                                                     name=f"{c}: {STAGE_TITLES[s]}, {unit} over s",
+                                                     name=f"{STAGE_TITLES[s]}, {unit}",
                                                      plot_legend=_no_legend()) for s in stages), name=c)
                  for c in prepared.classes]
-    note = (f"x: seconds; raw and segmented at their own length, length-normalised and DTW-aligned on "
-            f"{report.kernels.n_frames_} frames")
-    side = rrb.Vertical(legend_view(f"{ROOT}/data/legend", prepared.n_dof, f"DOF colours ({note})"),
-                        rrb.TextDocumentView(origin=f"{ROOT}/data/outliers", name="outliers"), row_shares=[1, 3])
+    side = rrb.Vertical(legend_view(f"{ROOT}/data/legend", prepared.n_dof, "DOF colours"),
+                        rrb.TextDocumentView(origin=f"{ROOT}/data/axes", name="x axes"),
+                        rrb.TextDocumentView(origin=f"{ROOT}/data/outliers", name="outliers"), row_shares=[2, 1, 5])
     return rrb.Horizontal(rrb.Tabs(*per_class), side, column_shares=[5, 1], name="data")
 
 
 def _postures_tab(report: AnalysisReport, skeleton: bool) -> rrb.Container:
     pooled = report.kernels.pooled_
     ratios = np.array([row.variance_ratio for row in report.posture_table])
+    suffix = shared_suffix_dropped(pooled.dof_names)[1]
+    over = f"the DOF (all *_{suffix})" if suffix else "the DOF"
     loadings = [bars_view(f"{ROOT}/pca/postures/posture_{k}", len(pooled.dof_names), pooled.postures[k],
-                          f"posture {k + 1}: loadings over the DOF") for k in range(pooled.n_postures)]
+                          f"posture {k + 1}: loadings over {over}") for k in range(pooled.n_postures)]
     left = rrb.Vertical(bars_view(f"{ROOT}/pca/variance", ratios.size, ratios, "variance by principal posture"),
                         rrb.Grid(*loadings, grid_columns=2), row_shares=[1, 2])
     right: list[rrb.View] = [rrb.TextDocumentView(origin=f"{ROOT}/pca/postures", name="loadings")]
@@ -477,8 +501,9 @@ def _fpca_tab(report: AnalysisReport) -> rrb.Container:
     for g in groups:
         kernels = report.kernels.pooled_ if g == POOLED else report.kernels.classes_[g]
         base = f"{ROOT}/fpca/{rr.escape_entity_path_part(g)}"
-        rows: list[rrb.Container | rrb.View] = [legend_view(f"{ROOT}/fpca/legend", 3, "key (x: normalised time as "
-                                                            "s of the common length)", 3)]
+        rows: list[rrb.Container | rrb.View] = [legend_view(f"{ROOT}/fpca/legend", 3, "key (sd: sqrt(lambda), the "
+                                                            "score's; x: normalised time as s of the common length)",
+                                                            3, FPCA_KEY_STEP)]
         for k, pk in enumerate(kernels.posture_kernels):
             bands = harmonic_bands(kernels, grid, k)
             low, high = float(bands.min()), float(bands.max())
@@ -491,7 +516,7 @@ def _fpca_tab(report: AnalysisReport) -> rrb.Container:
             views.append(rrb.BarChartView(origin=f"{base}/posture_{k}/variance", name=f"P{k + 1} variance by fPC",
                                           plot_legend=_no_legend()))
             rows.append(rrb.Horizontal(*views))
-        per_group.append(rrb.Vertical(*rows, row_shares=[0.5] + [2.0] * (len(rows) - 1), name=g))
+        per_group.append(rrb.Vertical(*rows, row_shares=[0.7] + [2.0] * (len(rows) - 1), name=g))
     return rrb.Tabs(*per_group, name="functional PCA")
 
 
@@ -502,7 +527,8 @@ def _kernels_tab(report: AnalysisReport, prepared: MotionSet | None) -> rrb.Cont
                                 name=f"{d} ({u}): recovered with 1, 2, 5, all fPCs", plot_legend=_no_legend())
              for d, u in zip(pooled.dof_names, pooled.units, strict=True)]
     n_keys = len([n for n in RECOVERY_HARMONICS if n < pooled.n_harmonics]) + 1 + (prepared is not None)
-    key = legend_view(f"{ROOT}/kernels/legend", n_keys, "key (x: s of the common length)", n_keys)
+    trial = f"recorded trial: {report.kernels.trial_names_[RECOVERED_TRIAL]}; " if prepared is not None else ""
+    key = legend_view(f"{ROOT}/kernels/legend", n_keys, f"key ({trial}x: s of the common length)", n_keys)
     return rrb.Vertical(key, rrb.Grid(*views, grid_columns=2),
                         rrb.BarChartView(origin=f"{ROOT}/recovery_error",
                                          name=f"mean RMS recovery error ({unit}) by fPCs per posture",
@@ -520,18 +546,18 @@ def _clusters_tab(report: AnalysisReport) -> rrb.Container:
     cloud = rrb.VisualBounds2D(x_range=[low[0] - 0.05 * span[0], high[0] + 0.05 * span[0]],
                                y_range=[low[1] - 0.05 * span[1], high[1] + 0.05 * span[1]])
     classes = list(dict.fromkeys(report.kernels.labels_))
-    views: list[rrb.View] = [rrb.Spatial2DView(origin=f"{base}/by_class", name="by class: P1 fPC 1 (right), "
-                                               "fPC 2 (up)", visual_bounds=cloud),
+    views: list[rrb.View] = [rrb.Spatial2DView(origin=f"{base}/by_class", name="class: P1 fPC 1 (x), 2 (y)",
+                                               visual_bounds=cloud),
                              rrb.Spatial3DView(origin=f"{ROOT}/scores", name="by class: P1 fPC 1-3")]
     keys: list[rrb.View] = [legend_view(f"{base}/legend/classes", len(classes), "classes")]
     side: list[rrb.View] = []
     if report.hierarchy is not None:
         ks = list(report.hierarchy.ks)
-        views.append(rrb.Spatial2DView(origin=f"{base}/kmeans", name="k-means groups at the 'k' timeline's k",
+        views.append(rrb.Spatial2DView(origin=f"{base}/kmeans", name="k-means (k: time panel)",
                                        visual_bounds=cloud))
         views += [rrb.Spatial2DView(origin=f"{base}/k_{k}", name=f"k-means, k = {k}", visual_bounds=cloud)
                   for k in ks]
-        keys.append(legend_view(f"{base}/legend/groups", max(ks), "k-means groups"))
+        keys.append(legend_view(f"{base}/legend/groups", max(ks), "groups"))
         side.append(rrb.TextDocumentView(origin=f"{base}/taxonomy", name="k-means taxonomy (k to k + 1)"))
     grid = rrb.Grid(*views, grid_columns=4)
     column = rrb.Vertical(rrb.Horizontal(*keys), *side, row_shares=[1, 2][: 1 + len(side)])
@@ -539,16 +565,16 @@ def _clusters_tab(report: AnalysisReport) -> rrb.Container:
 
 
 def _recognition_tab(report: AnalysisReport) -> rrb.Container:
-    """The accuracy table on top; per features a sub-tab with the protocols' matrices one above the other (full
-    class names fit), each with its note."""
+    """The accuracy table on top; per features a sub-tab with the protocols' matrices in a 2-column grid, each with
+    its note (one above the other cut the last rows of a 7-class matrix; three side by side its last column)."""
     summary = rrb.TextDocumentView(origin=f"{ROOT}/recognition", contents=["$origin"], name="recognition")
-    per_features = [rrb.Vertical(*(rrb.TextDocumentView(origin=protocol_entity(f, r.protocol), contents=["$origin"],
-                                                        name=f"{f}: {r.protocol.replace('_', ' ')}")
-                                   for r in results), name=f)
+    per_features = [rrb.Grid(*(rrb.TextDocumentView(origin=protocol_entity(f, r.protocol), contents=["$origin"],
+                                                    name=f"{f}: {r.protocol.replace('_', ' ')}")
+                               for r in results), grid_columns=2, name=f)
                     for f, results in report.recognition.items() if results]
     if not per_features:
         return rrb.Vertical(summary, name="recognition")
-    return rrb.Vertical(summary, rrb.Tabs(*per_features), row_shares=[1, 5], name="recognition")
+    return rrb.Vertical(summary, rrb.Tabs(*per_features), row_shares=[1, 4], name="recognition")
 
 
 __all__ = ["APPLICATION_ID", "ROOT", "analysis_blueprint", "harmonic_bands", "log_analysis", "record_analysis",

@@ -33,15 +33,16 @@ PALETTE: tuple[Colour, ...] = ((31, 119, 180), (255, 127, 14), (44, 160, 44), (2
 GREY: Colour = (128, 128, 128)  # readable on the viewer's light and dark themes
 BLACK: Colour = (0, 0, 0)  # the recorded motion: thick black on the viewer's (light) plot background
 # One colour per method, the same in every recording (evaluation, CLI and demo plans, live plans); the recorded
-# motion is thick black. Chosen apart in hue and dark enough on white (no olive, no light grey).
+# motion is thick black. Chosen apart in hue and dark enough on white (no olive, no light grey; ProMP magenta, not
+# a gold beside map's orange).
 METHOD_COLOURS: dict[str, Colour] = {
     "plan": (31, 119, 180), "optimal": (31, 119, 180), "map": (255, 127, 14), "mix": (44, 160, 44),
     "warp": (148, 103, 189), "warp_timed": (0, 139, 139), "quintic": (214, 39, 40), "cubic": (227, 119, 194),
-    "linear": (140, 86, 75), "mean": (110, 110, 110), "promp": (200, 150, 0), "velocity": (31, 119, 180),
+    "linear": (140, 86, 75), "mean": (110, 110, 110), "promp": (204, 0, 204), "velocity": (31, 119, 180),
     "real": BLACK}
 REAL_WIDTH, PLAN_WIDTH, OTHER_WIDTH = 4.0, 3.0, 1.5  # px: recorded, the plan shown first, the rest
 LEGEND_STEP_X, LEGEND_STEP_Y = 2.0, 1.0  # legend entries apart, in the legend view's units
-BAR_STEP = 2.5  # bar centres apart, in bar widths (1.0): room for the labels beside them
+BAR_STEP = 3.5  # bar centres apart, in bar widths (1.0): room for the labels under them (2.5 overlapped at 4 DOF)
 
 
 def colour(index: int) -> Colour:
@@ -184,21 +185,23 @@ def time_columns(frames: Sequence[int] | np.ndarray, n_frames: int,
 
 
 def log_legend(rec: rr.RecordingStream, entity: str, names: Sequence[str], colours: Sequence[Colour],
-               columns: int = 1) -> None:
-    """A legend drawn as coloured, labelled dots in ``columns`` columns (for a small 2D view beside the plots):
-    the plots themselves keep no legend, so nothing covers the curves."""
+               columns: int = 1, step_x: float = LEGEND_STEP_X) -> None:
+    """A legend drawn as coloured, labelled dots in ``columns`` columns ``step_x`` apart (for a small 2D view beside
+    the plots; a wide, short key row needs a larger step): the plots themselves keep no legend, so nothing covers
+    the curves."""
     n = len(names)
     i = np.arange(n)
-    positions = np.column_stack([LEGEND_STEP_X * (i % columns), LEGEND_STEP_Y * (i // columns)]).astype(np.float64)
+    positions = np.column_stack([step_x * (i % columns), LEGEND_STEP_Y * (i // columns)]).astype(np.float64)
     rec.log(entity, rr.Points2D(positions, radii=0.12, colors=list(colours), labels=list(names), show_labels=True),
             static=True)
 
 
-def legend_view(entity: str, n: int, name: str = "legend", columns: int = 1) -> rrb.Spatial2DView:
-    """The 2D view framing :func:`log_legend`'s grid (labels are centred under their dots)."""
+def legend_view(entity: str, n: int, name: str = "legend", columns: int = 1,
+                step_x: float = LEGEND_STEP_X) -> rrb.Spatial2DView:
+    """The 2D view framing :func:`log_legend`'s grid (labels are centred under their dots; the same ``step_x``)."""
     rows = -(-n // columns)
     return rrb.Spatial2DView(origin=entity, name=name, visual_bounds=rrb.VisualBounds2D(
-        x_range=[-LEGEND_STEP_X * 0.6, LEGEND_STEP_X * (columns - 0.4)],
+        x_range=[-step_x * 0.6, step_x * (columns - 0.4)],
         y_range=[-0.4 * LEGEND_STEP_Y, LEGEND_STEP_Y * (rows - 0.2)]))
 
 
@@ -210,8 +213,7 @@ def log_labelled_bars(rec: rr.RecordingStream, entity: str, values: FloatArray, 
     for readers of the file."""
     values = np.asarray(values, dtype=np.float64)
     n = values.size
-    scale = 0.6 * n * BAR_STEP / max(float(np.abs(values).max()), 1e-12)  # about as tall as 0.6 x its width
-    heights = values * scale
+    heights = values * _bar_scale(values, n)
     centres = np.column_stack([BAR_STEP * np.arange(n, dtype=np.float64), -heights / 2])  # 2D views point y down
     half = np.column_stack([np.full(n, 0.5), np.maximum(np.abs(heights) / 2, 1e-3)])
     text = [f"{lab.replace('_', ' ')}: {value_format.format(v)}" for lab, v in zip(labels, values, strict=True)]
@@ -226,13 +228,19 @@ def log_labelled_bars(rec: rr.RecordingStream, entity: str, values: FloatArray, 
     rec.log(f"{entity}/values", rr.BarChart(values), static=True)
 
 
+def _bar_scale(values: FloatArray, n: int) -> float:
+    """Bar height per unit of value: the tallest bar 0.3 x the chart's width, so the chart is wider than tall and
+    fills a view's width (at 0.6 it was letterboxed to half a view and the labels under the bars overlapped)."""
+    return 0.3 * n * BAR_STEP / max(float(np.abs(values).max()), 1e-12)
+
+
 def bars_view(entity: str, n: int, values: FloatArray, name: str) -> rrb.Spatial2DView:
     """The 2D view that frames :func:`log_labelled_bars`' chart."""
     values = np.asarray(values, dtype=np.float64)
-    scale = 0.6 * n * BAR_STEP / max(float(np.abs(values).max()), 1e-12)
+    scale = _bar_scale(values, n)
     top, bottom = float(-max(values.max(), 0.0) * scale), float(-min(values.min(), 0.0) * scale)
     pad = 0.2 * n * BAR_STEP  # room for the labels, most of it below (labels sit under their boxes)
     bounds = rrb.VisualBounds2D(x_range=[-0.8 * BAR_STEP, BAR_STEP * (n - 0.2)], y_range=[top - 0.5 * pad,
-                                                                                          bottom + 1.2 * pad])
+                                                                                          bottom + 1.8 * pad])
     return rrb.Spatial2DView(origin=entity, contents=["$origin", "$origin/fill", "$origin/zero"], name=name,
                              visual_bounds=bounds)
