@@ -23,8 +23,8 @@ import numpy as np
 import pytest
 
 from clients import FpcaApiError, FpcaClient, FpcaZenohClient
-from clients.retry import RetryPolicy
 from clients.examples.robot_replan import thesis_task
+from clients.retry import RetryPolicy
 from fpca.kernel_set import KernelSet
 from service.schemas import JobOut, KernelSetRef, PlanRequestIn, PlanResultOut
 from tests.support.paths import PROJECT_ROOT
