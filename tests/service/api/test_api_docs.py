@@ -89,3 +89,16 @@ def test_every_operation_on_a_named_resource_documents_its_404(openapi: dict[str
     assert undocumented == []
     seal = openapi["paths"]["/v1/datasets/{dataset}/seal"]["post"]["responses"]
     assert {"200", "401", "403", "404", "409"} <= set(seal)
+
+
+def test_the_upload_link_asks_a_valid_build_without_the_report(openapi: dict[str, Any]) -> None:
+    """The OpenAPI link from an upload to a build (followed by clients and by schemathesis' stateful run) carries a
+    request body that is a valid ``BuildRequestIn`` once its runtime expression is filled in, asking only the
+    kernel set: a report job costs as much again as the build (BuildOptions.report defaults to true)."""
+    link = openapi["paths"]["/v1/datasets"]["post"]["responses"]["201"]["links"]["BuildFromUpload"]
+    assert link["operationId"] == openapi["paths"]["/v1/kernel-sets/{name}/builds"]["post"]["operationId"]
+    body = link["requestBody"]
+    assert body["dataset"] == "$response.body#/id"
+    request = schemas.BuildRequestIn.model_validate({**body, "dataset": "3f2a9c1d5e7b"})
+    assert request.options is not None and request.options.report is False
+    assert schemas.BuildOptions().report is True  # so the link must say it

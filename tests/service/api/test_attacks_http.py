@@ -367,3 +367,69 @@ def test_a_job_that_failed_on_the_server_names_no_path(tmp_path: Path) -> None:
         for r in (c.get(f"/v1/jobs/{job['id']}"), c.get("/v1/jobs"), c.get(f"/v1/jobs/{job['id']}/events")):
             assert r.status_code == 200 and "FPCA_HOME/blobs" in r.text, r.text
             no_server_path(r.text, tmp_path)
+
+
+# ------------------------------------------------------------------- the body limit alone (service.api.limits)
+
+
+def test_an_upload_may_carry_one_mib_of_multipart_framing_past_its_files_limit() -> None:
+    """docs/RELIABILITY.md: the multipart body of an upload is bounded by ``FPCA_MAX_UPLOAD_BYTES`` + 1 MiB (its
+    boundaries and part headers), every other body by ``FPCA_MAX_BODY_BYTES``; the refusal names ``files``."""
+    from service.api.limits import body_limit
+
+    settings = Settings(max_upload_bytes=5_000_000, max_body_bytes=70_000)
+    assert body_limit(settings, "POST", "/v1/datasets") == (5_000_000 + 1_048_576, "files")
+    for method, path in (("POST", "/v1/kernel-sets/default/versions/1/plan"), ("PUT", "/v1/datasets"),
+                         ("POST", "/v1/datasets/abc/trials")):
+        assert body_limit(settings, method, path) == (70_000, None)
+
+
+def _through_body_limit(app: ASGIApp, chunks: list[bytes], limit: int = 10) -> tuple[list[Message], BaseException | None]:
+    """Run ``app`` behind :class:`BodyLimit` (body limit ``limit`` bytes) on a chunked POST of ``chunks``:
+    (the messages sent to the client, the exception that left the middleware)."""
+    import asyncio
+    from types import SimpleNamespace
+
+    from service.api.limits import BodyLimit
+
+    settings = Settings(max_body_bytes=limit)
+    scope = {"type": "http", "method": "POST", "path": "/v1/plan", "headers": [(b"transfer-encoding", b"chunked")],
+             "app": SimpleNamespace(state=SimpleNamespace(service=SimpleNamespace(settings=settings)))}
+    incoming = [{"type": "http.request", "body": c, "more_body": i < len(chunks) - 1} for i, c in enumerate(chunks)]
+    sent: list[Message] = []
+
+    async def receive() -> Message:
+        return incoming.pop(0) if incoming else {"type": "http.disconnect"}
+
+    async def send(message: Message) -> None:
+        sent.append(message)
+
+    try:
+        asyncio.run(BodyLimit(app)(scope, receive, send))  # type: ignore[arg-type]
+    except BaseException as exc:  # noqa: BLE001 - what left the middleware is the result
+        return sent, exc
+    return sent, None
+
+
+def test_a_refusal_the_application_lets_through_is_answered_as_the_413_and_other_errors_propagate() -> None:
+    """An application that reads the body without catching anything (no FastAPI handlers): the body limit's own
+    refusal becomes the 413 JSON answer and goes no further; any other error of the application leaves the
+    middleware unchanged."""
+    from service.core.errors import ServiceError
+
+    async def reads_all(scope: Any, receive: Any, send: Any) -> None:
+        while (await receive()).get("more_body"):
+            pass
+
+    sent, escaped = _through_body_limit(reads_all, [b"12345", b"67890", b"x"])
+    assert escaped is None
+    assert [m["type"] for m in sent] == ["http.response.start", "http.response.body"] and sent[0]["status"] == 413
+    assert json.loads(sent[1]["body"])["code"] == "too_large" and (b"connection", b"close") in sent[0]["headers"]
+    other = ServiceError(409, "conflict", "another error")
+
+    async def refuses(scope: Any, receive: Any, send: Any) -> None:
+        await receive()
+        raise other
+
+    sent, escaped = _through_body_limit(refuses, [b"12345"])
+    assert escaped is other and sent == []

@@ -220,6 +220,11 @@ def test_health_ready_metrics_and_openapi(client: TestClient, kernel_set: Kernel
     solved = re.search(r"^fpca_plan_solve_seconds_count (\S+)$", text, flags=re.M)
     assert solved is not None and float(solved.group(1)) >= 1
     assert "fpca_http_requests_total" in text and 'route="/v1/kernel-sets/{name}/versions/{version}/plan"' in text
+    plan_route = 'method="POST",route="/v1/kernel-sets/{name}/versions/{version}/plan"'
+    took = re.search(r"^fpca_http_request_seconds_sum\{" + re.escape(plan_route) + r"\} (\S+)$", text, flags=re.M)
+    count = re.search(r"^fpca_http_request_seconds_count\{" + re.escape(plan_route) + r"\} (\S+)$", text, flags=re.M)
+    assert took is not None and count is not None and float(count.group(1)) >= 1
+    assert 0 < float(took.group(1)) / float(count.group(1)) < 60  # seconds a plan took, not a clock reading
     spec = client.get("/openapi.json").json()
     plan = spec["paths"]["/v1/kernel-sets/{name}/versions/{version}/plan"]["post"]
     assert plan["requestBody"]["content"]["application/json"]["schema"]["$ref"].endswith("PlanRequestIn")
@@ -267,3 +272,27 @@ def test_concurrent_plans_through_the_use_case_are_bit_identical_to_serial(clien
     for per_thread in results:
         for i, result in per_thread:
             assert result == serial[i], i
+
+
+def test_a_jobs_event_stream_sends_a_keep_alive_comment_while_nothing_changes(
+        client: TestClient, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A job that stays queued (this app runs no jobs): after its first ``job`` event the stream sends the SSE
+    comment ``: keep-alive`` each ``KEEPALIVE_S`` without an event (proxies close idle streams), and no second
+    event."""
+    from service.api import jobs
+
+    monkeypatch.setattr(jobs, "KEEPALIVE_S", 0.05)
+    store = client.app.state.service.store  # type: ignore[attr-defined]
+    job = store.create_job("build", "raise", {"dataset": "test"})
+    lines: list[str] = []
+    try:
+        with client.stream("GET", f"/v1/jobs/{job['id']}/events") as r:
+            assert r.status_code == 200
+            for line in r.iter_lines():
+                lines.append(line)
+                if lines.count(": keep-alive") == 2:
+                    break
+    finally:  # the module's other tests see no active job
+        store.update_job(job["id"], state="cancelled", stage="cancelled")
+    assert lines[0] == "event: job" and json.loads(lines[1].removeprefix("data: "))["state"] == "queued"
+    assert lines[2:] == ["", ": keep-alive", "", ": keep-alive"]

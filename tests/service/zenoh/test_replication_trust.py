@@ -192,6 +192,31 @@ def test_copying_a_version_held_already_copies_nothing_and_keeps_the_held_bytes(
     store.close()
 
 
+def test_rejections_are_warned_at_most_once_a_second_and_the_next_warning_counts_the_unlogged(
+        monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture) -> None:
+    """A flood of forged messages costs one warning a second: the first is logged, the next ones within
+    ``REJECT_LOG_INTERVAL_S`` are only counted (each one reaches the metric), and the first warning after the
+    interval says how many were not logged."""
+    from service.zenoh import replication
+
+    clock = SimpleNamespace(now=100.0)
+    monkeypatch.setattr(replication, "time", SimpleNamespace(monotonic=lambda: clock.now))
+    counted: list[str] = []
+    replicator = Replicator(cast(Any, SimpleNamespace(store=None)), cast(Any, None),
+                            Signatures(KEY, "node-m", "mirror"), rejected=counted.append)
+    forged = Signatures("another key", "node-a", "primary")
+    with caplog.at_level("WARNING", logger="fpca.replication"):
+        for step in (0.0, 0.2, 0.3, 0.4):  # one warning, three counted only
+            clock.now = 100.0 + step
+            replicator._on_announcement(announcement(forged, "default", 2, DIGEST))
+        clock.now = 100.0 + replication.REJECT_LOG_INTERVAL_S + 0.01
+        replicator._on_announcement(announcement(forged, "default", 3, DIGEST))
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert len(warnings) == 2 and counted == ["announcement"] * 5
+    assert "more rejected" not in warnings[0] and "default@2" in warnings[0]
+    assert warnings[1].endswith("(3 more rejected since the last warning)") and "default@3" in warnings[1]
+
+
 # ------------------------------------------------------------------------------------------ on loopback
 
 
