@@ -206,3 +206,22 @@ def test_fpca_view_stops_the_viewers_process_group_on_ctrl_c_and_leaves_an_ended
     monkeypatch.setattr(ViewOptions, "command", lambda self: [sys.executable, "-c", "raise SystemExit(3)"])
     monkeypatch.setattr("service.cli.view.subprocess.Popen", popen)
     assert run(ViewOptions()) == 3 and killed == []
+
+
+def test_fpca_view_tells_where_to_stream_only_when_it_serves_no_recording(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str], tmp_path: Path) -> None:
+    """Without a source the viewer waits for SDKs, and ``fpca view`` prints the ``--rerun`` URL to stream to (its
+    gRPC port); showing a file or a live stream, it prints the page only."""
+    from service.cli.view import ViewOptions, run
+
+    monkeypatch.setattr(ViewOptions, "command", lambda self: [sys.executable, "-c", "raise SystemExit(0)"])
+    assert run(ViewOptions(port=9111, web_port=9222)) == 0
+    waiting = capsys.readouterr().out
+    assert "  stream to it with --rerun rerun+http://127.0.0.1:9111/proxy\n" in waiting
+    assert waiting.startswith("Rerun web viewer: open http://127.0.0.1:9222")
+    rrd = tmp_path / "plan.rrd"
+    rrd.write_bytes(b"")
+    for source in (str(rrd), "rerun+http://127.0.0.1:9877/proxy"):
+        assert run(ViewOptions(source=source, port=9111, web_port=9222)) == 0
+        shown = capsys.readouterr().out
+        assert "stream to it" not in shown and "(Ctrl-C stops it)" in shown
