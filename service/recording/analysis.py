@@ -461,18 +461,25 @@ def _units(units: Sequence[str]) -> str:
 
 
 def _data_tab(report: AnalysisReport, prepared: MotionSet, raw: MotionSet | None) -> rrb.Container:
-    """One sub-tab per class with its stages side by side (raw, segmented, length-normalised, DTW-aligned)."""
+    """One sub-tab per class with its stages side by side (raw, segmented, length-normalised), or, with the
+    DTW-aligned stage as a fourth, in two rows of two: four columns left a plot ~290 px wide, too narrow for a tick
+    every second on a 7 s wave (its x axis showed only "+0s")."""
     stages = (["raw", "segmented"] if raw is not None else []) + ["normalised"] + (["aligned"] if report.config.dtw
                                                                                  else [])
     unit = _units(prepared.units)
-    per_class = [rrb.Horizontal(*(rrb.TimeSeriesView(origin=f"{ROOT}/data/{s}/{rr.escape_entity_path_part(c)}",
-                                                     name=f"{STAGE_TITLES[s]}, {unit}",
-                                                     plot_legend=_no_legend()) for s in stages), name=c)
+    per_class = [rrb.Grid(*(rrb.TimeSeriesView(origin=f"{ROOT}/data/{s}/{rr.escape_entity_path_part(c)}",
+                                               name=f"{STAGE_TITLES[s]}, {unit}", plot_legend=_no_legend())
+                            for s in stages), grid_columns=stage_columns(len(stages)), name=c)
                  for c in prepared.classes]
     side = rrb.Vertical(legend_view(f"{ROOT}/data/legend", prepared.n_dof, "DOF colours"),
                         rrb.TextDocumentView(origin=f"{ROOT}/data/axes", name="x axes"),
                         rrb.TextDocumentView(origin=f"{ROOT}/data/outliers", name="outliers"), row_shares=[2, 1, 5])
     return rrb.Horizontal(rrb.Tabs(*per_class), side, column_shares=[5, 1], name="data")
+
+
+def stage_columns(n_stages: int) -> int:
+    """Columns of the data tab's per-class grid: up to three stages side by side, four in two rows of two."""
+    return n_stages if n_stages <= 3 else 2
 
 
 def _postures_tab(report: AnalysisReport, skeleton: bool) -> rrb.Container:

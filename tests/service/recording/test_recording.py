@@ -362,6 +362,7 @@ def test_kmeans_on_the_k_timeline_is_in_the_layout_and_the_stages_are_named_per_
     for tab in per_class.contents:
         names = [str(v.name) for v in views_of(tab)]
         assert names == [f"{s}, rad" for s in ("raw (as recorded)", "segmented", "length-normalised")]
+        assert tab.grid_columns == 3  # side by side
     assert str(analysis_blueprint(report, prepared, raw).time_panel.timeline) == "t"  # x axes in seconds
     assert [str(v.name) for v in views_of(data.contents[1])] == ["DOF colours", "x axes", "outliers"]
     on_k = analysis_blueprint(report, prepared, raw, active_tab="clusters", timeline="k")
@@ -392,6 +393,9 @@ def test_with_dtw_the_recovered_trial_is_drawn_aligned_as_the_kernels_learned_it
     rrd = record_analysis(report, prepared, raw=ms, path=tmp_path / "dtw.rrd", rec=rec)
     assert rrd is not None
     store = RrdReader(rrd).store().stream().collect()
+    data = next(t for t in analysis_blueprint(report, prepared, ms).root_container.contents if t.name == "data")
+    for tab in data.contents[0].contents:  # four stages: two rows of two, each plot wide enough for its ticks
+        assert [str(v.name) for v in views_of(tab)][-1] == "DTW-aligned, rad" and tab.grid_columns == 2
     name = report.kernels.trial_names_[0]
     aligned = next(t for t in align_by_class(prepared, window=config.dtw_window) if t.name == name)
     unaligned = next(t for t in prepared if t.name == name)
