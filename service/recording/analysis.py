@@ -301,18 +301,16 @@ def log_recovery(rec: rr.RecordingStream, report: AnalysisReport, prepared: Moti
     recovered = np.stack([pooled.trajectories(kernels.scores_[trial], grid, n_harmonics=n) for n in counts])
     name = kernels.trial_names_[trial]
     original = next((t for t in prepared or () if t.name == name and t.n_frames == grid.size), None)
+    key = [f"{n} fPC{'s' if n > 1 else ''}" for n in counts]
+    key_colours = [colour(i + 1) for i in range(len(counts))]
     for j, dof in enumerate(pooled.dof_names):
         curves = recovered[:, :, j].T  # (n_frames, len(counts))
-        names = [f"{n} fPC{'s' if n > 1 else ''}" for n in counts]
-        colours = [colour(i + 1) for i in range(len(counts))]
-        widths = [1.5] * len(counts)
+        names, colours, widths = key, key_colours, [1.5] * len(counts)
         if original is not None:
             curves = np.column_stack([original.data[:, j], curves])
             names, colours, widths = [name, *names], [BLACK, *colours], [REAL_WIDTH, *widths]
         send_curves(rec, f"{ROOT}/kernels/recovery/{rr.escape_entity_path_part(dof)}", curves, names, colours,
                     frame_rate=rate, widths=widths)
-    key = [f"{n} fPC{'s' if n > 1 else ''}" for n in counts]
-    key_colours = [colour(i + 1) for i in range(len(counts))]
     if original is not None:
         key, key_colours = ["recorded trial", *key], [BLACK, *key_colours]  # its name: the key's title
     log_legend(rec, f"{ROOT}/kernels/legend", key, key_colours, columns=len(key))

@@ -329,7 +329,7 @@ def test_every_colour_coded_view_has_its_key_in_the_same_tab(
     assert static_column(store, "/analysis/fpca/legend", "Points2D:colors") == [
         rgba(c) for c in (MEAN_COLOUR, PLUS_COLOUR, MINUS_COLOUR)]
     key = static_column(store, "/analysis/kernels/legend", "Points2D:labels")
-    assert key[0] == "recorded trial" and key[-1] == f"{CONFIG.n_harmonics} fPCs"  # short: labels never overlap
+    assert key == ["recorded trial", "1 fPC", "2 fPCs", "5 fPCs", f"{CONFIG.n_harmonics} fPCs"]  # short: no overlap
     kernels_tab: Any = next(t for t in analysis_blueprint(report, prepared, raw).root_container.contents
                             if t.name == "motion kernels")
     assert f"recorded trial: {report.kernels.trial_names_[0]}" in str(kernels_tab.contents[0].name)  # named once
