@@ -384,7 +384,8 @@ def test_an_upload_may_carry_one_mib_of_multipart_framing_past_its_files_limit()
         assert body_limit(settings, method, path) == (70_000, None)
 
 
-def _through_body_limit(app: ASGIApp, chunks: list[bytes], limit: int = 10) -> tuple[list[Message], BaseException | None]:
+def _through_body_limit(app: ASGIApp, chunks: list[bytes],
+                        limit: int = 10) -> tuple[list[Message], BaseException | None]:
     """Run ``app`` behind :class:`BodyLimit` (body limit ``limit`` bytes) on a chunked POST of ``chunks``:
     (the messages sent to the client, the exception that left the middleware)."""
     import asyncio
@@ -405,7 +406,7 @@ def _through_body_limit(app: ASGIApp, chunks: list[bytes], limit: int = 10) -> t
         sent.append(message)
 
     try:
-        asyncio.run(BodyLimit(app)(scope, receive, send))  # type: ignore[arg-type]
+        asyncio.run(BodyLimit(app)(scope, receive, send))
     except BaseException as exc:  # noqa: BLE001 - what left the middleware is the result
         return sent, exc
     return sent, None
