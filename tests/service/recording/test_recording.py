@@ -393,7 +393,8 @@ def test_with_dtw_the_recovered_trial_is_drawn_aligned_as_the_kernels_learned_it
     rrd = record_analysis(report, prepared, raw=ms, path=tmp_path / "dtw.rrd", rec=rec)
     assert rrd is not None
     store = RrdReader(rrd).store().stream().collect()
-    data = next(t for t in analysis_blueprint(report, prepared, ms).root_container.contents if t.name == "data")
+    root: Any = analysis_blueprint(report, prepared, ms).root_container
+    data = next(t for t in root.contents if t.name == "data")
     for tab in data.contents[0].contents:  # four stages: two rows of two, each plot wide enough for its ticks
         assert [str(v.name) for v in views_of(tab)][-1] == "DTW-aligned, rad" and tab.grid_columns == 2
     name = report.kernels.trial_names_[0]
