@@ -8,6 +8,7 @@ import ast
 import re
 from functools import cache
 from pathlib import Path
+from typing import Any
 
 from tests.support.paths import PROJECT_ROOT
 
@@ -110,3 +111,25 @@ def test_the_parser_finds_a_promise_without_a_test_and_a_test_that_does_not_exis
                         ("tests/docs/test_reliability_promises.py", "test_nothing_like_this")]
     names = defined_names(PROJECT_ROOT / "tests/docs/test_reliability_promises.py")
     assert "test_every_promise_names_a_test_that_exists" in names and "test_nothing_like_this" not in names
+
+
+# `FPCA_MAX_UPLOAD_FILES` 2000, `FPCA_MAX_BODY_BYTES` 4 MiB, `FPCA_PLAN_DEADLINE_S` 2 s, `FPCA_MAX_PLAN_COST` 2e9
+DEFAULT = re.compile(r"`FPCA_(?P<name>[A-Z_]+)` (?P<number>\d[\d,]*(?:\.\d+)?(?:e\d+)?)(?: (?P<unit>KiB|MiB|GiB|s)\b)?")
+UNITS = {None: 1, "s": 1, "KiB": 1 << 10, "MiB": 1 << 20, "GiB": 1 << 30}
+
+
+def test_every_default_the_document_states_is_the_settings_default(monkeypatch: Any) -> None:
+    """The limits' defaults written in docs/RELIABILITY.md (`FPCA_NAME` value unit) are those of
+    :class:`service.settings.Settings` without any ``FPCA_*`` variable set."""
+    import os
+
+    from service.settings import Settings
+
+    for name in [n for n in os.environ if n.startswith("FPCA_")]:
+        monkeypatch.delenv(name)
+    defaults = Settings()
+    stated = {m["name"].lower(): float(m["number"].replace(",", "")) * UNITS[m["unit"]]
+              for m in DEFAULT.finditer(DOC.read_text())}
+    assert len(stated) >= 10, stated  # every limit of the tables
+    for name, value in stated.items():
+        assert getattr(defaults, name) == value, f"FPCA_{name.upper()}: the document says {value}"
