@@ -252,6 +252,9 @@ def test_outliers_are_logged_one_entry_per_flagged_trial_with_reasons(
         assert text.startswith(f.name) and all(r in text for r in f.reasons)
     table = static_column(store, "/analysis/data/outliers", "TextDocument:text")[0]  # shown whatever the timeline
     assert all(f.name in table and all(r in table for r in f.reasons) for f in flagged)
+    assert not analysed[0].config.remove_outliers  # the analysis kept them: the note says so, not "removed"
+    n_trials = len(analysed[0].kernels.trial_names_)
+    assert table.startswith(f"**{len(flagged)} outlier(s)** of {n_trials} trials (reported only)")
 
 
 def test_recognition_table_is_a_text_document(store: ChunkStore,

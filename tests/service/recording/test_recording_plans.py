@@ -419,3 +419,78 @@ def test_every_method_has_a_colour_of_its_own_and_promp_is_not_maps_orange() -> 
 
     apart = abs(hue(METHOD_COLOURS["promp"]) - hue(METHOD_COLOURS["map"]))
     assert min(apart, 360 - apart) >= 60  # the gold ProMP looked like map's orange (issue 21)
+
+
+def test_bodies_stand_a_spacing_apart_and_hand_paths_are_drawn_in_cm(
+        store: ChunkStore, evaluated: tuple[TrialEvaluation, Trial]) -> None:
+    """log_trial_bodies: body i's root starts at X = i * spacing (its docstring); the hand paths' radii are
+    scene units (cm; a negative radius would be UI points in Rerun), the constrained frames' dots 2.5 x as big."""
+    from service.recording.body import POSTURE_SPACING_CM
+    from service.recording.plans import HAND_RADIUS_CM
+
+    evaluation, trial = evaluated
+    base = base_of(trial)
+    shifts = [np.asarray(static_column(store, f"{base}/skeleton/{m}", "Transform3D:translation"))[0]
+              for m in ("optimal", "real")]  # the first and the second body
+    np.testing.assert_allclose(shifts[1] - shifts[0], [POSTURE_SPACING_CM, 0.0, 0.0], rtol=0, atol=1e-4)
+    for method in (*evaluation.trajectories, "real"):
+        assert static_column(store, f"{base}/hand/{method}", "LineStrips3D:radii") == [pytest.approx(HAND_RADIUS_CM)]
+        dots = static_column(store, f"{base}/hand/{method}/constrained", "Points3D:radii")
+        assert dots == [pytest.approx(2.5 * HAND_RADIUS_CM)] and HAND_RADIUS_CM > 0
+
+
+@pytest.mark.parametrize("n_postures", [1, 4, 6])
+def test_the_posture_camera_looks_at_the_middle_of_the_row_of_postures(n_postures: int) -> None:
+    from service.recording.body import POSTURE_SPACING_CM, posture_eye
+
+    eye = posture_eye(n_postures)
+    assert eye.look_target is not None and eye.position is not None
+    target = np.asarray(eye.look_target.as_arrow_array().to_pylist()[0])
+    position = np.asarray(eye.position.as_arrow_array().to_pylist()[0])
+    assert target[0] == pytest.approx(np.mean([k * POSTURE_SPACING_CM for k in range(n_postures)]))  # transforms
+    distance = float(np.linalg.norm(position - target))
+    half_row = (n_postures - 1) * POSTURE_SPACING_CM / 2
+    assert distance * np.tan(np.radians(30)) >= half_row + 100.0  # the outer arms at 2 sd stay in view
+    assert position[2] > 0 and position[1] > target[1]  # in front of the row, above its middle
+
+
+@pytest.mark.parametrize("n_bodies", [1, 2, 5])
+def test_the_nao_camera_stands_to_the_robots_right_no_farther_than_the_row_needs(n_bodies: int) -> None:
+    """NAO's frame: X forward, Y left, Z up; the docstring's camera stands in front, to the robot's right (-Y of the
+    middle) and above, at the distance a 60 degree view needs for half the row and an arm's reach (350 mm), or
+    800 mm for a short row."""
+    from service.recording.body import NAO_SPACING_MM, nao_eye
+
+    eye = nao_eye(n_bodies)
+    assert eye.look_target is not None and eye.position is not None
+    target = np.asarray(eye.look_target.as_arrow_array().to_pylist()[0])
+    position = np.asarray(eye.position.as_arrow_array().to_pylist()[0])
+    needed = max(800.0, ((n_bodies - 1) * NAO_SPACING_MM / 2 + 350.0) / np.tan(np.radians(30)))
+    assert position[0] == pytest.approx(needed) and position[1] < target[1]
+
+
+def test_postures_on_the_skeleton_are_the_mean_and_plus_minus_two_sd_along_each_posture(
+        split: tuple[MotionSet, MotionSet], monkeypatch: pytest.MonkeyPatch) -> None:
+    """The arm poses log_posture_skeletons puts on the skeleton, per posture k: the mean, mean + 2 sd_k p_k and
+    mean - 2 sd_k p_k (sd_k = sqrt of the posture's explained variance; p_k its unit direction), as its title says."""
+    from fpca.postures import PrincipalPostures
+    from service.recording import body
+
+    train = split[0]
+    postures = PrincipalPostures().fit(np.concatenate([t.data for t in train]))
+    posed: list[np.ndarray] = []
+    real = body.motion_with_arm_dof
+
+    def recording(motion: Any, dof: np.ndarray, arm: Any) -> Any:
+        posed.append(np.asarray(dof)[0].copy())
+        return real(motion, dof, arm)
+
+    monkeypatch.setattr(body, "motion_with_arm_dof", recording)
+    rec = make_recording("fpca-plan", "test-postures")
+    body.log_posture_skeletons(rec, "/postures", postures, train[0])
+    mean = postures.mean_posture_
+    expected = []
+    for direction, variance in zip(postures.postures_, postures.explained_variance_, strict=True):
+        sd = np.sqrt(variance)
+        expected += [mean, mean + 2 * sd * direction, mean - 2 * sd * direction]
+    np.testing.assert_allclose(np.asarray(posed), np.asarray(expected), rtol=0, atol=1e-12)
