@@ -473,19 +473,19 @@ def test_postures_on_the_skeleton_are_the_mean_and_plus_minus_two_sd_along_each_
         split: tuple[MotionSet, MotionSet], monkeypatch: pytest.MonkeyPatch) -> None:
     """The arm poses log_posture_skeletons puts on the skeleton, per posture k: the mean, mean + 2 sd_k p_k and
     mean - 2 sd_k p_k (sd_k = sqrt of the posture's explained variance; p_k its unit direction), as its title says."""
+    from fpca.io.arm_export import motion_with_arm_dof as real
     from fpca.postures import PrincipalPostures
     from service.recording import body
 
     train = split[0]
     postures = PrincipalPostures().fit(np.concatenate([t.data for t in train]))
     posed: list[np.ndarray] = []
-    real = body.motion_with_arm_dof
 
     def recording(motion: Any, dof: np.ndarray, arm: Any) -> Any:
         posed.append(np.asarray(dof)[0].copy())
         return real(motion, dof, arm)
 
-    monkeypatch.setattr(body, "motion_with_arm_dof", recording)
+    monkeypatch.setattr("service.recording.body.motion_with_arm_dof", recording)
     rec = make_recording("fpca-plan", "test-postures")
     body.log_posture_skeletons(rec, "/postures", postures, train[0])
     mean = postures.mean_posture_
