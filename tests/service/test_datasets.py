@@ -137,3 +137,31 @@ def test_an_upload_name_no_file_can_have_is_refused_naming_it(name: str, says: s
     ("3f2a9c1d5e7b", False), ("bandai-namco-2x/raise", False), ("my/bandai-namco-2", False)])
 def test_a_dataset_reference_is_server_side_by_its_first_segment(spec: str, server_side: bool) -> None:
     assert is_server_side(spec) is server_side
+
+
+def test_a_glove_csv_may_hold_its_header_and_the_frame_limit_and_no_row_more() -> None:
+    """_check_frames counts a CSV's lines before parsing: a header line and MAX_UPLOAD_FRAMES frames pass, one row
+    more is a 413 naming the file and the limit."""
+    from service.dataset_files import MAX_UPLOAD_FRAMES, _check_frames
+
+    rows = b"t,a\n" + b"0,0\n" * MAX_UPLOAD_FRAMES
+    _check_frames("hand.csv", rows)
+    with pytest.raises(DatasetError) as caught:
+        _check_frames("HAND.CSV", rows + b"0,0\n")
+    assert caught.value.status == 413 and str(caught.value) == (
+        f"HAND.CSV: {MAX_UPLOAD_FRAMES + 2} rows; at most {MAX_UPLOAD_FRAMES} frames per recording")
+
+
+@pytest.mark.parametrize(("spec", "motion", "field", "says"), [
+    ("bandai-namco-2/..", None, "dataset", "dataset 'bandai-namco-2/..': '.' and '..' are not dataset names"),
+    ("./bandai-namco-2", None, "dataset", "dataset './bandai-namco-2': '.' and '..' are not dataset names"),
+    ("bandai-namco-2", "..", "options.motion", "motion '..': '.' and '..' are not motion names"),
+    ("bandai-namco-2", ".", "options.motion", "motion '.': '.' and '..' are not motion names")])
+def test_a_server_side_reference_with_a_dot_segment_is_a_422_naming_the_field(
+        spec: str, motion: str | None, field: str, says: str) -> None:
+    from service.dataset_files import check_server_side
+
+    with pytest.raises(DatasetError) as caught:
+        check_server_side(spec, motion)
+    assert (caught.value.status, caught.value.field, str(caught.value)) == (422, field, says)
+    check_server_side("bandai-namco-2", "raise-up-right-hand")  # names are fine
