@@ -494,3 +494,24 @@ def test_postures_on_the_skeleton_are_the_mean_and_plus_minus_two_sd_along_each_
         sd = np.sqrt(variance)
         expected += [mean, mean + 2 * sd * direction, mean - 2 * sd * direction]
     np.testing.assert_allclose(np.asarray(posed), np.asarray(expected), rtol=0, atol=1e-12)
+
+
+def test_a_hand_path_shorter_than_the_plan_marks_only_the_constraints_it_reaches(
+        evaluated: tuple[TrialEvaluation, Trial], tmp_path: Path) -> None:
+    """record_plans takes the caller's hand paths as they are (any number of points): a constrained frame past a
+    path's last point gets no dot on it (the end constraint of a path one point short), the others do."""
+    from service.recording.plans import _position_residuals
+
+    evaluation, trial = evaluated
+    hand = hand_positions(trial)
+    assert hand is not None
+    optimal = evaluation.trajectories["optimal"]
+    residuals = _position_residuals(trial, optimal)  # start, via and end of the trial's reach task
+    frames = sorted({int(r.frame) for r in residuals})
+    assert frames[-1] == trial.n_frames - 1 and len(frames) == 3
+    rrd = record_plans({"optimal": optimal}, plan_id="short", hand_paths={"optimal": hand[:-1]}, residuals=residuals,
+                       frame_rate=trial.frame_rate, path=tmp_path / "short.rrd")
+    assert rrd is not None
+    store = RrdReader(rrd).store().stream().collect()
+    dots = static_column(store, "/plan/short/hand/optimal/constrained", "Points3D:positions")
+    np.testing.assert_allclose(dots, hand[frames[:-1]], rtol=0, atol=1e-3)  # every position constraint but the end's
