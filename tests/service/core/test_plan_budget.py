@@ -263,3 +263,24 @@ def test_a_plan_that_runs_out_of_memory_in_the_worker_is_a_422_too_costly() -> N
     assert (caught.value.status, caught.value.body.code, caught.value.body.field,
             caught.value.body.constraint) == (422, "too_costly", "body", "cache_bytes")
     assert caught.value.body.message == "the plan needs more memory than the worker has"
+
+
+def test_a_plans_cost_with_samples_is_the_plans_and_the_samples_added(kernel_set: KernelSet, data_root: Path) -> None:
+    """docs/sampling.md: asking for samples adds their cost (work and bytes) to the plan's; the sum is what the
+    budget and the cache limit are checked against."""
+    from fpca.planning.cost import plan_cost
+    from fpca.planning.sampling import sample_cost
+    from service.core.plans import cost_of
+    from service.core.wire import wire_plan_request
+    from service.schemas import PlanRequestIn, SamplesIn
+
+    request = wire_plan_request(PlanRequestIn.model_validate(thesis_task(data_root)), kernel_set)
+    kernels = kernel_set["normal"]
+    n_dof, n_var = len(kernel_set.dof_names), kernels.n_postures * kernels.n_harmonics
+    alone = plan_cost(request, n_dof, n_var)
+    assert cost_of(kernel_set, "normal", request) == alone
+    for n in (1, 7, 64):
+        extra = sample_cost(request, n_dof, n_var, n)
+        with_samples = cost_of(kernel_set, "normal", request, SamplesIn(n=n, seed=3))
+        assert with_samples.multiply_adds == alone.multiply_adds + extra.multiply_adds > alone.multiply_adds
+        assert with_samples.nbytes == alone.nbytes + extra.nbytes > alone.nbytes
