@@ -59,9 +59,9 @@ from service.recording.stream import (
     log_legend,
     method_colours,
     open_stream,
-    recording_bytes,
     send_curves,
     send_markers,
+    stream_bytes,
 )
 
 if TYPE_CHECKING:
@@ -395,7 +395,7 @@ def plan_recording_bytes(result: PlanResult, plan_id: str, trial: Trial | None =
     """One plan's recording beside its baselines (:func:`plan_comparison`, with its ``samples``' fan) as the bytes
     of a finished ``.rrd``."""
     layout = plan_comparison(result, plan_id, kernels=kernels, trial=trial, samples=samples)
-    return recording_bytes(lambda path: record_layout(layout, path))
+    return stream_bytes(PLAN_APPLICATION_ID, layout.blueprint(), layout.log)
 
 
 def record_layout(layout: PlanLayout, path: str | Path | None = None, rec: rr.RecordingStream | None = None

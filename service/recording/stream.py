@@ -143,6 +143,21 @@ def finish(stream: rr.RecordingStream) -> None:
     stream.disconnect()
 
 
+def stream_bytes(application_id: str, blueprint: rrb.Blueprint, write: Callable[[rr.RecordingStream], object]
+                 ) -> bytes:
+    """The bytes of a finished ``.rrd`` (``blueprint`` its default layout) that ``write(stream)`` logs, encoded in
+    memory: no file, so a full disk cannot stop the encoder half-way (Rerun's file writer, stopped by EFBIG, left
+    the next flush waiting forever: a plan asked with ``record: true`` never answered)."""
+    rec = make_recording(application_id)
+    binary = rr.binary_stream(rec)
+    rec.send_blueprint(blueprint, make_active=False, make_default=True)
+    write(rec)
+    rec.flush()
+    data = binary.read(flush=True) or b""
+    rec.disconnect()
+    return data + (binary.read(flush=True) or b"")
+
+
 def recording_bytes(write: Callable[[Path], object]) -> bytes:
     """The bytes of the finished ``.rrd`` file that ``write(path)`` produces."""
     with tempfile.TemporaryDirectory(prefix="fpca-rrd-") as tmp:

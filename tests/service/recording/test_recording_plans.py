@@ -515,3 +515,37 @@ def test_a_hand_path_shorter_than_the_plan_marks_only_the_constraints_it_reaches
     store = RrdReader(rrd).store().stream().collect()
     dots = static_column(store, "/plan/short/hand/optimal/constrained", "Points3D:positions")
     np.testing.assert_allclose(dots, hand[frames[:-1]], rtol=0, atol=1e-3)  # every position constraint but the end's
+
+
+_UNDER_A_FILE_SIZE_LIMIT = """
+import resource, signal, sys
+from pathlib import Path
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+resource.setrlimit(resource.RLIMIT_FSIZE, (160_000, 160_000))  # a disk with 160 KB of room for each file
+from fpca.datasets.bandai import load_bandai
+from fpca.kernel_build import build_kernel_set
+from fpca.planning import ClassPlanner, PlanRequest
+from fpca.planning.evaluation import reach_task
+from service.recording import plan_recording_bytes
+ms = load_bandai(Path(sys.argv[1]), styles=["normal"])
+ks = build_kernel_set(ms)
+task = reach_task(ms[0])
+result = ClassPlanner.of(ks, "normal").plan(PlanRequest(ms[0].n_frames, task.constraints, frame_rate=30.0))
+print(*(len(plan_recording_bytes(result, "full", kernels=ks["normal"])) for _ in range(3)))
+"""
+
+
+def test_a_plans_recording_is_encoded_in_memory_and_never_waits_on_a_full_disk(data_root: Path) -> None:
+    """plan_recording_bytes writes no file: under a file-size limit far below the recording's size (as on a full
+    disk, where Rerun's file writer stopped and its next flush waited forever) it returns the whole recording, each
+    time; storing it is what fails then (507, tests/service/store/test_store_faults.py)."""
+    import subprocess
+    import sys
+
+    from tests.support.paths import PROJECT_ROOT
+
+    done = subprocess.run([sys.executable, "-c", _UNDER_A_FILE_SIZE_LIMIT, str(data_root)], capture_output=True,
+                          text=True, timeout=300, cwd=PROJECT_ROOT)
+    assert done.returncode == 0, done.stderr[-2000:]
+    sizes = [int(n) for n in done.stdout.split()]
+    assert len(sizes) == 3 and min(sizes) > 160_000, sizes  # (ids and times differ by a few bytes)
