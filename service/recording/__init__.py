@@ -33,7 +33,7 @@ from service.recording.stream import (
     RecordingTarget,
     finish,
     open_target,
-    recording_bytes,
+    stream_bytes,
 )
 from service.recording.stream import make_recording as _make_recording
 
@@ -50,10 +50,11 @@ def make_recording(application_id: str = APPLICATION_ID, recording_id: str | Non
 def analysis_recording_bytes(report: AnalysisReport, motion_set_after_preprocess: MotionSet | None = None,
                              raw: MotionSet | None = None) -> bytes:
     """A build's analysis recording (:func:`record_analysis`) as ``.rrd`` bytes."""
-    return recording_bytes(lambda path: record_analysis(report, motion_set_after_preprocess, raw=raw, path=path))
+    return stream_bytes(APPLICATION_ID, analysis_blueprint(report, motion_set_after_preprocess, raw),
+                        lambda rec: log_analysis(rec, report, motion_set_after_preprocess, raw))
 
 
 __all__ = ["APPLICATION_ID", "FRAME", "PHASE", "PLAN_APPLICATION_ID", "TIME", "LivePlanHistory", "RecordingTarget",
            "analysis_blueprint", "analysis_recording_bytes", "finish", "log_analysis", "make_recording",
            "open_target", "plan_comparison", "plan_recording_bytes", "record_analysis", "record_evaluation_trial",
-           "record_nao_task", "record_plans", "recording_bytes"]
+           "record_nao_task", "record_plans", "stream_bytes"]

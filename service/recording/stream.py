@@ -8,7 +8,6 @@ the last) and ``t`` (seconds from the first frame, when the frame rate is known)
 from __future__ import annotations
 
 import itertools
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -156,14 +155,6 @@ def stream_bytes(application_id: str, blueprint: rrb.Blueprint, write: Callable[
     data = binary.read(flush=True) or b""
     rec.disconnect()
     return data + (binary.read(flush=True) or b"")
-
-
-def recording_bytes(write: Callable[[Path], object]) -> bytes:
-    """The bytes of the finished ``.rrd`` file that ``write(path)`` produces."""
-    with tempfile.TemporaryDirectory(prefix="fpca-rrd-") as tmp:
-        path = Path(tmp) / "recording.rrd"
-        write(path)
-        return path.read_bytes()
 
 
 def send_curves(rec: rr.RecordingStream, entity: str, values: FloatArray, names: Sequence[str],
