@@ -300,15 +300,19 @@ def test_rerun_cli_verifies_the_plan_file(rrd: Path, tmp_path: Path) -> None:
     verify_with_rerun_cli(rrd, tmp_path)
 
 
+def eye_of(eye: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(position, look target) of a blueprint's ``EyeControls3D``, in its scene units."""
+    assert eye.look_target is not None and eye.position is not None
+    return (np.asarray(eye.position.as_arrow_array().to_pylist()[0]),
+            np.asarray(eye.look_target.as_arrow_array().to_pylist()[0]))
+
+
 @pytest.mark.parametrize("n_bodies", [1, 2, 5])
 def test_the_nao_camera_looks_at_the_middle_of_the_row_from_far_enough_to_see_every_arm(n_bodies: int) -> None:
     # the arms stand 450 mm apart along -Y; the viewer's own default eye cut them off (screenshots)
     from service.recording.body import NAO_SPACING_MM, nao_eye
 
-    eye = nao_eye(n_bodies)
-    assert eye.look_target is not None and eye.position is not None
-    target = np.asarray(eye.look_target.as_arrow_array().to_pylist()[0])
-    position = np.asarray(eye.position.as_arrow_array().to_pylist()[0])
+    position, target = eye_of(nao_eye(n_bodies))
     row = (n_bodies - 1) * NAO_SPACING_MM
     assert target[1] == pytest.approx(-row / 2)
     # half the row plus an arm's reach (~300 mm) fits in a 60 degree field of view from this distance
@@ -443,10 +447,7 @@ def test_bodies_stand_a_spacing_apart_and_hand_paths_are_drawn_in_cm(
 def test_the_posture_camera_looks_at_the_middle_of_the_row_of_postures(n_postures: int) -> None:
     from service.recording.body import POSTURE_SPACING_CM, posture_eye
 
-    eye = posture_eye(n_postures)
-    assert eye.look_target is not None and eye.position is not None
-    target = np.asarray(eye.look_target.as_arrow_array().to_pylist()[0])
-    position = np.asarray(eye.position.as_arrow_array().to_pylist()[0])
+    position, target = eye_of(posture_eye(n_postures))
     assert target[0] == pytest.approx(np.mean([k * POSTURE_SPACING_CM for k in range(n_postures)]))  # transforms
     distance = float(np.linalg.norm(position - target))
     half_row = (n_postures - 1) * POSTURE_SPACING_CM / 2
@@ -461,10 +462,7 @@ def test_the_nao_camera_stands_to_the_robots_right_no_farther_than_the_row_needs
     800 mm for a short row."""
     from service.recording.body import NAO_SPACING_MM, nao_eye
 
-    eye = nao_eye(n_bodies)
-    assert eye.look_target is not None and eye.position is not None
-    target = np.asarray(eye.look_target.as_arrow_array().to_pylist()[0])
-    position = np.asarray(eye.position.as_arrow_array().to_pylist()[0])
+    position, target = eye_of(nao_eye(n_bodies))
     needed = max(800.0, ((n_bodies - 1) * NAO_SPACING_MM / 2 + 350.0) / np.tan(np.radians(30)))
     assert position[0] == pytest.approx(needed) and position[1] < target[1]
 
