@@ -8,7 +8,7 @@ from fpca.planning import PlanResult
 from fpca.planning.sampling import SampleSet
 from service.live import LiveRecording
 from service.recording import LivePlanHistory, plan_recording_bytes
-from service.store import Store, StoreFull
+from service.store import Store
 
 
 class PlanRecordings:
@@ -22,11 +22,8 @@ class PlanRecordings:
         """Store the plan's recording (beside quintic, ProMP and the class mean of ``kernels``, with its samples'
         fan) and log it live; returns ``/v1/recordings/{sha256}``."""
         drawn = None if samples is None else samples.trajectories
-        try:
-            blob = plan_recording_bytes(result, plan_id, kernels=kernels, samples=drawn)
-        except (OSError, RuntimeError) as exc:  # Rerun's file writer stops when its temporary file cannot grow
-            raise StoreFull(f"the plan's Rerun recording could not be written ({exc}): no room on the disk") from None
-        sha = self.store.put_blob(blob, "recording")
+        blob = plan_recording_bytes(result, plan_id, kernels=kernels, samples=drawn)  # in memory: no disk to fill
+        sha = self.store.put_blob(blob, "recording")  # StoreFull (507) when the disk has no room
         live = self.live
         if live is not None:
             live.log(lambda stream: self.history.log(stream, result, plan_id, kernels, samples=drawn))
